@@ -183,7 +183,7 @@ pub fn measure_synthetic_frame(
 ) -> (Measurement, Measurement) {
     let (jpeg, truth) = crate::synth::render_jpeg(seed, index, synth);
     let truth_row = truth.to_measurement();
-    let measured = match crate::image_io::decode(&jpeg, cfg.max_pixels) {
+    let measured = match crate::image_io::decode_grey(&jpeg, cfg.max_pixels) {
         Ok(img) => {
             crate::batch::measure_image(
                 &img,

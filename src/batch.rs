@@ -339,6 +339,8 @@ pub struct MeasureConfig {
     pub calibration: Option<crate::calibrate::LoadedCalibration>,
     /// The zoom label of every image without a manifest `zoom` (default `default`).
     pub zoom: Option<String>,
+    /// Who decodes the frames and finds the holes.
+    pub backend: crate::backend::BackendKind,
 }
 
 /// The paper's biopsy needle (mm).
@@ -355,6 +357,7 @@ impl Default for MeasureConfig {
             overlays: false,
             calibration: None,
             zoom: None,
+            backend: crate::backend::BackendKind::default(),
         }
     }
 }
@@ -417,7 +420,17 @@ pub fn measure_file(
         }
         (None, None) => cfg.px_per_mm,
     };
-    let (sha, img) = image_io::load(&input.path, cfg.max_pixels);
+    let backend = match cfg.backend.backend() {
+        Ok(b) => b,
+        Err(msg) => return fail(msg),
+    };
+    let (sha, img) = match std::fs::read(&input.path) {
+        Ok(bytes) => (
+            Some(image_io::sha256_hex(&bytes)),
+            backend.decode(&bytes, cfg.max_pixels),
+        ),
+        Err(e) => (None, Err(e.into())),
+    };
     let img = match img {
         Ok(img) => img,
         Err(e) => {
@@ -440,21 +453,24 @@ pub fn measure_file(
     }
 }
 
-/// Measure one decoded image into its row; the fit comes back too, for overlays.
+/// Measure one decoded frame into its row; the fit comes back too, for overlays.
 pub fn measure_image(
-    img: &image::DynamicImage,
+    grey: &image_io::Grey,
     file: &str,
     velocity_mm_s: Option<f64>,
     px_per_mm: Option<f64>,
     cfg: &MeasureConfig,
 ) -> (Measurement, Option<HoleFit>) {
-    let gray = image_io::to_gray_f32(img);
     let mut seg = cfg.segment.clone();
     seg.expected_radius_px =
         px_per_mm.map(|s| HOLE_TO_NEEDLE_RADIUS * 0.5 * cfg.needle_diameter_mm * s);
     let mut row = Measurement::empty(file, velocity_mm_s, Status::Ok);
     row.px_per_mm = px_per_mm;
-    match segment::find_hole(&gray, &seg) {
+    let found = cfg
+        .backend
+        .backend()
+        .and_then(|backend| backend.find_hole(grey, &seg));
+    match found {
         Ok(Detection::Found(fit)) => {
             row.set_ellipse(&fit.ellipse, px_per_mm);
             row.fit_rms_px = Some(fit.fit_rms_px);

@@ -498,6 +498,7 @@ impl MeasureArgs {
                     .transpose()
                     .map_err(|e| e.to_string())?,
                 zoom: self.zoom,
+                backend: orifice::backend::BackendKind::Rust,
             },
             command_line,
             checkpoint_interval: orifice::commands::measure::DEFAULT_CHECKPOINT_INTERVAL,

@@ -1,4 +1,9 @@
-//! Decoding any supported file to a grey-level `f32` image, with a safety limit on its size.
+//! Decoding any supported file to a grey-level image, with a safety limit on its size.
+//!
+//! The measuring pipeline works on a [`Grey`] frame at the source's own bit depth: 8-bit
+//! sources (every JPEG) stay 8-bit, so a 3 Mpx frame costs 3 MB, not 12, and JPEGs are decoded
+//! straight to their luma channel (no chroma upsampling or colour conversion). Values are read
+//! as fractions of full scale through [`GreyPixel`].
 //!
 //! Files are read once into memory: the same bytes are hashed for `run.json` and decoded, so the
 //! hash always describes exactly what was measured, and inputs are only ever opened for reading.
@@ -10,6 +15,84 @@ use std::path::Path;
 
 /// A grey-level image with values in [0, 1] (whatever the bit depth of the source).
 pub type GrayF32 = ImageBuffer<Luma<f32>, Vec<f32>>;
+
+/// A pixel type the pipeline reads, as a fraction of its full scale.
+pub trait GreyPixel: image::Primitive + Copy + Send + Sync + 'static {
+    /// Multiply a raw value (as `f32`) by this to get [0, 1].
+    const UNIT: f32;
+    /// The raw value as `f32` (not scaled).
+    fn raw_f32(self) -> f32;
+}
+
+impl GreyPixel for u8 {
+    const UNIT: f32 = 1.0 / 255.0;
+    #[inline]
+    fn raw_f32(self) -> f32 {
+        self as f32
+    }
+}
+
+impl GreyPixel for u16 {
+    const UNIT: f32 = 1.0 / 65535.0;
+    #[inline]
+    fn raw_f32(self) -> f32 {
+        self as f32
+    }
+}
+
+impl GreyPixel for f32 {
+    const UNIT: f32 = 1.0;
+    #[inline]
+    fn raw_f32(self) -> f32 {
+        self
+    }
+}
+
+/// A grey image of any supported pixel type.
+pub type GreyImage<P> = ImageBuffer<Luma<P>, Vec<P>>;
+
+/// A decoded frame, grey, at the bit depth of its source.
+#[derive(Debug, Clone)]
+pub enum Grey {
+    /// 8-bit sources: JPEG, 8-bit PNG/TIFF/BMP (colour converted with Rec. 709 weights; JPEG
+    /// gives its own luma channel).
+    U8(image::GrayImage),
+    /// 16-bit PNG and TIFF.
+    U16(GreyImage<u16>),
+    /// Floating-point TIFF, and frames made in memory.
+    F32(GrayF32),
+}
+
+impl Grey {
+    /// Width and height (px).
+    pub fn dimensions(&self) -> (u32, u32) {
+        match self {
+            Grey::U8(g) => g.dimensions(),
+            Grey::U16(g) => g.dimensions(),
+            Grey::F32(g) => g.dimensions(),
+        }
+    }
+
+    /// The frame as 8-bit grey (rounded; shared, not copied, when it already is).
+    pub fn to_u8(&self) -> std::borrow::Cow<'_, image::GrayImage> {
+        use std::borrow::Cow;
+        let conv = |v: f32| (v * 255.0).round().clamp(0.0, 255.0) as u8;
+        match self {
+            Grey::U8(g) => Cow::Borrowed(g),
+            Grey::U16(g) => Cow::Owned(image::GrayImage::from_fn(g.width(), g.height(), |x, y| {
+                Luma([conv(g.get_pixel(x, y)[0] as f32 / 65535.0)])
+            })),
+            Grey::F32(g) => Cow::Owned(image::GrayImage::from_fn(g.width(), g.height(), |x, y| {
+                Luma([conv(g.get_pixel(x, y)[0])])
+            })),
+        }
+    }
+
+    /// An RGB copy to draw an overlay on.
+    pub fn to_rgb8(&self) -> image::RgbImage {
+        DynamicImage::ImageLuma8(self.to_u8().into_owned()).to_rgb8()
+    }
+}
 
 /// The largest image orifice decodes, in pixels (width × height). A 2048×1536 microscope frame
 /// has 3.1 Mpx; 100 Mpx leaves room for stitched or high-resolution frames while keeping a
@@ -118,6 +201,86 @@ pub fn decode(bytes: &[u8], max_pixels: u64) -> Result<DynamicImage, ImageIoErro
     limits.max_alloc = Some(max_pixels.saturating_mul(16).max(512 << 20));
     reader.limits(limits);
     reader.decode().map_err(decode_error)
+}
+
+/// Decode an in-memory file to a [`Grey`] frame. JPEGs go straight to their luma channel;
+/// other formats are decoded in full and converted at their own bit depth.
+pub fn decode_grey(bytes: &[u8], max_pixels: u64) -> Result<Grey, ImageIoError> {
+    if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
+        return decode_jpeg_luma(bytes, max_pixels);
+    }
+    let img = decode(bytes, max_pixels)?;
+    Ok(match img {
+        DynamicImage::ImageLuma8(g) => Grey::U8(g),
+        DynamicImage::ImageLuma16(_)
+        | DynamicImage::ImageLumaA16(_)
+        | DynamicImage::ImageRgb16(_)
+        | DynamicImage::ImageRgba16(_) => {
+            let f = to_gray_f32(&img);
+            Grey::U16(GreyImage::<u16>::from_fn(f.width(), f.height(), |x, y| {
+                Luma([(f.get_pixel(x, y)[0] * 65535.0).round() as u16])
+            }))
+        }
+        DynamicImage::ImageRgb32F(_) | DynamicImage::ImageRgba32F(_) => {
+            Grey::F32(to_gray_f32(&img))
+        }
+        other => {
+            let f = to_gray_f32(&other);
+            let (w, h) = f.dimensions();
+            let raw = f
+                .into_raw()
+                .into_iter()
+                .map(|v| (v * 255.0).round().clamp(0.0, 255.0) as u8)
+                .collect();
+            Grey::U8(image::GrayImage::from_raw(w, h, raw).expect("buffer length matches"))
+        }
+    })
+}
+
+/// A JPEG decoded to its Y (luma) channel only, with the same checks as [`decode`].
+fn decode_jpeg_luma(bytes: &[u8], max_pixels: u64) -> Result<Grey, ImageIoError> {
+    use zune_core::{bytestream::ZCursor, colorspace::ColorSpace, options::DecoderOptions};
+    let tail = &bytes[bytes.len().saturating_sub(JPEG_TAIL_BYTES)..];
+    if !tail.windows(2).any(|w| w == [0xFF, 0xD9]) {
+        return Err(ImageIoError::TruncatedJpeg);
+    }
+    let decode_error = |e: zune_jpeg::errors::DecodeErrors| ImageIoError::Decode {
+        format: "JPEG".into(),
+        reason: e.to_string(),
+    };
+    let options = DecoderOptions::default()
+        .set_strict_mode(false)
+        .set_max_width(usize::MAX)
+        .set_max_height(usize::MAX)
+        .jpeg_set_out_colorspace(ColorSpace::Luma);
+    let mut decoder = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
+    decoder.decode_headers().map_err(decode_error)?;
+    let (width, height) = decoder
+        .dimensions()
+        .expect("dimensions are known once the headers are decoded");
+    let (width, height) = (width as u32, height as u32);
+    if width as u64 * height as u64 > max_pixels {
+        return Err(ImageIoError::TooLarge {
+            width,
+            height,
+            max_pixels,
+        });
+    }
+    let pixels = decoder.decode().map_err(decode_error)?;
+    image::GrayImage::from_raw(width, height, pixels)
+        .map(Grey::U8)
+        .ok_or_else(|| ImageIoError::Decode {
+            format: "JPEG".into(),
+            reason: "decoder returned fewer pixels than the header announces".into(),
+        })
+}
+
+/// Read and decode a file to a [`Grey`] frame, with its SHA-256 as for [`load`].
+pub fn load_grey(path: &Path, max_pixels: u64) -> (Option<String>, Result<Grey, ImageIoError>) {
+    match std::fs::read(path) {
+        Ok(bytes) => (Some(sha256_hex(&bytes)), decode_grey(&bytes, max_pixels)),
+        Err(e) => (None, Err(e.into())),
+    }
 }
 
 /// Read and decode a file. The SHA-256 of the bytes comes back whenever the file could be read,

@@ -11,6 +11,7 @@
 #![deny(missing_docs)]
 
 pub mod accuracy;
+pub mod backend;
 pub mod batch;
 pub mod calibrate;
 pub mod commands;

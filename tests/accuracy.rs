@@ -81,7 +81,7 @@ fn a_hole_is_found_without_a_scale_too() {
     for (seed, i, synth) in cases {
         let (truth, _) = measure_synthetic_frame(seed, i, &synth, &MeasureConfig::default());
         let (jpeg, _) = orifice::synth::render_jpeg(seed, i, &synth);
-        let img = orifice::image_io::decode(&jpeg, u64::MAX).unwrap();
+        let img = orifice::image_io::decode_grey(&jpeg, u64::MAX).unwrap();
         let (row, _) =
             orifice::batch::measure_image(&img, "f", None, None, &MeasureConfig::default());
         assert_eq!(row.status, Status::Ok, "{row:?}");
@@ -123,7 +123,7 @@ fn skin_without_a_hole_is_no_hole() {
                 (y1 - y0) as u32,
             )
             .to_image();
-            let img = image::DynamicImage::ImageRgb8(crop);
+            let img = orifice::image_io::Grey::U8(image::DynamicImage::ImageRgb8(crop).to_luma8());
             for scale in [None, Some(truth.px_per_mm)] {
                 let (row, _) = orifice::batch::measure_image(
                     &img,
@@ -154,7 +154,7 @@ fn a_real_dark_field_photo_gives_a_flagged_bright_object() {
         env!("CARGO_MANIFEST_DIR"),
         "/tests/fixtures/real/coral-embryos-500um-bar.jpg"
     );
-    let img = image::open(path).unwrap();
+    let img = orifice::image_io::decode_grey(&std::fs::read(path).unwrap(), u64::MAX).unwrap();
     let (row, fit) =
         orifice::batch::measure_image(&img, "coral", None, None, &MeasureConfig::default());
     assert_eq!(row.status, Status::Ok, "{row:?}");

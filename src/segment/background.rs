@@ -5,7 +5,7 @@
 //! revisited at full resolution (see [`super::rim`]).
 
 use super::Polarity;
-use crate::image_io::GrayF32;
+use crate::image_io::{GreyImage, GreyPixel};
 use nalgebra::{DMatrix, DVector};
 
 /// A grey image stored row-major, with its block factor relative to the full-resolution frame.
@@ -46,13 +46,20 @@ pub fn reduction_factor(width: u32, height: u32, target: u32) -> usize {
 }
 
 /// Block-average a rectangle of the frame by `factor` (partial blocks at the edge are dropped).
-pub fn reduce(gray: &GrayF32, x0: u32, y0: u32, w: u32, h: u32, factor: usize) -> Reduced {
+pub fn reduce<P: GreyPixel>(
+    gray: &GreyImage<P>,
+    x0: u32,
+    y0: u32,
+    w: u32,
+    h: u32,
+    factor: usize,
+) -> Reduced {
     let rw = (w as usize / factor).max(1);
     let rh = (h as usize / factor).max(1);
     let stride = gray.width() as usize;
     let raw = gray.as_raw();
     let mut data = vec![0f32; rw * rh];
-    let norm = 1.0 / (factor * factor) as f32;
+    let norm = P::UNIT / (factor * factor) as f32;
     let fw = gray.width() as usize;
     let fh = gray.height() as usize;
     for ry in 0..rh {
@@ -63,7 +70,7 @@ pub fn reduce(gray: &GrayF32, x0: u32, y0: u32, w: u32, h: u32, factor: usize) -
             for (rx, acc) in row.iter_mut().enumerate() {
                 let xs = (x0 as usize + rx * factor).min(fw - 1);
                 let xe = (xs + factor).min(fw);
-                *acc += line[xs..xe].iter().sum::<f32>();
+                *acc += line[xs..xe].iter().map(|v| v.raw_f32()).sum::<f32>();
             }
         }
         for v in row.iter_mut() {
@@ -308,7 +315,7 @@ mod tests {
 
     #[test]
     fn reduction_maps_pixel_centres() {
-        let g = GrayF32::from_fn(12, 6, |x, _| image::Luma([x as f32]));
+        let g = crate::image_io::GrayF32::from_fn(12, 6, |x, _| image::Luma([x as f32]));
         let r = reduce(&g, 0, 0, 12, 6, 3);
         assert_eq!((r.width, r.height), (4, 2));
         // Block 1 covers x = 3, 4, 5: mean 4, which is where to_full puts its centre.

@@ -15,7 +15,9 @@ pub mod candidates;
 pub mod rim;
 
 use crate::ellipse::{fit_robust, Ellipse, RobustOptions};
+#[cfg(test)]
 use crate::image_io::GrayF32;
+use crate::image_io::{Grey, GreyImage, GreyPixel};
 use std::fmt;
 
 /// Which way the hole differs from the tissue around it.
@@ -158,8 +160,20 @@ const MAX_REFINE_ATTEMPTS: usize = 4;
 /// Longer side of the reduced working image (px).
 const REDUCED_SIZE: u32 = 360;
 
+/// Find and measure the hole in a decoded frame, at its own bit depth.
+pub fn find_hole_in(grey: &Grey, opts: &SegmentOptions) -> Result<Detection, String> {
+    match grey {
+        Grey::U8(g) => find_hole(g, opts),
+        Grey::U16(g) => find_hole(g, opts),
+        Grey::F32(g) => find_hole(g, opts),
+    }
+}
+
 /// Find and measure the hole in a grey frame.
-pub fn find_hole(gray: &GrayF32, opts: &SegmentOptions) -> Result<Detection, String> {
+pub fn find_hole<P: GreyPixel>(
+    gray: &GreyImage<P>,
+    opts: &SegmentOptions,
+) -> Result<Detection, String> {
     let (fw, fh) = gray.dimensions();
     let roi = match opts.roi {
         Some(r) => {
@@ -240,8 +254,8 @@ pub fn find_hole(gray: &GrayF32, opts: &SegmentOptions) -> Result<Detection, Str
 }
 
 /// Measure the rim around one candidate.
-fn refine(
-    gray: &GrayF32,
+fn refine<P: GreyPixel>(
+    gray: &GreyImage<P>,
     best: &candidates::Candidate,
     cands: &[candidates::Candidate],
     reduced: &background::Reduced,

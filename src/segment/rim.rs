@@ -8,7 +8,9 @@
 //! binary mask's pixel centres.
 
 use crate::ellipse::Ellipse;
+#[cfg(test)]
 use crate::image_io::GrayF32;
+use crate::image_io::{GreyImage, GreyPixel};
 
 /// Where and how to look for the rim.
 #[derive(Debug, Clone, Copy)]
@@ -64,8 +66,8 @@ pub fn arc_length_parameters(e: &Ellipse, n: usize) -> Vec<f64> {
 
 /// Search the rim along `n` normals of `guide`; `None` where no edge of the expected sign is
 /// found inside the window or the window leaves the bounds.
-pub fn search(
-    gray: &GrayF32,
+pub fn search<P: GreyPixel>(
+    gray: &GreyImage<P>,
     guide: &Ellipse,
     n: usize,
     opts: &RimSearch,
@@ -153,7 +155,12 @@ fn convolve(src: &[f32], kernel: &[f32], dst: &mut [f32]) {
 
 /// Bilinear sample at (x, y) with pixel centres at integers; `None` outside `bounds`.
 #[inline]
-pub fn sample(gray: &GrayF32, x: f64, y: f64, bounds: (f64, f64, f64, f64)) -> Option<f32> {
+pub fn sample<P: GreyPixel>(
+    gray: &GreyImage<P>,
+    x: f64,
+    y: f64,
+    bounds: (f64, f64, f64, f64),
+) -> Option<f32> {
     let (bx0, by0, bx1, by1) = bounds;
     if !(x >= bx0 && y >= by0 && x <= bx1 - 1.0 && y <= by1 - 1.0) {
         return None;
@@ -166,11 +173,11 @@ pub fn sample(gray: &GrayF32, x: f64, y: f64, bounds: (f64, f64, f64, f64)) -> O
     let fy = (y - y0 as f64) as f32;
     let raw = gray.as_raw();
     let i = y0 * w + x0;
-    let (p00, p10) = (raw[i], raw[i + 1]);
-    let (p01, p11) = (raw[i + w], raw[i + w + 1]);
+    let (p00, p10) = (raw[i].raw_f32(), raw[i + 1].raw_f32());
+    let (p01, p11) = (raw[i + w].raw_f32(), raw[i + w + 1].raw_f32());
     let top = p00 + fx * (p10 - p00);
     let bottom = p01 + fx * (p11 - p01);
-    Some(top + fy * (bottom - top))
+    Some((top + fy * (bottom - top)) * P::UNIT)
 }
 
 #[cfg(test)]
