@@ -137,7 +137,7 @@ fn linearise(points: &[(f64, f64)], weights: Option<&[f64]>, e: &Ellipse) -> Lin
         let pr = geo.project(x, y);
         let (x0, x1) = pr.foot_local;
         let (gx, gy) = (x0 / a2, x1 / b2);
-        let gn = gx.hypot(gy);
+        let gn = (gx * gx + gy * gy).sqrt();
         let (nx, ny) = (gx / gn, gy / gn);
         let d = pr.dist;
         let mut j = [

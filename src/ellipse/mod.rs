@@ -183,7 +183,9 @@ impl Ellipse {
         let (s, c) = self.angle_rad.sin_cos();
         // Gradient of the implicit form (x/a)²+(y/b)² ∝ (b cos t, a sin t) in the local frame.
         let (u, v) = (self.r2_px * t.cos(), self.r1_px * t.sin());
-        let n = u.hypot(v);
+        // sqrt of the sum rather than hypot: pixel-scale values cannot overflow, and glibc's
+        // hypot costs as much as the rest of a rim sample.
+        let n = (u * u + v * v).sqrt();
         let (u, v) = (u / n, v / n);
         (c * u - s * v, s * u + c * v)
     }
@@ -323,7 +325,7 @@ impl Ellipse {
         let (e0, e1) = (self.r1_px, self.r2_px);
         let (y0, y1) = (u.abs(), v.abs());
         let (x0, x1, inside) = project_first_quadrant(e0, e1, y0, y1);
-        let dist = (x0 - y0).hypot(x1 - y1);
+        let dist = ((x0 - y0) * (x0 - y0) + (x1 - y1) * (x1 - y1)).sqrt();
         let foot_local = (x0.copysign(u), x1.copysign(v));
         Projection {
             dist: if inside { -dist } else { dist },
@@ -378,7 +380,7 @@ fn secular_root(r0: f64, z0: f64, z1: f64, g: f64) -> f64 {
     let (mut lo, mut hi) = if g < 0.0 {
         (z1, 1.0)
     } else {
-        (z1.max(1.0), n0.hypot(z1))
+        (z1.max(1.0), (n0 * n0 + z1 * z1).sqrt())
     };
     if lo >= hi {
         return 0.5 * (lo + hi);

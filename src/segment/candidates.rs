@@ -10,7 +10,6 @@ use super::background::Reduced;
 use super::Polarity;
 use crate::ellipse::{fit_robust, Ellipse, RobustOptions};
 use image::{GrayImage, Luma};
-use imageproc::distance_transform::Norm;
 use imageproc::region_labelling::{connected_components, Connectivity};
 
 /// A hole candidate, in reduced-image coordinates.
@@ -82,7 +81,7 @@ pub fn find(flat: &Reduced, polarity: Polarity, opts: &CandidateOptions) -> Vec<
             let c = contrast[y as usize * flat.width + x as usize];
             Luma([if c > level { 255 } else { 0 }])
         });
-        imageproc::morphology::open_mut(&mut mask, Norm::LInf, opening);
+        super::morphology::open_square(&mut mask, flat.width, flat.height, opening as usize);
         fill_holes(&mut mask);
         let labels = connected_components(&mask, Connectivity::Eight, Luma([0u8]));
         let stats = region_stats(&labels, &contrast);

@@ -12,6 +12,7 @@
 
 pub mod background;
 pub mod candidates;
+pub mod morphology;
 pub mod rim;
 
 use crate::ellipse::{fit_robust, Ellipse, RobustOptions};
@@ -157,8 +158,13 @@ const MIN_CANDIDATE_SCORE: f64 = 0.1;
 /// Candidates tried, best first, before reporting no hole.
 const MAX_REFINE_ATTEMPTS: usize = 4;
 
+/// Perimeter (px) per normal of the first, guiding rim pass.
+const GUIDE_SPACING_PX: f64 = 6.0;
+/// Perimeter (px) per normal of the final rim pass.
+const RIM_SPACING_PX: f64 = 2.0;
+
 /// Longer side of the reduced working image (px).
-const REDUCED_SIZE: u32 = 360;
+const REDUCED_SIZE: u32 = 256;
 
 /// Find and measure the hole in a decoded frame, at its own bit depth.
 pub fn find_hole_in(grey: &Grey, opts: &SegmentOptions) -> Result<Detection, String> {
@@ -309,7 +315,15 @@ fn refine<P: GreyPixel>(
     let mut result = None;
     for i in 0..2 {
         let (half_width_px, threshold_px) = pass;
-        let n = (guide.perimeter_px().round() as usize).clamp(64, 4096);
+        // The first pass only guides the second, so it samples sparsely; the second samples a
+        // normal every RIM_SPACING_PX px of perimeter, each averaging three parallel profiles
+        // 1 px apart, so consecutive normals still see every stretch of the rim.
+        let spacing_px = if i == 0 {
+            GUIDE_SPACING_PX
+        } else {
+            RIM_SPACING_PX
+        };
+        let n = ((guide.perimeter_px() / spacing_px).round() as usize).clamp(64, 4096);
         let found = rim::search(
             gray,
             &guide,
@@ -318,6 +332,7 @@ fn refine<P: GreyPixel>(
                 half_width_px,
                 outward_sign,
                 bounds,
+                coarse: i == 0,
             },
         );
         let points: Vec<rim::RimPoint> = strong_points(&found);

@@ -21,6 +21,10 @@ pub struct RimSearch {
     pub outward_sign: f32,
     /// Rectangle [x0, x1) × [y0, y1) (px) that the samples must stay inside.
     pub bounds: (f64, f64, f64, f64),
+    /// A quick search to guide a later one: 1 px steps and a single profile per normal, a
+    /// sixth of the samples, locating the edge to about a tenth of a pixel instead of a
+    /// hundredth.
+    pub coarse: bool,
 }
 
 /// One located rim point.
@@ -35,6 +39,7 @@ pub struct RimPoint {
 }
 
 const STEP_PX: f64 = 0.5;
+const COARSE_STEP_PX: f64 = 1.0;
 const SMOOTH_SIGMA_PX: f64 = 1.0;
 /// Offsets along the tangent whose samples are averaged, to smooth texture along the rim.
 const TANGENTIAL_PX: [f64; 3] = [-1.0, 0.0, 1.0];
@@ -72,13 +77,21 @@ pub fn search<P: GreyPixel>(
     n: usize,
     opts: &RimSearch,
 ) -> Vec<Option<RimPoint>> {
-    let kernel = gaussian_kernel(SMOOTH_SIGMA_PX / STEP_PX);
+    let (step_px, tangential): (f64, &[f64]) = if opts.coarse {
+        (COARSE_STEP_PX, &[0.0])
+    } else {
+        (STEP_PX, &TANGENTIAL_PX)
+    };
+    let kernel = gaussian_kernel(SMOOTH_SIGMA_PX / step_px);
     // Sample beyond the window by the kernel's reach plus the difference stencil, so the
     // smoothed derivative inside the window never sees the clamped ends.
     let pad = kernel.len() / 2 + 2;
-    let half = (opts.half_width_px / STEP_PX).ceil() as usize;
+    let half = (opts.half_width_px / step_px).ceil() as usize;
     let samples = (half + pad) as isize;
     let len = (2 * samples + 1) as usize;
+    let reach = samples as f64 * step_px;
+    let side = tangential.iter().fold(0f64, |m, o| m.max(o.abs()));
+    let norm = 1.0 / tangential.len() as f32;
     let mut profile = vec![0f32; len];
     let mut smooth = vec![0f32; len];
     arc_length_parameters(guide, n)
@@ -87,15 +100,21 @@ pub fn search<P: GreyPixel>(
             let (px, py) = guide.point_at(t);
             let (nx, ny) = guide.outward_normal_at(t);
             let (tx, ty) = (-ny, nx);
+            // The samples of a normal fill a rectangle: if its corners are in bounds, so is
+            // every sample, and the inner loop needs no test.
+            let corners = [(-reach, -side), (-reach, side), (reach, -side), (reach, side)];
+            if !corners.iter().all(|&(s, o)| {
+                in_bounds(px + s * nx + o * tx, py + s * ny + o * ty, opts.bounds)
+            }) {
+                return None;
+            }
             for (j, slot) in profile.iter_mut().enumerate() {
-                let s = (j as isize - samples) as f64 * STEP_PX;
+                let s = (j as isize - samples) as f64 * step_px;
                 let mut acc = 0f32;
-                for &o in &TANGENTIAL_PX {
-                    let x = px + s * nx + o * tx;
-                    let y = py + s * ny + o * ty;
-                    acc += sample(gray, x, y, opts.bounds)?;
+                for &o in tangential {
+                    acc += bilinear(gray, px + s * nx + o * tx, py + s * ny + o * ty);
                 }
-                *slot = acc / TANGENTIAL_PX.len() as f32;
+                *slot = acc * norm;
             }
             convolve(&profile, &kernel, &mut smooth);
             let d = |k: usize| opts.outward_sign * (smooth[k + 1] - smooth[k - 1]);
@@ -119,11 +138,11 @@ pub fn search<P: GreyPixel>(
             } else {
                 0.0
             };
-            let s = ((j as isize - samples) as f64 + delta as f64) * STEP_PX;
+            let s = ((j as isize - samples) as f64 + delta as f64) * step_px;
             Some(RimPoint {
                 x: px + s * nx,
                 y: py + s * ny,
-                strength: strength / (2.0 * STEP_PX as f32),
+                strength: strength / (2.0 * step_px as f32),
             })
         })
         .collect()
@@ -153,6 +172,11 @@ fn convolve(src: &[f32], kernel: &[f32], dst: &mut [f32]) {
     }
 }
 
+#[inline]
+fn in_bounds(x: f64, y: f64, (bx0, by0, bx1, by1): (f64, f64, f64, f64)) -> bool {
+    x >= bx0 && y >= by0 && x <= bx1 - 1.0 && y <= by1 - 1.0
+}
+
 /// Bilinear sample at (x, y) with pixel centres at integers; `None` outside `bounds`.
 #[inline]
 pub fn sample<P: GreyPixel>(
@@ -161,14 +185,18 @@ pub fn sample<P: GreyPixel>(
     y: f64,
     bounds: (f64, f64, f64, f64),
 ) -> Option<f32> {
-    let (bx0, by0, bx1, by1) = bounds;
-    if !(x >= bx0 && y >= by0 && x <= bx1 - 1.0 && y <= by1 - 1.0) {
-        return None;
-    }
+    (in_bounds(x, y, bounds) && x >= 0.0 && y >= 0.0).then(|| bilinear(gray, x, y))
+}
+
+/// Bilinear sample at a point known to be inside the image with x, y ≥ 0 (clamped to the last
+/// pixel pair beyond it).
+#[inline]
+fn bilinear<P: GreyPixel>(gray: &GreyImage<P>, x: f64, y: f64) -> f32 {
     let w = gray.width() as usize;
     let h = gray.height() as usize;
-    let x0 = (x.floor() as usize).min(w.saturating_sub(2));
-    let y0 = (y.floor() as usize).min(h.saturating_sub(2));
+    // Truncation is the floor: callers keep x and y non-negative.
+    let x0 = (x as usize).min(w.saturating_sub(2));
+    let y0 = (y as usize).min(h.saturating_sub(2));
     let fx = (x - x0 as f64) as f32;
     let fy = (y - y0 as f64) as f32;
     let raw = gray.as_raw();
@@ -177,7 +205,7 @@ pub fn sample<P: GreyPixel>(
     let (p01, p11) = (raw[i + w].raw_f32(), raw[i + w + 1].raw_f32());
     let top = p00 + fx * (p10 - p00);
     let bottom = p01 + fx * (p11 - p01);
-    Some((top + fy * (bottom - top)) * P::UNIT)
+    (top + fy * (bottom - top)) * P::UNIT
 }
 
 #[cfg(test)]
@@ -215,6 +243,7 @@ mod tests {
                 half_width_px: 6.0,
                 outward_sign: 1.0,
                 bounds: (0.0, 0.0, 170.0, 150.0),
+                coarse: false,
             },
         );
         let found: Vec<_> = pts.into_iter().flatten().collect();
@@ -240,6 +269,7 @@ mod tests {
             half_width_px: 4.0,
             outward_sign: -1.0,
             bounds: (0.0, 0.0, 120.0, 120.0),
+            coarse: false,
         };
         let pts: Vec<_> = search(&img, &truth, 64, &opts)
             .into_iter()
@@ -265,8 +295,11 @@ mod tests {
             half_width_px: 3.0,
             outward_sign: 1.0,
             bounds: (0.0, 0.0, 100.0, 100.0),
+            coarse: false,
         };
         let pts = search(&img, &e, 40, &opts);
+        assert!(pts.iter().any(|p| p.is_none()));
+        let pts = search(&img, &e, 40, &RimSearch { coarse: true, ..opts });
         assert!(pts.iter().any(|p| p.is_none()));
     }
 
