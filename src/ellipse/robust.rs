@@ -24,6 +24,11 @@ pub struct RobustOptions {
     /// The fit fails with [`FitError::TooFewInliers`] if fewer than this fraction of the points
     /// are inliers of the final ellipse.
     pub min_inlier_fraction: f64,
+    /// Refine the consensus set with the geometric (orthogonal-distance) fit; `false` refits it
+    /// with the direct fit instead, several times cheaper and as good where only a rough
+    /// ellipse is needed (a candidate's outline, a guide for a later search), but biased
+    /// inwards on noisy arcs.
+    pub geometric: bool,
 }
 
 impl Default for RobustOptions {
@@ -35,6 +40,7 @@ impl Default for RobustOptions {
             max_trials: 1000,
             seed: 0x0B1F_1CE5_EED5_u64,
             min_inlier_fraction: 0.5,
+            geometric: true,
         }
     }
 }
@@ -110,7 +116,20 @@ pub fn fit_robust(points: &[(f64, f64)], opts: &RobustOptions) -> Result<RobustF
             .filter(|(_, b)| **b)
             .map(|(p, _)| *p)
             .collect();
-        let fit = fit_geometric(&used, Some(ellipse))?;
+        let fit = if opts.geometric {
+            fit_geometric(&used, Some(ellipse))?
+        } else {
+            let e = super::fit_direct(&used)?;
+            let ss: f64 = used
+                .iter()
+                .map(|&(x, y)| e.signed_distance(x, y).powi(2))
+                .sum();
+            Fit {
+                ellipse: e,
+                rms_px: (ss / used.len() as f64).sqrt(),
+                iterations: 0,
+            }
+        };
         ellipse = fit.ellipse;
         let next = select(&ellipse);
         let stable = next == inliers;
@@ -395,6 +414,27 @@ mod tests {
                 "{e:?}"
             );
         }
+    }
+
+    #[test]
+    fn direct_refinement_also_rejects_outliers_and_reports_its_rms() {
+        let truth = Ellipse::new(900.0, 640.0, 210.0, 150.0, 0.8);
+        let (pts, n_in) = contaminated(&truth, 3000, 0.3, 0.3, 12);
+        let opts = RobustOptions {
+            geometric: false,
+            ..RobustOptions::default()
+        };
+        let r = fit_robust(&pts, &opts).unwrap();
+        let e = r.fit.ellipse;
+        assert!(
+            (e.r1_px - truth.r1_px).abs() < 0.2 && (e.r2_px - truth.r2_px).abs() < 0.2,
+            "{e:?}"
+        );
+        assert_eq!(r.fit.iterations, 0, "no geometric iterations");
+        let inliers_found = r.inliers[..n_in].iter().filter(|&&b| b).count();
+        assert!(inliers_found as f64 > 0.99 * n_in as f64);
+        assert!(r.inliers[n_in..].iter().filter(|&&b| b).count() < (pts.len() - n_in) / 10);
+        assert!((r.fit.rms_px - rms_distance(&e, &selected(&pts, &r.inliers))).abs() < 1e-9);
     }
 
     #[test]

@@ -9,8 +9,7 @@
 use super::background::Reduced;
 use super::Polarity;
 use crate::ellipse::{fit_robust, Ellipse, RobustOptions};
-use image::{GrayImage, Luma};
-use imageproc::region_labelling::{connected_components, Connectivity};
+use image::Luma;
 
 /// A hole candidate, in reduced-image coordinates.
 #[derive(Debug, Clone)]
@@ -77,14 +76,14 @@ pub fn find(flat: &Reduced, polarity: Polarity, opts: &CandidateOptions) -> Vec<
     };
     let mut out: Vec<Candidate> = Vec::new();
     for &level in &levels {
-        let mut mask = GrayImage::from_fn(flat.width as u32, flat.height as u32, |x, y| {
-            let c = contrast[y as usize * flat.width + x as usize];
-            Luma([if c > level { 255 } else { 0 }])
-        });
+        let mut mask: Vec<u8> = contrast
+            .iter()
+            .map(|&c| if c > level { 255 } else { 0 })
+            .collect();
         super::morphology::open_square(&mut mask, flat.width, flat.height, opening as usize);
-        fill_holes(&mut mask);
-        let labels = connected_components(&mask, Connectivity::Eight, Luma([0u8]));
-        let stats = region_stats(&labels, &contrast);
+        let labelled = super::labelling::fill_holes_and_label(&mut mask, flat.width, flat.height);
+        let stats = region_stats(&labelled, &contrast);
+        let labels = labelled.labels;
         let mut ranked: Vec<&Region> = stats
             .iter()
             .filter(|r| r.n >= 20 && r.equivalent_radius() >= min_radius)
@@ -160,40 +159,39 @@ impl Region {
     }
 }
 
-fn region_stats(labels: &image::ImageBuffer<Luma<u32>, Vec<u32>>, contrast: &[f32]) -> Vec<Region> {
-    let (w, h) = labels.dimensions();
-    let mut regions: Vec<Region> = Vec::new();
-    for (x, y, p) in labels.enumerate_pixels() {
-        let l = p[0];
-        if l == 0 {
-            continue;
-        }
-        let idx = l as usize - 1;
-        if regions.len() <= idx {
-            regions.resize_with(idx + 1, Region::default);
-        }
-        let r = &mut regions[idx];
+fn region_stats(labelled: &super::labelling::Labelling, contrast: &[f32]) -> Vec<Region> {
+    let (w, h) = labelled.labels.dimensions();
+    let mut regions = vec![Region::default(); labelled.count as usize];
+    for run in &labelled.runs {
+        let r = &mut regions[run.label as usize - 1];
         if r.n == 0 {
-            r.label = l;
-            (r.x0, r.y0, r.x1, r.y1) = (x, y, x, y);
+            r.label = run.label;
+            (r.x0, r.y0, r.x1, r.y1) = (run.x0, run.y, run.x1 - 1, run.y);
         }
-        let (fx, fy) = (x as f64, y as f64);
-        r.n += 1;
-        r.sx += fx;
-        r.sy += fy;
-        r.sxx += fx * fx;
-        r.sxy += fx * fy;
-        r.syy += fy * fy;
-        r.contrast_sum += contrast[(y * w + x) as usize] as f64;
-        r.x0 = r.x0.min(x);
-        r.y0 = r.y0.min(y);
-        r.x1 = r.x1.max(x);
-        r.y1 = r.y1.max(y);
-        if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
+        // Closed forms over the run's columns x0 … x1 − 1.
+        let len = (run.x1 - run.x0) as f64;
+        let (a, b) = (run.x0 as f64, (run.x1 - 1) as f64);
+        let sum_x = len * (a + b) / 2.0;
+        let sum_xx = (b * (b + 1.0) * (2.0 * b + 1.0) - (a - 1.0) * a * (2.0 * a - 1.0)) / 6.0;
+        let fy = run.y as f64;
+        r.n += run.x1 as usize - run.x0 as usize;
+        r.sx += sum_x;
+        r.sy += len * fy;
+        r.sxx += sum_xx;
+        r.sxy += fy * sum_x;
+        r.syy += len * fy * fy;
+        let row = run.y as usize * w as usize;
+        r.contrast_sum += contrast[row + run.x0 as usize..row + run.x1 as usize]
+            .iter()
+            .map(|&c| c as f64)
+            .sum::<f64>();
+        r.x0 = r.x0.min(run.x0);
+        r.x1 = r.x1.max(run.x1 - 1);
+        r.y1 = r.y1.max(run.y);
+        if run.x0 == 0 || run.y == 0 || run.x1 == w || run.y + 1 == h {
             r.touches_border = true;
         }
     }
-    regions.retain(|r| r.n > 0);
     regions
 }
 
@@ -237,6 +235,7 @@ fn score_region(
             max_trials: 300,
             seed: 0x5eed,
             min_inlier_fraction: 0.4,
+            geometric: false,
         },
     )
     .ok()?;
@@ -315,49 +314,6 @@ fn iou(region: &Region, labels: &image::ImageBuffer<Luma<u32>, Vec<u32>>, e: &El
     }
 }
 
-/// Fill background pockets enclosed by the foreground (specular highlights inside a hole):
-/// flood the background from the border; what the flood does not reach is a pocket.
-fn fill_holes(mask: &mut GrayImage) {
-    let (w, h) = (mask.width() as usize, mask.height() as usize);
-    let data: &mut [u8] = mask;
-    let mut reached = vec![false; w * h];
-    let mut stack: Vec<usize> = Vec::new();
-    let seed = |i: usize, stack: &mut Vec<usize>, reached: &mut [bool]| {
-        if data[i] == 0 && !reached[i] {
-            reached[i] = true;
-            stack.push(i);
-        }
-    };
-    for x in 0..w {
-        seed(x, &mut stack, &mut reached);
-        seed((h - 1) * w + x, &mut stack, &mut reached);
-    }
-    for y in 0..h {
-        seed(y * w, &mut stack, &mut reached);
-        seed(y * w + w - 1, &mut stack, &mut reached);
-    }
-    while let Some(i) = stack.pop() {
-        let (x, y) = (i % w, i / w);
-        if x > 0 {
-            seed(i - 1, &mut stack, &mut reached);
-        }
-        if x + 1 < w {
-            seed(i + 1, &mut stack, &mut reached);
-        }
-        if y > 0 {
-            seed(i - w, &mut stack, &mut reached);
-        }
-        if y + 1 < h {
-            seed(i + w, &mut stack, &mut reached);
-        }
-    }
-    for (v, r) in data.iter_mut().zip(&reached) {
-        if !r {
-            *v = 255;
-        }
-    }
-}
-
 fn percentile(values: &[f32], q: f64) -> f32 {
     if values.is_empty() {
         return 0.0;
@@ -408,17 +364,59 @@ mod tests {
     use super::*;
 
     #[test]
-    fn pockets_are_filled_but_open_bays_are_not() {
-        let mut m = GrayImage::from_fn(20, 20, |x, y| {
-            let ring = (3..=12).contains(&x) && (3..=12).contains(&y);
-            let inner = (5..=10).contains(&x) && (5..=10).contains(&y);
-            let bay = x == 15 && y < 19;
-            Luma([if (ring && !inner) || bay { 255 } else { 0 }])
-        });
-        fill_holes(&mut m);
-        assert_eq!(m.get_pixel(7, 7)[0], 255, "the pocket is filled");
-        assert_eq!(m.get_pixel(1, 1)[0], 0, "the background stays");
-        assert_eq!(m.get_pixel(17, 5)[0], 0);
+    fn region_moments_from_runs_equal_those_summed_over_pixels() {
+        let (w, h) = (64usize, 48usize);
+        let blob = Ellipse::new(30.3, 20.6, 17.0, 9.0, 0.7);
+        let mut mask: Vec<u8> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f64, (i / w) as f64);
+                let on = blob.signed_distance(x, y) < 0.0 || (x > 55.0 && y > 40.0);
+                if on {
+                    255
+                } else {
+                    0
+                }
+            })
+            .collect();
+        let contrast: Vec<f32> = (0..w * h).map(|i| (i % 7) as f32 * 0.1).collect();
+        let lab = crate::segment::labelling::fill_holes_and_label(&mut mask, w, h);
+        let regions = region_stats(&lab, &contrast);
+        assert_eq!(regions.len(), 2);
+        for r in &regions {
+            let (mut n, mut sx, mut sy, mut sxx, mut sxy, mut syy, mut c) =
+                (0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+            let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
+            for (x, y, p) in lab.labels.enumerate_pixels() {
+                if p[0] != r.label {
+                    continue;
+                }
+                let (fx, fy) = (x as f64, y as f64);
+                n += 1;
+                sx += fx;
+                sy += fy;
+                sxx += fx * fx;
+                sxy += fx * fy;
+                syy += fy * fy;
+                c += contrast[y as usize * w + x as usize] as f64;
+                (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+            }
+            assert_eq!(r.n, n);
+            for (a, b) in [
+                (r.sx, sx),
+                (r.sy, sy),
+                (r.sxx, sxx),
+                (r.sxy, sxy),
+                (r.syy, syy),
+                (r.contrast_sum, c),
+            ] {
+                assert!((a - b).abs() <= 1e-9 * b.abs().max(1.0), "{a} vs {b}");
+            }
+            assert_eq!((r.x0, r.y0, r.x1, r.y1), (x0, y0, x1, y1));
+            assert_eq!(
+                r.touches_border,
+                x1 + 1 == w as u32 || y1 + 1 == h as u32 || x0 == 0 || y0 == 0
+            );
+        }
     }
 
     #[test]

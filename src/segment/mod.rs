@@ -12,6 +12,7 @@
 
 pub mod background;
 pub mod candidates;
+pub mod labelling;
 pub mod morphology;
 pub mod rim;
 
@@ -352,6 +353,7 @@ fn refine<P: GreyPixel>(
                 max_trials: 500,
                 seed: 0x0e11_fa5e ^ i as u64,
                 min_inlier_fraction: 0.3,
+                geometric: i > 0,
             },
         ) {
             Ok(r) => r,

@@ -102,10 +102,16 @@ pub fn search<P: GreyPixel>(
             let (tx, ty) = (-ny, nx);
             // The samples of a normal fill a rectangle: if its corners are in bounds, so is
             // every sample, and the inner loop needs no test.
-            let corners = [(-reach, -side), (-reach, side), (reach, -side), (reach, side)];
-            if !corners.iter().all(|&(s, o)| {
-                in_bounds(px + s * nx + o * tx, py + s * ny + o * ty, opts.bounds)
-            }) {
+            let corners = [
+                (-reach, -side),
+                (-reach, side),
+                (reach, -side),
+                (reach, side),
+            ];
+            if !corners
+                .iter()
+                .all(|&(s, o)| in_bounds(px + s * nx + o * tx, py + s * ny + o * ty, opts.bounds))
+            {
                 return None;
             }
             for (j, slot) in profile.iter_mut().enumerate() {
@@ -299,7 +305,15 @@ mod tests {
         };
         let pts = search(&img, &e, 40, &opts);
         assert!(pts.iter().any(|p| p.is_none()));
-        let pts = search(&img, &e, 40, &RimSearch { coarse: true, ..opts });
+        let pts = search(
+            &img,
+            &e,
+            40,
+            &RimSearch {
+                coarse: true,
+                ..opts
+            },
+        );
         assert!(pts.iter().any(|p| p.is_none()));
     }
 
