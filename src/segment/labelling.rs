@@ -43,13 +43,13 @@ pub fn fill_holes_and_label(mask: &mut [u8], width: usize, height: usize) -> Lab
     link_rows(&runs, &mut sets, 1);
     let mut next = 0u32;
     let mut label_of_root = vec![0u32; runs.len()];
-    for i in 0..runs.len() {
+    for (i, run) in runs.iter_mut().enumerate() {
         let root = sets.find(i);
         if label_of_root[root] == 0 {
             next += 1;
             label_of_root[root] = next;
         }
-        runs[i].label = label_of_root[root];
+        run.label = label_of_root[root];
     }
     let mut labels = vec![0u32; width * height];
     for r in &runs {
