@@ -62,19 +62,24 @@ pub fn reduce<P: GreyPixel>(
     let norm = P::UNIT / (factor * factor) as f32;
     let fw = gray.width() as usize;
     let fh = gray.height() as usize;
+    // Sum each band of `factor` rows column by column (a loop the compiler vectorises), then
+    // the columns block by block. Sums stay exact in f32: at most 65535 × factor² < 2²⁴ for
+    // the factors used.
+    let x_start = (x0 as usize).min(fw - 1);
+    let x_end = (x_start + rw * factor).min(fw);
+    let mut columns = vec![0f32; x_end - x_start];
     for ry in 0..rh {
-        let row = &mut data[ry * rw..(ry + 1) * rw];
+        columns.fill(0.0);
         for dy in 0..factor {
             let y = (y0 as usize + ry * factor + dy).min(fh - 1);
-            let line = &raw[y * stride..y * stride + fw];
-            for (rx, acc) in row.iter_mut().enumerate() {
-                let xs = (x0 as usize + rx * factor).min(fw - 1);
-                let xe = (xs + factor).min(fw);
-                *acc += line[xs..xe].iter().map(|v| v.raw_f32()).sum::<f32>();
+            let line = &raw[y * stride + x_start..y * stride + x_end];
+            for (c, v) in columns.iter_mut().zip(line) {
+                *c += v.raw_f32();
             }
         }
-        for v in row.iter_mut() {
-            *v *= norm;
+        let row = &mut data[ry * rw..(ry + 1) * rw];
+        for (acc, block) in row.iter_mut().zip(columns.chunks(factor)) {
+            *acc = block.iter().sum::<f32>() * norm;
         }
     }
     Reduced {
@@ -321,6 +326,30 @@ mod tests {
         // Block 1 covers x = 3, 4, 5: mean 4, which is where to_full puts its centre.
         assert!((r.at(1, 0) - 4.0).abs() < 1e-6);
         assert!((r.to_full(1.0) - 4.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn reduction_of_8_bit_frames_is_the_block_mean_in_any_rectangle() {
+        let g = image::GrayImage::from_fn(50, 37, |x, y| {
+            image::Luma([((x * 37 + y * 11) % 256) as u8])
+        });
+        for (x0, y0, w, h, k) in [(0, 0, 50, 37, 4), (3, 5, 40, 30, 3), (7, 2, 43, 35, 8)] {
+            let r = reduce(&g, x0, y0, w, h, k);
+            assert_eq!((r.width, r.height), (w as usize / k, h as usize / k));
+            for ry in 0..r.height {
+                for rx in 0..r.width {
+                    let mut sum = 0.0;
+                    for dy in 0..k {
+                        for dx in 0..k {
+                            let (x, y) = (x0 as usize + rx * k + dx, y0 as usize + ry * k + dy);
+                            sum += g.get_pixel(x as u32, y as u32)[0] as f64 / 255.0;
+                        }
+                    }
+                    let mean = sum / (k * k) as f64;
+                    assert!((r.at(rx, ry) as f64 - mean).abs() < 1e-6, "{rx},{ry}");
+                }
+            }
+        }
     }
 
     #[test]

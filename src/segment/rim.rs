@@ -93,7 +93,22 @@ pub fn search<P: GreyPixel>(
     let side = tangential.iter().fold(0f64, |m, o| m.max(o.abs()));
     let norm = 1.0 / tangential.len() as f32;
     let mut profile = vec![0f32; len];
-    let mut smooth = vec![0f32; len];
+    let mut deriv = vec![0f32; len];
+    // Difference of the Gaussian's neighbours: (g * p)[k + 1] − (g * p)[k − 1] in one pass.
+    let dpad = kernel.len() / 2 + 1;
+    let dkernel: Vec<f32> = (0..2 * dpad + 1)
+        .map(|m| {
+            let at = |i: isize| {
+                kernel
+                    .get(i as usize)
+                    .copied()
+                    .filter(|_| i >= 0)
+                    .unwrap_or(0.0)
+            };
+            let m = m as isize;
+            at(m - 2) - at(m)
+        })
+        .collect();
     arc_length_parameters(guide, n)
         .into_iter()
         .map(|t| {
@@ -122,9 +137,14 @@ pub fn search<P: GreyPixel>(
                 }
                 *slot = acc * norm;
             }
-            convolve(&profile, &kernel, &mut smooth);
-            let d = |k: usize| opts.outward_sign * (smooth[k + 1] - smooth[k - 1]);
             let (lo, hi) = (pad, len - 1 - pad);
+            // The central difference of the smoothed profile, only where the search needs it.
+            for (k, out) in deriv[lo..=hi].iter_mut().enumerate() {
+                let window = &profile[lo + k - dpad..=lo + k + dpad];
+                let v: f32 = window.iter().zip(&dkernel).map(|(p, w)| p * w).sum();
+                *out = opts.outward_sign * v;
+            }
+            let d = |k: usize| deriv[k];
             let mut best: Option<(usize, f32)> = None;
             for k in lo..=hi {
                 let v = d(k);
@@ -162,20 +182,6 @@ fn gaussian_kernel(sigma: f64) -> Vec<f32> {
     let s: f32 = k.iter().sum();
     k.iter_mut().for_each(|v| *v /= s);
     k
-}
-
-/// Convolution with edge clamping (the ends are excluded from the search anyway).
-fn convolve(src: &[f32], kernel: &[f32], dst: &mut [f32]) {
-    let r = (kernel.len() / 2) as isize;
-    let n = src.len() as isize;
-    for (i, out) in dst.iter_mut().enumerate() {
-        let mut acc = 0f32;
-        for (k, w) in kernel.iter().enumerate() {
-            let j = (i as isize + k as isize - r).clamp(0, n - 1);
-            acc += w * src[j as usize];
-        }
-        *out = acc;
-    }
 }
 
 #[inline]
