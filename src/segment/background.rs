@@ -110,97 +110,137 @@ fn monomials(x: f64, y: f64, out: &mut Vec<f64>) {
 /// of the surface and down-weights the other side with Tukey's biweight (Beaton & Tukey 1974):
 /// the hole may cover a third of the frame and the vignetted corners may be as dark as it.
 pub fn flatten(img: &Reduced, polarity: Polarity) -> Reduced {
-    let block = (img.width.min(img.height) / 16).max(1);
-    let (bw, bh) = (img.width / block, img.height / block);
-    let mut xs = Vec::new();
-    let mut vals = Vec::new();
-    let mut scratch = Vec::with_capacity(block * block);
-    let sx = 2.0 / img.width as f64;
-    let sy = 2.0 / img.height as f64;
-    for by in 0..bh {
-        for bx in 0..bw {
-            scratch.clear();
-            for y in by * block..(by + 1) * block {
-                scratch.extend_from_slice(&img.data[y * img.width + bx * block..][..block]);
+    Illumination::of(img).flatten(img, polarity)
+}
+
+/// What the illumination fit of both polarities shares: the block medians and the robust
+/// (least-median) start, which does not depend on the polarity.
+#[derive(Debug, Clone)]
+pub struct Illumination {
+    vals: Vec<f64>,
+    design: Option<DMatrix<f64>>,
+    start: Vec<f64>,
+    sx: f64,
+    sy: f64,
+}
+
+impl Illumination {
+    /// Block medians of a reduced image and the robust start of the surface fit.
+    pub fn of(img: &Reduced) -> Illumination {
+        let block = (img.width.min(img.height) / 16).max(1);
+        let (bw, bh) = (img.width / block, img.height / block);
+        let mut xs = Vec::new();
+        let mut vals = Vec::new();
+        let mut scratch = Vec::with_capacity(block * block);
+        let sx = 2.0 / img.width as f64;
+        let sy = 2.0 / img.height as f64;
+        for by in 0..bh {
+            for bx in 0..bw {
+                scratch.clear();
+                for y in by * block..(by + 1) * block {
+                    scratch.extend_from_slice(&img.data[y * img.width + bx * block..][..block]);
+                }
+                let mid = scratch.len() / 2;
+                let (_, m, _) = scratch.select_nth_unstable_by(mid, f32::total_cmp);
+                let cx = (bx as f64 + 0.5) * block as f64;
+                let cy = (by as f64 + 0.5) * block as f64;
+                xs.push((cx * sx - 1.0, cy * sy - 1.0));
+                vals.push(*m as f64);
             }
-            let mid = scratch.len() / 2;
-            let (_, m, _) = scratch.select_nth_unstable_by(mid, f32::total_cmp);
-            let cx = (bx as f64 + 0.5) * block as f64;
-            let cy = (by as f64 + 0.5) * block as f64;
-            xs.push((cx * sx - 1.0, cy * sy - 1.0));
-            vals.push(*m as f64);
+        }
+        let n = xs.len();
+        let p = (DEGREE + 1) * (DEGREE + 2) / 2;
+        let (design, start) = if n < 2 * p {
+            (None, Vec::new())
+        } else {
+            let mut m = Vec::new();
+            let mut design = DMatrix::<f64>::zeros(n, p);
+            for (i, &(x, y)) in xs.iter().enumerate() {
+                monomials(x, y, &mut m);
+                for (j, v) in m.iter().enumerate() {
+                    design[(i, j)] = *v;
+                }
+            }
+            let start = lmeds_inliers(&design, &vals, QUADRIC_TERMS);
+            (Some(design), start)
+        };
+        Illumination {
+            vals,
+            design,
+            start,
+            sx,
+            sy,
         }
     }
-    let coeffs = robust_poly_fit(&xs, &vals, polarity);
-    let floor = {
-        let mut v = vals.clone();
-        v.sort_by(f64::total_cmp);
-        0.1 * v.get(v.len() / 2).copied().unwrap_or(1.0).max(1e-3)
-    };
-    let mut out = vec![0f32; img.data.len()];
-    for y in 0..img.height {
-        let yn = (y as f64 + 0.5) * sy - 1.0;
-        // For a fixed row the surface is a quartic in x: collapse it once, then Horner per pixel.
-        let mut row_poly = [0.0f64; DEGREE + 1];
-        let mut k = 0;
-        for total in 0..=DEGREE {
-            for i in 0..=total {
-                row_poly[total - i] += coeffs[k] * yn.powi(i as i32);
-                k += 1;
+
+    /// The image divided by the illumination surface fitted for this polarity (tissue ≈ 1).
+    pub fn flatten(&self, img: &Reduced, polarity: Polarity) -> Reduced {
+        let (vals, sx, sy) = (&self.vals, self.sx, self.sy);
+        let coeffs = robust_poly_fit(self, polarity);
+        let floor = {
+            let mut v = vals.clone();
+            v.sort_by(f64::total_cmp);
+            0.1 * v.get(v.len() / 2).copied().unwrap_or(1.0).max(1e-3)
+        };
+        let mut out = vec![0f32; img.data.len()];
+        for y in 0..img.height {
+            let yn = (y as f64 + 0.5) * sy - 1.0;
+            // For a fixed row the surface is a quartic in x: collapse it once, then Horner per pixel.
+            let mut row_poly = [0.0f64; DEGREE + 1];
+            let mut k = 0;
+            for total in 0..=DEGREE {
+                for i in 0..=total {
+                    row_poly[total - i] += coeffs[k] * yn.powi(i as i32);
+                    k += 1;
+                }
+            }
+            let row = y * img.width;
+            for x in 0..img.width {
+                let xn = (x as f64 + 0.5) * sx - 1.0;
+                let b = row_poly.iter().rev().fold(0.0, |acc, c| acc * xn + c);
+                // Never divide by a surface that has fallen towards zero far from its support.
+                let b = b.max(floor) as f32;
+                out[row + x] = img.data[row + x] / b;
             }
         }
-        let row = y * img.width;
-        for x in 0..img.width {
-            let xn = (x as f64 + 0.5) * sx - 1.0;
-            let b = row_poly.iter().rev().fold(0.0, |acc, c| acc * xn + c);
-            // Never divide by a surface that has fallen towards zero far from its support.
-            let b = b.max(floor) as f32;
-            out[row + x] = img.data[row + x] / b;
+        Reduced {
+            width: img.width,
+            height: img.height,
+            factor: img.factor,
+            data: out,
         }
-    }
-    Reduced {
-        width: img.width,
-        height: img.height,
-        factor: img.factor,
-        data: out,
     }
 }
 
-fn robust_poly_fit(xs: &[(f64, f64)], vals: &[f64], polarity: Polarity) -> Vec<f64> {
-    let n = xs.len();
-    let mut m = Vec::new();
-    monomials(0.0, 0.0, &mut m);
-    let p = m.len();
+/// Terms of the quadric the fit starts with, before the quartic terms are freed.
+const QUADRIC_TERMS: usize = 6;
+
+fn robust_poly_fit(ill: &Illumination, polarity: Polarity) -> Vec<f64> {
+    let vals = &ill.vals[..];
+    let n = vals.len();
+    let p = (DEGREE + 1) * (DEGREE + 2) / 2;
     let mut sorted = vals.to_vec();
     sorted.sort_by(f64::total_cmp);
     let median = sorted.get(n / 2).copied().unwrap_or(1.0);
     let mut coeffs = vec![0.0; p];
     coeffs[0] = median;
-    if n < 2 * p {
+    let Some(design) = &ill.design else {
         return coeffs;
-    }
-    let mut design = DMatrix::<f64>::zeros(n, p);
-    for (i, &(x, y)) in xs.iter().enumerate() {
-        monomials(x, y, &mut m);
-        for (j, v) in m.iter().enumerate() {
-            design[(i, j)] = *v;
-        }
-    }
+    };
     // The hole is one-sided: for a dark hole the tissue is the upper envelope of the blocks.
     // Reject blocks far below the surface (far above, for a bright hole), let the rest pull
     // it back, and repeat; a symmetric M-estimator started from the plain fit would settle on
     // a surface that follows a hole covering a third of the frame. Fit a quadric first and only
     // then free the quartic terms, which would otherwise swing into the rejected corners.
-    const QUADRIC_TERMS: usize = 6;
     let sign = if polarity == Polarity::Bright {
         -1.0
     } else {
         1.0
     };
-    let mut weights = lmeds_inliers(&design, vals, QUADRIC_TERMS);
+    let mut weights = ill.start.clone();
     for (terms, rounds) in [(QUADRIC_TERMS, 8), (p, 6)] {
         for _ in 0..rounds {
-            let Some(sol) = weighted_solve(&design, vals, &weights, terms) else {
+            let Some(sol) = weighted_solve(design, vals, &weights, terms) else {
                 return coeffs;
             };
             coeffs = sol;

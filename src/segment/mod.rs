@@ -219,9 +219,10 @@ pub fn find_hole<P: GreyPixel>(
         Polarity::Dark => &[Polarity::Dark],
         Polarity::Bright => &[Polarity::Bright],
     };
+    let illumination = background::Illumination::of(&reduced);
     let mut cands: Vec<candidates::Candidate> = polarities
         .iter()
-        .flat_map(|&p| candidates::find(&background::flatten(&reduced, p), p, &copts))
+        .flat_map(|&p| candidates::find(&illumination.flatten(&reduced, p), p, &copts))
         .collect();
     cands.sort_by(|a, b| b.score.total_cmp(&a.score));
     let Some(best) = cands.first().cloned() else {

@@ -80,11 +80,23 @@ mod tests {
                 state ^= state << 13; state ^= state >> 7; state ^= state << 17;
                 if ((state % 1000) as f64) < density * 1000.0 { 255 } else { 0 }
             }).collect();
+            // imageproc opens a mask with no set pixel to a full one (its distance transform has
+            // nothing to measure from); that case is tested on its own below.
+            prop_assume!(data.iter().any(|&v| v != 0));
             let mut expected = GrayImage::from_raw(w as u32, h as u32, data.clone()).unwrap();
             imageproc::morphology::open_mut(&mut expected, Norm::LInf, r);
             let mut ours = data;
             open_square(&mut ours, w, h, r as usize);
             prop_assert_eq!(ours, expected.into_raw());
+        }
+    }
+
+    #[test]
+    fn an_empty_mask_stays_empty() {
+        for (w, h) in [(1, 1), (5, 3), (40, 40)] {
+            let mut m = vec![0u8; w * h];
+            open_square(&mut m, w, h, 2);
+            assert!(m.iter().all(|&v| v == 0));
         }
     }
 
