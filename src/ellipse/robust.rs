@@ -101,7 +101,9 @@ pub fn fit_robust(points: &[(f64, f64)], opts: &RobustOptions) -> Result<RobustF
     };
     let mut inliers = select(&ellipse);
     let mut result = None;
-    for _ in 0..REFINE_ROUNDS {
+    // The cheap direct refinement is for rough ellipses: two rounds settle them well enough.
+    let rounds = if opts.geometric { REFINE_ROUNDS } else { 2 };
+    for _ in 0..rounds {
         let count = inliers.iter().filter(|&&b| b).count();
         if count < needed {
             return Err(FitError::TooFewInliers {

@@ -194,13 +194,17 @@ impl Illumination {
                     k += 1;
                 }
             }
-            let row = y * img.width;
-            for x in 0..img.width {
-                let xn = (x as f64 + 0.5) * sx - 1.0;
-                let b = row_poly.iter().rev().fold(0.0, |acc, c| acc * xn + c);
+            // Per pixel in f32, a loop the compiler vectorises: the surface needs no more than
+            // single precision once the row's polynomial is formed in double.
+            let c = row_poly.map(|v| v as f32);
+            let (step, x_first) = (sx as f32, (0.5 * sx - 1.0) as f32);
+            let floor = floor as f32;
+            let row = y * img.width..(y + 1) * img.width;
+            for (x, (o, &v)) in out[row.clone()].iter_mut().zip(&img.data[row]).enumerate() {
+                let xn = x_first + x as f32 * step;
+                let b = c.iter().rev().fold(0.0, |acc, &k| acc * xn + k);
                 // Never divide by a surface that has fallen towards zero far from its support.
-                let b = b.max(floor) as f32;
-                out[row + x] = img.data[row + x] / b;
+                *o = v / b.max(floor);
             }
         }
         Reduced {

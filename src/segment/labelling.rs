@@ -89,13 +89,28 @@ fn runs_of(mask: &[u8], w: usize, h: usize, foreground: bool) -> Vec<Run> {
     let mut runs = Vec::new();
     for y in 0..h {
         let row = &mask[y * w..(y + 1) * w];
+        // Masks are 0/255: eight pixels of the same kind make a word of all zeros or all ones,
+        // which the scans step over at once.
+        let (gap, fill) = if foreground {
+            (0u64, u64::MAX)
+        } else {
+            (u64::MAX, 0u64)
+        };
+        let word = |x: usize| u64::from_ne_bytes(row[x..x + 8].try_into().expect("8 bytes"));
         let mut x = 0;
         while x < w {
+            if x + 8 <= w && word(x) == gap {
+                x += 8;
+                continue;
+            }
             if (row[x] != 0) != foreground {
                 x += 1;
                 continue;
             }
             let start = x;
+            while x + 8 <= w && word(x) == fill {
+                x += 8;
+            }
             while x < w && (row[x] != 0) == foreground {
                 x += 1;
             }

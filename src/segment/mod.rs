@@ -165,7 +165,7 @@ const GUIDE_SPACING_PX: f64 = 6.0;
 const RIM_SPACING_PX: f64 = 2.0;
 
 /// Longer side of the reduced working image (px).
-const REDUCED_SIZE: u32 = 256;
+pub const REDUCED_SIZE: u32 = 256;
 
 /// Find and measure the hole in a decoded frame, at its own bit depth.
 pub fn find_hole_in(grey: &Grey, opts: &SegmentOptions) -> Result<Detection, String> {
