@@ -90,7 +90,9 @@ impl Grey {
 
     /// An RGB copy to draw an overlay on.
     pub fn to_rgb8(&self) -> image::RgbImage {
-        DynamicImage::ImageLuma8(self.to_u8().into_owned()).to_rgb8()
+        let grey = self.to_u8();
+        let rgb = grey.as_raw().iter().flat_map(|&v| [v, v, v]).collect();
+        image::RgbImage::from_raw(grey.width(), grey.height(), rgb).expect("3 bytes per pixel")
     }
 }
 

@@ -388,10 +388,20 @@ pub fn overlay_path(dir: &Path, file: &str) -> PathBuf {
 
 fn write_png(path: &Path, img: &image::RgbImage) -> Result<(), WriteError> {
     export::write_atomic(path, |w| {
-        let mut buf = std::io::Cursor::new(Vec::new());
-        img.write_to(&mut buf, image::ImageFormat::Png)
+        use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+        use image::ImageEncoder;
+        // Fast deflate: an overlay is a picture to look at, and the default compression would
+        // cost several times the measurement itself.
+        let mut buf = Vec::new();
+        PngEncoder::new_with_quality(&mut buf, CompressionType::Fast, FilterType::Sub)
+            .write_image(
+                img.as_raw(),
+                img.width(),
+                img.height(),
+                image::ExtendedColorType::Rgb8,
+            )
             .map_err(std::io::Error::other)?;
-        w.write_all(buf.get_ref())
+        w.write_all(&buf)
     })
 }
 
