@@ -294,9 +294,15 @@ impl TerminalProgress {
             let b = indicatif::ProgressBar::hidden();
             b.set_style(
                 indicatif::ProgressStyle::with_template(
-                    "{bar:40} {pos}/{len} frames  {per_sec}  eta {eta}",
+                    "{bar:40} {pos}/{len} frames  {fps}  eta {eta}",
                 )
-                .expect("valid template"),
+                .expect("valid template")
+                .with_key(
+                    "fps",
+                    |state: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+                        let _ = write!(w, "{:.1} frames/s", state.per_sec());
+                    },
+                ),
             );
             b
         });

@@ -1232,3 +1232,33 @@ fn help_and_version_describe_the_tool() {
         );
     orifice().arg("frobnicate").assert().code(2);
 }
+
+/// On a terminal, `measure` shows frames done, frames per second and time left. `script` (from
+/// util-linux) gives the command a pseudo-terminal, as a user's shell would.
+#[cfg(target_os = "linux")]
+#[test]
+fn the_progress_bar_shows_frames_speed_and_time_left_on_a_terminal() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let command = format!(
+        "{} measure --jobs 1 --out {} {}",
+        env!("CARGO_BIN_EXE_orifice"),
+        out.display(),
+        repo().join("samples/standard").display()
+    );
+    let o = std::process::Command::new("script")
+        .args(["-qec", &command, "/dev/null"])
+        .output()
+        .expect("`script` (util-linux) is installed");
+    assert!(o.status.success(), "{o:?}");
+    let screen = String::from_utf8_lossy(&o.stdout);
+    assert!(screen.contains("/8 frames"), "{screen}");
+    assert!(screen.contains(" frames/s  eta "), "{screen}");
+    // Without a terminal (every other test) there is no bar at all.
+    let plain = run(orifice()
+        .args(["measure", "--out"])
+        .arg(dir.path().join("o2"))
+        .arg(repo().join("samples/standard")));
+    assert_eq!(plain.code, 0);
+    assert!(!plain.stderr.contains("frames/s"), "{}", plain.stderr);
+}
