@@ -90,6 +90,11 @@ pub fn reduce<P: GreyPixel>(
     }
 }
 
+/// Monomials of the illumination polynomial: (DEGREE + 1)(DEGREE + 2)/2.
+const TERMS: usize = (DEGREE + 1) * (DEGREE + 2) / 2;
+/// One block's monomials, a row of the design matrix (stored row by row: the fits walk rows).
+type Row = [f64; TERMS];
+
 /// Degree of the illumination polynomial. Four captures a radial vignette (r⁴ = (x² + y²)²)
 /// and an off-centre LED hotspot without following the hole itself.
 const DEGREE: usize = 4;
@@ -118,7 +123,7 @@ pub fn flatten(img: &Reduced, polarity: Polarity) -> Reduced {
 #[derive(Debug, Clone)]
 pub struct Illumination {
     vals: Vec<f64>,
-    design: Option<DMatrix<f64>>,
+    design: Option<Vec<Row>>,
     start: Vec<f64>,
     sx: f64,
     sy: f64,
@@ -154,13 +159,15 @@ impl Illumination {
             (None, Vec::new())
         } else {
             let mut m = Vec::new();
-            let mut design = DMatrix::<f64>::zeros(n, p);
-            for (i, &(x, y)) in xs.iter().enumerate() {
-                monomials(x, y, &mut m);
-                for (j, v) in m.iter().enumerate() {
-                    design[(i, j)] = *v;
-                }
-            }
+            let design: Vec<Row> = xs
+                .iter()
+                .map(|&(x, y)| {
+                    monomials(x, y, &mut m);
+                    let mut row = [0.0; TERMS];
+                    row.copy_from_slice(&m);
+                    row
+                })
+                .collect();
             let start = lmeds_inliers(&design, &vals, QUADRIC_TERMS);
             (Some(design), start)
         };
@@ -251,7 +258,7 @@ fn robust_poly_fit(ill: &Illumination, polarity: Polarity) -> Vec<f64> {
             coeffs.resize(p, 0.0);
             let resid: Vec<f64> = (0..n)
                 .map(|i| {
-                    let fit: f64 = design.row(i).iter().zip(&coeffs).map(|(a, c)| a * c).sum();
+                    let fit: f64 = design[i].iter().zip(&coeffs).map(|(a, c)| a * c).sum();
                     sign * (vals[i] - fit)
                 })
                 .collect();
@@ -282,7 +289,7 @@ fn robust_poly_fit(ill: &Illumination, polarity: Polarity) -> Vec<f64> {
 /// Least median of squares (Rousseeuw 1984) over random minimal subsets of blocks: a start
 /// that tolerates up to half the blocks being hole, unlike a least-squares start. Returns 0/1
 /// weights marking the blocks within 2.5 robust standard deviations of the best surface.
-fn lmeds_inliers(design: &DMatrix<f64>, vals: &[f64], terms: usize) -> Vec<f64> {
+fn lmeds_inliers(design: &[Row], vals: &[f64], terms: usize) -> Vec<f64> {
     const TRIALS: usize = 80;
     let n = vals.len();
     // A fixed seed, so a frame always gets the same background.
@@ -297,13 +304,13 @@ fn lmeds_inliers(design: &DMatrix<f64>, vals: &[f64], terms: usize) -> Vec<f64> 
                 pick.push(i);
             }
         }
-        let a = DMatrix::from_fn(terms, terms, |r, c| design[(pick[r], c)]);
+        let a = DMatrix::from_fn(terms, terms, |r, c| design[pick[r]][c]);
         let b = DVector::from_fn(terms, |r, _| vals[pick[r]]);
         let Some(coef) = a.lu().solve(&b) else {
             continue;
         };
         for (i, s) in sq.iter_mut().enumerate() {
-            let fit: f64 = (0..terms).map(|j| design[(i, j)] * coef[j]).sum();
+            let fit: f64 = (0..terms).map(|j| design[i][j] * coef[j]).sum();
             *s = (vals[i] - fit).powi(2);
         }
         let mut sorted = sq.clone();
@@ -326,34 +333,31 @@ fn lmeds_inliers(design: &DMatrix<f64>, vals: &[f64], terms: usize) -> Vec<f64> 
 }
 
 /// Weighted least squares on the first `terms` columns of the design matrix.
-fn weighted_solve(
-    design: &DMatrix<f64>,
-    vals: &[f64],
-    w: &[f64],
-    terms: usize,
-) -> Option<Vec<f64>> {
-    let mut ata = DMatrix::<f64>::zeros(terms, terms);
-    let mut atb = DVector::<f64>::zeros(terms);
-    for (i, &wi) in w.iter().enumerate() {
+fn weighted_solve(design: &[Row], vals: &[f64], w: &[f64], terms: usize) -> Option<Vec<f64>> {
+    let mut ata = [[0.0f64; TERMS]; TERMS];
+    let mut atb = [0.0f64; TERMS];
+    for (row, (&wi, &v)) in design.iter().zip(w.iter().zip(vals)) {
         if wi == 0.0 {
             continue;
         }
-        let row = design.row(i);
         for a in 0..terms {
             let wa = wi * row[a];
-            atb[a] += wa * vals[i];
-            for b in a..terms {
-                ata[(a, b)] += wa * row[b];
+            atb[a] += wa * v;
+            for (acc, &rb) in ata[a][a..terms].iter_mut().zip(&row[a..terms]) {
+                *acc += wa * rb;
             }
         }
     }
-    for a in 0..terms {
-        for b in 0..a {
-            ata[(a, b)] = ata[(b, a)];
+    // A whisper of ridge keeps the solve defined when rejected blocks leave a corner empty.
+    let ata = DMatrix::from_fn(terms, terms, |a, b| {
+        let v = if b >= a { ata[a][b] } else { ata[b][a] };
+        if a == b {
+            v + 1e-9
+        } else {
+            v
         }
-        // A whisper of ridge keeps the solve defined when rejected blocks leave a corner empty.
-        ata[(a, a)] += 1e-9;
-    }
+    });
+    let atb = DVector::from_fn(terms, |a, _| atb[a]);
     let sol = ata.cholesky()?.solve(&atb);
     Some(sol.iter().copied().collect())
 }
