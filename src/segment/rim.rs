@@ -49,11 +49,17 @@ pub fn arc_length_parameters(e: &Ellipse, n: usize) -> Vec<f64> {
     const FINE: usize = 2048;
     let mut cum = Vec::with_capacity(FINE + 1);
     cum.push(0.0);
-    let speed = |t: f64| (e.r1_px * t.sin()).hypot(e.r2_px * t.cos());
     let dt = std::f64::consts::TAU / FINE as f64;
+    // sin and cos of the midpoints by rotation, not by calls: this runs twice per frame.
+    let (step_sin, step_cos) = dt.sin_cos();
+    let (mut sin_t, mut cos_t) = (0.5 * dt).sin_cos();
     for i in 0..FINE {
-        let t = (i as f64 + 0.5) * dt;
-        cum.push(cum[i] + speed(t) * dt);
+        let (a, b) = (e.r1_px * sin_t, e.r2_px * cos_t);
+        cum.push(cum[i] + (a * a + b * b).sqrt() * dt);
+        (sin_t, cos_t) = (
+            sin_t * step_cos + cos_t * step_sin,
+            cos_t * step_cos - sin_t * step_sin,
+        );
     }
     let total = cum[FINE];
     let mut out = Vec::with_capacity(n);
