@@ -141,6 +141,29 @@ impl Ellipse {
         }
     }
 
+    /// The ellipse inscribed in an OpenCV `RotatedRect`, as `fitEllipse`, `fitEllipseAMS` and
+    /// `fitEllipseDirect` return it: `width` and `height` are FULL axis lengths, `width` lies
+    /// along `angle_deg` (degrees, from +x towards +y, the same screen sense as orifice's) and
+    /// `height` across it, and OpenCV may return the same ellipse as (w, h, θ) or (h, w, θ ± 90°),
+    /// with θ outside [0, 180). Halving the lengths and letting [`Ellipse::new`] order the axes
+    /// and wrap the angle gives the one normalised form. OpenCV's (0, 0) is the centre of the
+    /// top-left pixel, as orifice's, so the centre is taken as it is.
+    pub fn from_rotated_rect(
+        center_x_px: f64,
+        center_y_px: f64,
+        width_px: f64,
+        height_px: f64,
+        angle_deg: f64,
+    ) -> Ellipse {
+        Ellipse::new(
+            center_x_px,
+            center_y_px,
+            0.5 * width_px,
+            0.5 * height_px,
+            angle_deg.to_radians(),
+        )
+    }
+
     /// Major-axis direction in degrees, in [0, 180).
     pub fn angle_deg(&self) -> f64 {
         let d = self.angle_rad.to_degrees();
@@ -520,6 +543,53 @@ mod tests {
         assert!(e.angle_rad >= 0.0 && e.angle_rad < PI);
         assert_eq!(Ellipse::new(0.0, 0.0, 4.0, 4.0, 1.0).angle_rad, 0.0);
         assert!((Ellipse::new(0.0, 0.0, 5.0, 3.0, PI * 0.75).angle_deg() - 135.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rotated_rects_normalise_to_semi_axes_and_a_major_axis_angle() {
+        // (width, height, angle) → (r1, r2, angle_deg): both orders of the sides, angles near
+        // 0, 90 and 180 and outside [0, 180).
+        let cases = [
+            ((40.0, 20.0, 0.0), (20.0, 10.0, 0.0)),
+            ((20.0, 40.0, 0.0), (20.0, 10.0, 90.0)),
+            ((40.0, 20.0, 0.5), (20.0, 10.0, 0.5)),
+            ((20.0, 40.0, 0.5), (20.0, 10.0, 90.5)),
+            ((40.0, 20.0, 89.5), (20.0, 10.0, 89.5)),
+            ((20.0, 40.0, 89.5), (20.0, 10.0, 179.5)),
+            ((40.0, 20.0, 90.0), (20.0, 10.0, 90.0)),
+            ((20.0, 40.0, 90.0), (20.0, 10.0, 0.0)),
+            ((40.0, 20.0, 90.5), (20.0, 10.0, 90.5)),
+            ((20.0, 40.0, 90.5), (20.0, 10.0, 0.5)),
+            ((40.0, 20.0, 179.5), (20.0, 10.0, 179.5)),
+            ((20.0, 40.0, 179.5), (20.0, 10.0, 89.5)),
+            ((40.0, 20.0, 180.0), (20.0, 10.0, 0.0)),
+            ((20.0, 40.0, 180.0), (20.0, 10.0, 90.0)),
+            ((40.0, 20.0, -0.5), (20.0, 10.0, 179.5)),
+            ((20.0, 40.0, 270.25), (20.0, 10.0, 0.25)),
+            ((40.0, 20.0, 359.9), (20.0, 10.0, 179.9)),
+        ];
+        for ((w, h, a), (r1, r2, want_deg)) in cases {
+            let e = Ellipse::from_rotated_rect(3.0, 4.0, w, h, a);
+            assert_eq!((e.center_x_px, e.center_y_px), (3.0, 4.0));
+            assert_eq!((e.r1_px, e.r2_px), (r1, r2), "{w}×{h} at {a}°");
+            let d = (e.angle_deg() - want_deg).abs();
+            assert!(
+                d.min(180.0 - d) < 1e-9,
+                "{w}×{h} at {a}°: {}°",
+                e.angle_deg()
+            );
+            assert!((0.0..180.0).contains(&e.angle_deg()));
+            // The same curve: the end of the rect's width side lies on the ellipse.
+            let t = a.to_radians();
+            let end = (3.0 + 0.5 * w * t.cos(), 4.0 + 0.5 * w * t.sin());
+            assert!(
+                e.signed_distance(end.0, end.1).abs() < 1e-9,
+                "{w}×{h} at {a}°"
+            );
+        }
+        // A circle has no direction.
+        let c = Ellipse::from_rotated_rect(0.0, 0.0, 10.0, 10.0, 37.0);
+        assert_eq!((c.r1_px, c.r2_px, c.angle_rad), (5.0, 5.0, 0.0));
     }
 
     #[test]
