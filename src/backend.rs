@@ -63,6 +63,14 @@ impl BackendKind {
     }
 }
 
+// --- OpenCV hook (branch `opencv`): the only lines of this file that depend on the feature.
+#[cfg(feature = "opencv")]
+fn opencv_backend() -> Result<&'static dyn Backend, String> {
+    Ok(&crate::opencv_backend::OpencvBackend)
+}
+
+#[cfg(not(feature = "opencv"))]
 fn opencv_backend() -> Result<&'static dyn Backend, String> {
     Err(OPENCV_NOT_BUILT.to_string())
 }
+// --- end of the OpenCV hook.

@@ -13,12 +13,15 @@
 pub mod accuracy;
 pub mod backend;
 pub mod batch;
+pub mod build_info;
 pub mod calibrate;
 pub mod commands;
 pub mod ellipse;
 pub mod export;
 pub mod image_io;
 pub mod measurement;
+#[cfg(feature = "opencv")]
+pub mod opencv_backend;
 pub mod segment;
 pub mod simulate;
 pub mod stats;
