@@ -26,6 +26,16 @@ pub struct Cli {
     pub command: Command,
 }
 
+/// Parse the command line, with `--version` naming the commit, the compiled features and the
+/// OpenCV library (known only at run time).
+pub fn parse() -> Cli {
+    use clap::{CommandFactory, FromArgMatches};
+    // clap keeps &'static str; the one string of the process's lifetime is leaked once.
+    let version: &'static str = Box::leak(orifice::build_info::version().into_boxed_str());
+    let matches = Cli::command().version(version).get_matches();
+    Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
+}
+
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
@@ -281,6 +291,18 @@ impl TableArgs {
     }
 }
 
+/// Measuring backend.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum BackendArg {
+    /// The pure-Rust pipeline (the default): flattened illumination, scored candidates, the rim
+    /// located to sub-pixel precision on the grey levels and fitted robustly.
+    Rust,
+    /// The OpenCV recipe (needs a build with `--features opencv`): imdecode, GaussianBlur, Otsu
+    /// threshold, morphological opening, findContours, the largest elliptical contour not
+    /// touching the border, fitEllipse on its pixels. For comparison; less accurate.
+    Opencv,
+}
+
 /// Hole polarity.
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum PolarityArg {
@@ -344,6 +366,9 @@ pub struct MeasureArgs {
     /// Refuse images larger than this many pixels.
     #[arg(long, value_name = "N", default_value_t = orifice::image_io::MAX_PIXELS)]
     pub max_pixels: u64,
+    /// Who decodes the frames and finds the holes. The columns are the same either way.
+    #[arg(long, value_enum, default_value = "rust")]
+    pub backend: BackendArg,
 }
 
 /// `orifice fit`.
@@ -353,7 +378,8 @@ pub struct FitArgs {
     pub points: PathBuf,
     /// `geometric` minimises orthogonal distances (Levenberg–Marquardt from the direct fit);
     /// `direct` is the Halir–Flusser algebraic fit (OpenCV's fitEllipseDirect, scikit-image's
-    /// EllipseModel).
+    /// EllipseModel). The `opencv-*` methods call OpenCV itself and need a build with
+    /// `--features opencv` (otherwise they fail with exit status 2).
     #[arg(long, value_enum, default_value = "geometric")]
     pub method: FitMethodArg,
     /// Print one JSON object.
@@ -368,6 +394,12 @@ pub enum FitMethodArg {
     Geometric,
     /// Halir–Flusser direct fit.
     Direct,
+    /// OpenCV's fitEllipseAMS (Taubin's approximate mean square).
+    OpencvAms,
+    /// OpenCV's fitEllipseDirect (Halir–Flusser, in OpenCV's float32 implementation).
+    OpencvDirect,
+    /// OpenCV's fitEllipse (its classic algebraic fit).
+    OpencvFitellipse,
 }
 
 /// `orifice synth`.
@@ -466,6 +498,12 @@ impl MeasureArgs {
         if self.inputs.is_empty() && self.manifest.is_none() {
             return Err("give at least one image file or folder, or --manifest".into());
         }
+        let backend = match self.backend {
+            BackendArg::Rust => orifice::backend::BackendKind::Rust,
+            BackendArg::Opencv => orifice::backend::BackendKind::Opencv,
+        };
+        // A backend missing from this build is a usage error, before any file is touched.
+        backend.backend()?;
         let jobs = match self.jobs {
             Some(0) => return Err("--jobs must be at least 1".into()),
             Some(n) => n,
@@ -498,7 +536,7 @@ impl MeasureArgs {
                     .transpose()
                     .map_err(|e| e.to_string())?,
                 zoom: self.zoom,
-                backend: orifice::backend::BackendKind::Rust,
+                backend,
             },
             command_line,
             checkpoint_interval: orifice::commands::measure::DEFAULT_CHECKPOINT_INTERVAL,
@@ -507,11 +545,23 @@ impl MeasureArgs {
 }
 
 impl FitMethodArg {
-    /// The library's method.
-    pub fn method(self) -> FitMethod {
+    /// The library's method, or why this build does not have it.
+    pub fn method(self) -> Result<FitMethod, &'static str> {
+        #[cfg(feature = "opencv")]
+        use orifice::opencv_backend::OpencvFit;
         match self {
-            FitMethodArg::Geometric => FitMethod::Geometric,
-            FitMethodArg::Direct => FitMethod::Direct,
+            FitMethodArg::Geometric => Ok(FitMethod::Geometric),
+            FitMethodArg::Direct => Ok(FitMethod::Direct),
+            #[cfg(feature = "opencv")]
+            FitMethodArg::OpencvAms => Ok(FitMethod::Opencv(OpencvFit::Ams)),
+            #[cfg(feature = "opencv")]
+            FitMethodArg::OpencvDirect => Ok(FitMethod::Opencv(OpencvFit::Direct)),
+            #[cfg(feature = "opencv")]
+            FitMethodArg::OpencvFitellipse => Ok(FitMethod::Opencv(OpencvFit::FitEllipse)),
+            #[cfg(not(feature = "opencv"))]
+            FitMethodArg::OpencvAms
+            | FitMethodArg::OpencvDirect
+            | FitMethodArg::OpencvFitellipse => Err(orifice::backend::OPENCV_NOT_BUILT),
         }
     }
 }

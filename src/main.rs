@@ -2,8 +2,7 @@
 
 mod cli;
 
-use clap::Parser;
-use cli::{Cli, Command};
+use cli::Command;
 use orifice::commands::{fit, measure};
 use std::io::{IsTerminal, Write};
 use std::process::ExitCode;
@@ -14,7 +13,7 @@ const USAGE: u8 = 2;
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
-    let cli = Cli::parse();
+    let cli = cli::parse();
     let code = match cli.command {
         Command::Measure(a) => run_measure(a, args),
         Command::Fit(a) => run_fit(a),
@@ -60,7 +59,11 @@ fn run_measure(args: cli::MeasureArgs, command_line: Vec<String>) -> u8 {
 }
 
 fn run_fit(args: cli::FitArgs) -> u8 {
-    match fit::run(&args.points, args.method.method()) {
+    let method = match args.method.method() {
+        Ok(m) => m,
+        Err(e) => return fail(USAGE, e),
+    };
+    match fit::run(&args.points, method) {
         Ok(report) => {
             if args.json {
                 println!(

@@ -1232,3 +1232,146 @@ fn help_and_version_describe_the_tool() {
         );
     orifice().arg("frobnicate").assert().code(2);
 }
+
+// ---------------------------------------------------------------------------------------------
+// The OpenCV backend: present with `--features opencv`, a usage error with a build hint without.
+
+fn run_json(out: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn the_version_lists_the_compiled_features() {
+    let o = run(orifice().arg("--version"));
+    assert_eq!(o.code, 0);
+    let line = o.stdout.trim();
+    assert!(
+        line.starts_with(&format!("orifice {} (commit ", env!("CARGO_PKG_VERSION"))),
+        "{line}"
+    );
+    if cfg!(feature = "opencv") {
+        assert!(line.contains("features: cli, opencv; OpenCV 4."), "{line}");
+    } else {
+        assert!(line.ends_with("features: cli)"), "{line}");
+    }
+}
+
+#[test]
+fn the_default_backend_is_rust_and_run_json_says_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let o = measure(&["samples/standard/v004/hole_0000.jpg", "--out", s(&out)]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let record = run_json(&out);
+    assert_eq!(record["parameters"]["backend"], "rust");
+    assert!(record["parameters"].get("opencv_version").is_none());
+    let o = run(orifice().args(["measure", "--help"]));
+    assert!(
+        o.stdout.contains("--backend") && o.stdout.contains("opencv"),
+        "{}",
+        o.stdout
+    );
+}
+
+#[cfg(not(feature = "opencv"))]
+#[test]
+fn asking_for_opencv_without_the_feature_is_a_usage_error_with_the_build_hint() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let o = measure(&["samples/standard", "--backend", "opencv", "--out", s(&out)]);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    assert!(
+        o.stderr.contains(orifice::backend::OPENCV_NOT_BUILT),
+        "{}",
+        o.stderr
+    );
+    assert!(o.stderr.contains("--features opencv"), "{}", o.stderr);
+    assert!(!out.exists(), "wrote output");
+
+    let points = tmp.path().join("points.csv");
+    ellipse_points(&points, (100.0, 80.0, 30.0, 20.0, 10.0));
+    for method in ["opencv-direct", "opencv-ams", "opencv-fitellipse"] {
+        let o = run(orifice().arg("fit").arg(&points).args(["--method", method]));
+        assert_eq!(o.code, 2, "{method}: {}", o.stderr);
+        assert!(
+            o.stderr.contains("--features opencv"),
+            "{method}: {}",
+            o.stderr
+        );
+        assert!(o.stdout.is_empty());
+    }
+}
+
+#[cfg(feature = "opencv")]
+#[test]
+fn measure_with_the_opencv_backend_writes_the_same_columns() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let o = measure(&[
+        "samples/standard",
+        "--manifest",
+        "samples/standard/manifest.csv",
+        "--backend",
+        "opencv",
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(o.code, 0, "stdout:\n{}\nstderr:\n{}", o.stdout, o.stderr);
+    let (header, rows) = read_csv(&out.join("measurements.csv"));
+    assert_eq!(header, HEADER, "exact column contract");
+    assert_eq!(rows.len(), 8);
+    let truth = read_csv(&repo().join("samples/standard/truth.csv")).1;
+    for row in &rows {
+        assert_eq!(row["status"], "ok", "{row:?}");
+        for col in ["r1_mm", "r2_mm", "area_mm2", "fit_rms_px", "rim_coverage"] {
+            assert!(opt(row, col).is_some(), "{col} empty: {row:?}");
+        }
+        let t = find(&truth, &row["file"]);
+        let rel = num(row, "area_mm2") / num(t, "area_mm2") - 1.0;
+        assert!(rel.abs() < 0.03, "{}: area off by {rel}", row["file"]);
+    }
+    let record = run_json(&out);
+    assert_eq!(record["parameters"]["backend"], "opencv");
+    assert!(record["parameters"]["opencv_version"]
+        .as_str()
+        .unwrap()
+        .starts_with('4'));
+}
+
+#[cfg(feature = "opencv")]
+#[test]
+fn fit_with_the_opencv_methods_recovers_an_exact_ellipse() {
+    let tmp = tempfile::tempdir().unwrap();
+    let points = tmp.path().join("points.csv");
+    let truth = (512.0, 384.0, 240.0, 150.0, 151.5);
+    ellipse_points(&points, truth);
+    for method in ["opencv-direct", "opencv-ams", "opencv-fitellipse"] {
+        let o = run(orifice()
+            .arg("fit")
+            .arg(&points)
+            .args(["--method", method, "--json"]));
+        assert_eq!(o.code, 0, "{method}: {}", o.stderr);
+        let json: serde_json::Value = serde_json::from_str(&o.stdout).unwrap();
+        let got = |k: &str| json[k].as_f64().unwrap();
+        // OpenCV works in float32 (and 4.6 not to its last bit): 0.1 px, 0.05° is plenty to
+        // catch a convention slip (full axes, swapped sides, a 90° turn).
+        for (k, want) in [
+            ("center_x_px", truth.0),
+            ("center_y_px", truth.1),
+            ("r1_px", truth.2),
+            ("r2_px", truth.3),
+        ] {
+            assert!(
+                (got(k) - want).abs() < 0.1,
+                "{method} {k}: {} vs {want}",
+                got(k)
+            );
+        }
+        assert!(
+            (got("angle_deg") - truth.4).abs() < 0.05,
+            "{method}: {}",
+            got("angle_deg")
+        );
+        assert_eq!(json["n_points"], 40);
+    }
+}

@@ -11,6 +11,9 @@ pub enum FitMethod {
     Geometric,
     /// Halir–Flusser direct least squares (the algebraic fit of OpenCV's fitEllipseDirect).
     Direct,
+    /// One of OpenCV's own fits (cargo feature `opencv`).
+    #[cfg(feature = "opencv")]
+    Opencv(crate::opencv_backend::OpencvFit),
 }
 
 /// The printed result of `orifice fit`.
@@ -95,6 +98,11 @@ pub fn fit_points(points: &[(f64, f64)], method: FitMethod) -> Result<FitReport,
         FitMethod::Geometric => {
             let f = fit_geometric(points, None)?;
             (f.ellipse, f.rms_px)
+        }
+        #[cfg(feature = "opencv")]
+        FitMethod::Opencv(fit) => {
+            let e = crate::opencv_backend::fit_points(points, fit)?;
+            (e, rms_distance(&e, points))
         }
     };
     Ok(FitReport {

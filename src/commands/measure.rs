@@ -120,6 +120,11 @@ struct Parameters {
     max_pixels: u64,
     overlays: bool,
     jobs: usize,
+    /// Who decoded and measured the frames (`rust` or `opencv`).
+    backend: crate::backend::BackendKind,
+    /// The OpenCV library's version, when it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    opencv_version: Option<String>,
 }
 
 #[derive(Serialize, Clone)]
@@ -342,6 +347,8 @@ fn run_record<'a>(
             max_pixels: opts.config.max_pixels,
             overlays: opts.config.overlays,
             jobs: opts.jobs,
+            backend: opts.config.backend,
+            opencv_version: crate::build_info::backend_library_version(opts.config.backend),
         },
         manifest,
         calibration: opts.config.calibration.as_ref().map(|c| CalibrationRecord {
