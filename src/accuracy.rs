@@ -182,8 +182,24 @@ pub fn measure_synthetic_frame(
     cfg: &crate::batch::MeasureConfig,
 ) -> (Measurement, Measurement) {
     let (jpeg, truth) = crate::synth::render_jpeg(seed, index, synth);
-    let truth_row = truth.to_measurement();
-    let measured = match crate::image_io::decode_grey(&jpeg, cfg.max_pixels) {
+    (
+        truth.to_measurement(),
+        measure_synthetic_bytes(&jpeg, &truth, cfg),
+    )
+}
+
+/// Decode a synthetic frame's file bytes with `cfg`'s backend and measure it with the frame's
+/// true scale and velocity, as `orifice measure` would with a manifest.
+pub fn measure_synthetic_bytes(
+    bytes: &[u8],
+    truth: &crate::synth::Truth,
+    cfg: &crate::batch::MeasureConfig,
+) -> Measurement {
+    let decoded = cfg
+        .backend
+        .backend()
+        .and_then(|b| b.decode(bytes, cfg.max_pixels).map_err(|e| e.to_string()));
+    match decoded {
         Ok(img) => {
             crate::batch::measure_image(
                 &img,
@@ -194,9 +210,8 @@ pub fn measure_synthetic_frame(
             )
             .0
         }
-        Err(e) => Measurement::error(&truth.file, Some(truth.velocity_mm_s), e.to_string()),
-    };
-    (truth_row, measured)
+        Err(e) => Measurement::error(&truth.file, Some(truth.velocity_mm_s), e),
+    }
 }
 
 #[cfg(test)]
