@@ -133,8 +133,10 @@ impl Backend for OpencvBackend {
     }
 
     fn find_hole(&self, grey: &Grey, opts: &SegmentOptions) -> Result<Detection, String> {
+        let (w, h) = grey.dimensions();
+        let roi = clamp_roi(opts.roi, w, h)?;
         one_opencv_thread();
-        find_hole(grey, opts).map_err(|e| format!("OpenCV failed: {e}"))
+        find_hole(grey, roi, opts).map_err(|e| format!("OpenCV failed: {e}"))
     }
 }
 
@@ -208,7 +210,8 @@ fn mat_to_grey(mat: &Mat) -> Result<Grey, String> {
     }
 }
 
-/// The ROI clamped to the frame, with the Rust backend's refusals of what is too small.
+/// The ROI clamped to the frame, refusing what is too small with the words and limits of
+/// [`crate::segment::find_hole`].
 fn clamp_roi(roi: Option<Roi>, fw: u32, fh: u32) -> Result<Roi, String> {
     let roi = match roi {
         Some(r) => {
@@ -282,12 +285,8 @@ const MIN_CONTRAST: f64 = 0.9;
 /// `multiple_candidates` (the Rust backend's ratio).
 const RIVAL_FRACTION: f64 = 0.6;
 
-fn find_hole(grey: &Grey, opts: &SegmentOptions) -> opencv::Result<Detection> {
-    let (fw, fh) = grey.dimensions();
-    let roi = match clamp_roi(opts.roi, fw, fh) {
-        Ok(r) => r,
-        Err(msg) => return Err(opencv::Error::new(core::StsBadArg, msg)),
-    };
+fn find_hole(grey: &Grey, roi: Roi, opts: &SegmentOptions) -> opencv::Result<Detection> {
+    let fw = grey.dimensions().0;
     let frame = grey.to_u8();
     let mut data = Vec::with_capacity(roi.w as usize * roi.h as usize);
     for y in roi.y..roi.y + roi.h {
@@ -296,8 +295,9 @@ fn find_hole(grey: &Grey, opts: &SegmentOptions) -> opencv::Result<Detection> {
     }
     let src = Mat::new_rows_cols_with_data(roi.h as i32, roi.w as i32, &data)?;
     let short = roi.w.min(roi.h) as f64;
-    // Smooth the JPEG noise and skin texture at about a 500th of the frame, and open away what
-    // is thinner than about a 60th (hairs, cracks) so it neither joins nor splits the hole.
+    // Smooth JPEG noise and skin texture (σ a 480th of the shorter side, 2 px on a 960-row
+    // frame), and open away what is thinner than a 60th (hairs, cracks) so that it neither
+    // joins the hole to its surroundings nor splits it.
     let sigma = (short / 480.0).max(1.0);
     let mut blurred = Mat::default();
     imgproc::gaussian_blur(

@@ -1,19 +1,28 @@
-//! Cross-validation of the pure-Rust code against OpenCV (cargo feature `opencv`).
+//! Cross-validation of the pure-Rust code against OpenCV (cargo feature `opencv`): the direct
+//! ellipse fit against `fitEllipseDirect`, and the two `measure` backends against ground truth.
+//! `cargo test --features opencv --test opencv -- --nocapture` prints the comparisons.
 #![cfg(feature = "opencv")]
 
+use orifice::accuracy::{evaluate, measure_synthetic_bytes, AccuracyReport, AccuracySummary};
+use orifice::backend::BackendKind;
+use orifice::batch::MeasureConfig;
 use orifice::ellipse::{fit_direct, Ellipse};
 use orifice::opencv_backend::{fit_points, OpencvFit};
+use orifice::synth::SynthOptions;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use std::f64::consts::{PI, TAU};
+use std::path::Path;
 
 fn gauss(rng: &mut Pcg64Mcg) -> f64 {
     let (u1, u2): (f64, f64) = (rng.random_range(f64::EPSILON..1.0), rng.random());
     (-2.0 * u1.ln()).sqrt() * (TAU * u2).cos()
 }
 
-/// A random point set: the kind, and the points rounded to `f32` (OpenCV's input type) so that
-/// both fits see exactly the same numbers.
+/// A random point set of one kind (0: a full ellipse, 1: an arc of a quarter to all of it, 2: a
+/// noisy arc, 3: a noisy near-circle with many points): the true ellipse, the points rounded to
+/// `f32` (OpenCV's input type) so that both fits see exactly the same numbers, and whether it is
+/// a near-circle.
 fn point_set(rng: &mut Pcg64Mcg, kind: usize) -> (Ellipse, Vec<(f64, f64)>, bool) {
     let r1 = rng.random_range(20.0..500.0);
     let near_circle = kind == 3;
@@ -164,12 +173,6 @@ fn direct_fit_equals_opencv_fit_ellipse_direct() {
     }
     eprintln!("  worst relative difference overall: {worst_overall:.2e}");
 }
-
-use orifice::accuracy::{evaluate, measure_synthetic_bytes, AccuracyReport, AccuracySummary};
-use orifice::backend::BackendKind;
-use orifice::batch::MeasureConfig;
-use orifice::synth::SynthOptions;
-use std::path::Path;
 
 fn config(backend: BackendKind) -> MeasureConfig {
     MeasureConfig {
