@@ -211,7 +211,8 @@ fn mat_to_grey(mat: &Mat) -> Result<Grey, String> {
 }
 
 /// The ROI clamped to the frame, refusing what is too small with the words and limits of
-/// [`crate::segment::find_hole`].
+/// [`crate::segment::find_hole`]. A copy of its private clamping, made while `segment/` was
+/// being reworked on another branch: the two should become one `pub fn` in `segment`.
 fn clamp_roi(roi: Option<Roi>, fw: u32, fh: u32) -> Result<Roi, String> {
     let roi = match roi {
         Some(r) => {
