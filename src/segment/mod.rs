@@ -167,22 +167,10 @@ const RIM_SPACING_PX: f64 = 2.0;
 /// Longer side of the reduced working image (px).
 pub const REDUCED_SIZE: u32 = 256;
 
-/// Find and measure the hole in a decoded frame, at its own bit depth.
-pub fn find_hole_in(grey: &Grey, opts: &SegmentOptions) -> Result<Detection, String> {
-    match grey {
-        Grey::U8(g) => find_hole(g, opts),
-        Grey::U16(g) => find_hole(g, opts),
-        Grey::F32(g) => find_hole(g, opts),
-    }
-}
-
-/// Find and measure the hole in a grey frame.
-pub fn find_hole<P: GreyPixel>(
-    gray: &GreyImage<P>,
-    opts: &SegmentOptions,
-) -> Result<Detection, String> {
-    let (fw, fh) = gray.dimensions();
-    let roi = match opts.roi {
+/// The rectangle a search covers: the ROI clamped to the frame, or the whole frame; an error
+/// when less than 16×16 px would remain. Every backend searches the same area.
+pub fn searched_area(roi: Option<Roi>, fw: u32, fh: u32) -> Result<Roi, String> {
+    let roi = match roi {
         Some(r) => {
             let x1 = (r.x as u64 + r.w as u64).min(fw as u64) as u32;
             let y1 = (r.y as u64 + r.h as u64).min(fh as u64) as u32;
@@ -209,6 +197,25 @@ pub fn find_hole<P: GreyPixel>(
     if roi.w < 16 || roi.h < 16 {
         return Err(format!("image is {fw}×{fh} px, too small to measure"));
     }
+    Ok(roi)
+}
+
+/// Find and measure the hole in a decoded frame, at its own bit depth.
+pub fn find_hole_in(grey: &Grey, opts: &SegmentOptions) -> Result<Detection, String> {
+    match grey {
+        Grey::U8(g) => find_hole(g, opts),
+        Grey::U16(g) => find_hole(g, opts),
+        Grey::F32(g) => find_hole(g, opts),
+    }
+}
+
+/// Find and measure the hole in a grey frame.
+pub fn find_hole<P: GreyPixel>(
+    gray: &GreyImage<P>,
+    opts: &SegmentOptions,
+) -> Result<Detection, String> {
+    let (fw, fh) = gray.dimensions();
+    let roi = searched_area(opts.roi, fw, fh)?;
     let factor = background::reduction_factor(roi.w, roi.h, REDUCED_SIZE);
     let reduced = background::reduce(gray, roi.x, roi.y, roi.w, roi.h, factor);
     let copts = candidates::CandidateOptions {
