@@ -18,7 +18,7 @@ pub(crate) use robust::SplitMix64;
 
 pub use direct::fit_direct;
 pub use geometric::{fit_geometric, fit_geometric_weighted};
-pub use robust::{fit_robust, RobustFit, RobustOptions};
+pub use robust::{fit_robust, fit_robust_from, RobustFit, RobustOptions};
 
 use std::f64::consts::PI;
 

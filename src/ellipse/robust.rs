@@ -87,8 +87,39 @@ pub fn fit_robust(points: &[(f64, f64)], opts: &RobustOptions) -> Result<RobustF
     let thr = opts.inlier_threshold_px / norm.scale;
 
     let conic = ransac(&q, thr, opts).ok_or(FitError::NotAnEllipse)?;
-    let mut ellipse = norm.denormalise(&Ellipse::from_conic(&conic)?);
+    let ellipse = norm.denormalise(&Ellipse::from_conic(&conic)?);
+    refine_consensus(points, ellipse, needed, opts)
+}
 
+/// [`fit_robust`] from a known approximate ellipse instead of random samples: the consensus is
+/// the points within the threshold of `start`, refined as in [`fit_robust`]. For a second pass
+/// whose points were searched in a narrow band around an ellipse already fitted robustly, where
+/// RANSAC would only find `start` again.
+pub fn fit_robust_from(
+    points: &[(f64, f64)],
+    start: &Ellipse,
+    opts: &RobustOptions,
+) -> Result<RobustFit, FitError> {
+    check_finite(points)?;
+    if !(opts.inlier_threshold_px.is_finite() && opts.inlier_threshold_px > 0.0) {
+        return Err(FitError::NonFinite);
+    }
+    let n = points.len();
+    if n < 5 {
+        return Err(FitError::TooFewPoints { n });
+    }
+    let needed = ((opts.min_inlier_fraction.clamp(0.0, 1.0) * n as f64).ceil() as usize).max(5);
+    refine_consensus(points, *start, needed, opts)
+}
+
+/// Rounds of (fit on the inliers, re-selection by exact distance) until the set is stable.
+fn refine_consensus(
+    points: &[(f64, f64)],
+    mut ellipse: Ellipse,
+    needed: usize,
+    opts: &RobustOptions,
+) -> Result<RobustFit, FitError> {
+    let n = points.len();
     let select = |e: &Ellipse| -> Vec<bool> {
         let band = Band::new(e, opts.inlier_threshold_px);
         points
@@ -437,6 +468,29 @@ mod tests {
         assert!(inliers_found as f64 > 0.99 * n_in as f64);
         assert!(r.inliers[n_in..].iter().filter(|&&b| b).count() < (pts.len() - n_in) / 10);
         assert!((r.fit.rms_px - rms_distance(&e, &selected(&pts, &r.inliers))).abs() < 1e-9);
+    }
+
+    #[test]
+    fn starting_from_a_nearby_ellipse_gives_the_ransac_result() {
+        let truth = Ellipse::new(900.0, 640.0, 210.0, 150.0, 0.8);
+        let (pts, n_in) = contaminated(&truth, 3000, 0.3, 0.3, 13);
+        let opts = RobustOptions::default();
+        let start = Ellipse::new(900.8, 639.5, 211.0, 149.2, 0.81);
+        let from = fit_robust_from(&pts, &start, &opts).unwrap();
+        let ransac = fit_robust(&pts, &opts).unwrap();
+        let (a, b) = (from.fit.ellipse, ransac.fit.ellipse);
+        assert!(
+            (a.r1_px - b.r1_px).abs() < 1e-6 && (a.r2_px - b.r2_px).abs() < 1e-6,
+            "{a:?} {b:?}"
+        );
+        assert!((a.center_x_px - b.center_x_px).abs() < 1e-6);
+        assert!(from.inliers[..n_in].iter().filter(|&&i| i).count() as f64 > 0.99 * n_in as f64);
+        // A start far from the points finds no consensus instead of inventing one.
+        let far = Ellipse::new(300.0, 300.0, 50.0, 40.0, 0.0);
+        assert!(matches!(
+            fit_robust_from(&pts, &far, &opts),
+            Err(FitError::TooFewInliers { .. })
+        ));
     }
 
     #[test]

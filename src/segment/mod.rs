@@ -16,7 +16,7 @@ pub mod labelling;
 pub mod morphology;
 pub mod rim;
 
-use crate::ellipse::{fit_robust, Ellipse, RobustOptions};
+use crate::ellipse::{fit_robust, fit_robust_from, Ellipse, RobustOptions};
 #[cfg(test)]
 use crate::image_io::GrayF32;
 use crate::image_io::{Grey, GreyImage, GreyPixel};
@@ -165,7 +165,7 @@ const GUIDE_SPACING_PX: f64 = 6.0;
 const RIM_SPACING_PX: f64 = 2.0;
 
 /// Longer side of the reduced working image (px).
-pub const REDUCED_SIZE: u32 = 256;
+pub const REDUCED_SIZE: u32 = 192;
 
 /// The rectangle a search covers: the ROI clamped to the frame, or the whole frame; an error
 /// when less than 16×16 px would remain. Every backend searches the same area.
@@ -325,8 +325,8 @@ fn refine<P: GreyPixel>(
     for i in 0..2 {
         let (half_width_px, threshold_px) = pass;
         // The first pass only guides the second, so it samples sparsely; the second samples a
-        // normal every RIM_SPACING_PX px of perimeter, each averaging three parallel profiles
-        // 1 px apart, so consecutive normals still see every stretch of the rim.
+        // normal every RIM_SPACING_PX px of perimeter, each averaging two parallel profiles
+        // 1.5 px apart, so consecutive normals still see most of every stretch of the rim.
         let spacing_px = if i == 0 {
             GUIDE_SPACING_PX
         } else {
@@ -354,16 +354,21 @@ fn refine<P: GreyPixel>(
             ));
         }
         let xy: Vec<(f64, f64)> = points.iter().map(|p| (p.x, p.y)).collect();
-        let robust = match fit_robust(
-            &xy,
-            &RobustOptions {
-                inlier_threshold_px: threshold_px,
-                max_trials: 500,
-                seed: 0x0e11_fa5e ^ i as u64,
-                min_inlier_fraction: 0.3,
-                geometric: i > 0,
-            },
-        ) {
+        let robust_opts = RobustOptions {
+            inlier_threshold_px: threshold_px,
+            max_trials: 500,
+            seed: 0x0e11_fa5e ^ i as u64,
+            min_inlier_fraction: 0.3,
+            geometric: i > 0,
+        };
+        // The second pass searched a narrow band around the first pass's robust fit: its
+        // consensus starts from that ellipse rather than from random samples.
+        let fitted = if i == 0 {
+            fit_robust(&xy, &robust_opts)
+        } else {
+            fit_robust_from(&xy, &guide, &robust_opts)
+        };
+        let robust = match fitted {
             Ok(r) => r,
             Err(e) => return Detection::NoHole(format!("rim does not fit an ellipse: {e}")),
         };

@@ -22,7 +22,7 @@ pub struct RimSearch {
     /// Rectangle [x0, x1) × [y0, y1) (px) that the samples must stay inside.
     pub bounds: (f64, f64, f64, f64),
     /// A quick search to guide a later one: 1 px steps and a single profile per normal, a
-    /// sixth of the samples, locating the edge to about a tenth of a pixel instead of a
+    /// quarter of the samples, locating the edge to about a tenth of a pixel instead of a
     /// hundredth.
     pub coarse: bool,
 }
@@ -41,8 +41,10 @@ pub struct RimPoint {
 const STEP_PX: f64 = 0.5;
 const COARSE_STEP_PX: f64 = 1.0;
 const SMOOTH_SIGMA_PX: f64 = 1.0;
-/// Offsets along the tangent whose samples are averaged, to smooth texture along the rim.
-const TANGENTIAL_PX: [f64; 3] = [-1.0, 0.0, 1.0];
+/// Offsets along the tangent whose samples are averaged, to smooth texture along the rim; with
+/// normals 2 px apart, two profiles 1.5 px apart cover most of the rim at two-thirds the cost
+/// of three.
+const TANGENTIAL_PX: [f64; 2] = [-0.75, 0.75];
 
 /// Parameters t of `n` points spread uniformly in arc length around the ellipse.
 pub fn arc_length_parameters(e: &Ellipse, n: usize) -> Vec<f64> {
