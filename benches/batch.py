@@ -36,6 +36,8 @@ import glob, sys, time
 import cv2
 files = sorted(glob.glob(sys.argv[1] + "/**/*.jpg", recursive=True))
 repeat = int(sys.argv[2])
+if len(sys.argv) > 3:
+    cv2.setNumThreads(int(sys.argv[3]))
 best = float("inf")
 for _ in range(repeat):
     t = time.perf_counter()
@@ -159,11 +161,13 @@ def main():
     ms1, msn, mso = (1e3 * t / n for t in (t1, tn, to))
 
     py, why = recipe_python(work)
-    recipe_ms = None
+    recipes = []
     if py:
-        r = parse(run([py, "-c", RECIPE, str(frames), str(args.repeat)]).stdout.replace(" ", "\n"))
-        recipe_ms = 1e3 * float(r["recipe_s"]) / n
-        recipe_info = "OpenCV %s, %s threads" % (r["opencv"], r["threads"])
+        # As installed (OpenCV's own threads on every core), and held to one core as orifice's
+        # --jobs 1 is.
+        for threads in ([], ["1"]):
+            r = parse(run([py, "-c", RECIPE, str(frames), str(args.repeat), *threads]).stdout.replace(" ", "\n"))
+            recipes.append((1e3 * float(r["recipe_s"]) / n, "OpenCV %s, %s thread%s" % (r["opencv"], r["threads"], "" if r["threads"] == "1" else "s")))
 
     mem = None
     if args.memory_frames > 0:
@@ -188,9 +192,9 @@ def main():
     print("| orifice measure --jobs 1 | %.2f | %.1f | %.2f x decode (target <= 1.3) |" % (ms1, 1e3 / ms1, ms1 / decode_ms))
     print("| orifice measure --jobs %d | %.2f | %.1f | %.2f x one core (target >= 1.8) |" % (cores, msn, 1e3 / msn, ms1 / msn))
     print("| orifice measure --jobs 1 --overlays | %.2f | %.1f | +%.2f ms/frame for overlays |" % (mso, 1e3 / mso, mso - ms1))
-    if recipe_ms is not None:
+    for recipe_ms, recipe_info in recipes:
         print("| OpenCV recipe, one Python process (%s) | %.2f | %.1f | orifice --jobs 1 at %.2f x its speed (target >= 1) |" % (recipe_info, recipe_ms, 1e3 / recipe_ms, recipe_ms / ms1))
-    else:
+    if not recipes:
         print("| OpenCV recipe | not run: %s | | |" % why)
     print()
     print("peak memory: --jobs 1 %.0f MB, --jobs %d %.0f MB over %d frames" % (rss1, cores, rssn, n))

@@ -423,18 +423,24 @@ fn beta_cf(a: f64, b: f64, x: f64) -> f64 {
 
 /// The regularized incomplete beta function I_x(a, b) (Numerical Recipes 3rd ed. §6.4).
 pub fn regularized_incomplete_beta(a: f64, b: f64, x: f64) -> f64 {
+    incomplete_beta_xy(a, b, x, 1.0 - x)
+}
+
+/// I_x(a, b) given both x and y = 1 − x, so a caller that knows y more precisely than 1 − x
+/// (x near 1) keeps its digits.
+fn incomplete_beta_xy(a: f64, b: f64, x: f64, y: f64) -> f64 {
     if x <= 0.0 {
         return 0.0;
     }
-    if x >= 1.0 {
+    if y <= 0.0 {
         return 1.0;
     }
-    let ln_bt = ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (-x).ln_1p();
+    let ln_bt = ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * y.ln();
     let bt = ln_bt.exp();
     if x < (a + 1.0) / (a + b + 2.0) {
         bt * beta_cf(a, b, x) / a
     } else {
-        1.0 - bt * beta_cf(b, a, 1.0 - x) / b
+        1.0 - bt * beta_cf(b, a, y) / b
     }
 }
 
@@ -519,7 +525,10 @@ fn student_t_upper_tail_abs(t: f64, df: f64) -> f64 {
     if t.is_infinite() {
         return 0.0;
     }
-    0.5 * regularized_incomplete_beta(0.5 * df, 0.5, df / (df + t * t))
+    let t2 = t * t;
+    // Near t = 0, x = df/(df + t²) rounds towards 1 and 1 − x computed from it loses its
+    // digits; t²/(df + t²) is the same number without the cancellation.
+    0.5 * incomplete_beta_xy(0.5 * df, 0.5, df / (df + t2), t2 / (df + t2))
 }
 
 /// CDF of Student's t distribution with `df` > 0 degrees of freedom.
@@ -1192,6 +1201,17 @@ mod tests {
     }
 
     #[test]
+    fn the_cdf_near_zero_keeps_its_digits_for_large_df() {
+        let (p, df) = (0.5000209489590312, 1391.944973796229);
+        let t = student_t_quantile(p, df);
+        assert!(
+            (student_t_cdf(t, df) - p).abs() < 1e-12,
+            "{}",
+            student_t_cdf(t, df) - p
+        );
+    }
+
+    #[test]
     fn wrong_order_lists_increasing_neighbours() {
         let mut rows = Vec::new();
         for (v, a) in [(1.0, [3.0, 3.1]), (2.0, [3.5, 3.6]), (3.0, [1.0, 1.1])] {
@@ -1206,6 +1226,7 @@ mod tests {
     proptest! {
         #[test]
         fn quantile_inverts_cdf(p in 0.001f64..0.999, df in 0.5f64..2000.0) {
+            // (Once failed at p = 0.5000209, df = 1392: 1 − x cancelled near t = 0.)
             // ln Γ of large arguments limits I_x to ~1e-12 absolute for df ~ 1000.
             let t = student_t_quantile(p, df);
             prop_assert!((student_t_cdf(t, df) - p).abs() < 1e-10);
