@@ -162,7 +162,7 @@ const MAX_REFINE_ATTEMPTS: usize = 4;
 /// Perimeter (px) per normal of the first, guiding rim pass.
 const GUIDE_SPACING_PX: f64 = 6.0;
 /// Perimeter (px) per normal of the final rim pass.
-const RIM_SPACING_PX: f64 = 2.0;
+const RIM_SPACING_PX: f64 = 3.0;
 
 /// Longer side of the reduced working image (px).
 pub const REDUCED_SIZE: u32 = 192;
