@@ -73,15 +73,7 @@ const MAX_AXIS_OVER_SPREAD: f64 = 20.0;
 /// [`FitError::TooFewInliers`] if the consensus is below `opts.min_inlier_fraction`;
 /// [`FitError::NonFinite`] also for a non-finite or non-positive threshold.
 pub fn fit_robust(points: &[(f64, f64)], opts: &RobustOptions) -> Result<RobustFit, FitError> {
-    check_finite(points)?;
-    if !(opts.inlier_threshold_px.is_finite() && opts.inlier_threshold_px > 0.0) {
-        return Err(FitError::NonFinite);
-    }
-    let n = points.len();
-    if n < 5 {
-        return Err(FitError::TooFewPoints { n });
-    }
-    let needed = ((opts.min_inlier_fraction.clamp(0.0, 1.0) * n as f64).ceil() as usize).max(5);
+    let needed = consensus_needed(points, opts)?;
     let norm = Normalisation::of(points)?;
     let q: Vec<(f64, f64)> = points.iter().map(|&p| norm.apply(p)).collect();
     let thr = opts.inlier_threshold_px / norm.scale;
@@ -100,6 +92,12 @@ pub fn fit_robust_from(
     start: &Ellipse,
     opts: &RobustOptions,
 ) -> Result<RobustFit, FitError> {
+    let needed = consensus_needed(points, opts)?;
+    refine_consensus(points, *start, needed, opts)
+}
+
+/// Checks the input and returns how many inliers the final fit needs.
+fn consensus_needed(points: &[(f64, f64)], opts: &RobustOptions) -> Result<usize, FitError> {
     check_finite(points)?;
     if !(opts.inlier_threshold_px.is_finite() && opts.inlier_threshold_px > 0.0) {
         return Err(FitError::NonFinite);
@@ -108,8 +106,7 @@ pub fn fit_robust_from(
     if n < 5 {
         return Err(FitError::TooFewPoints { n });
     }
-    let needed = ((opts.min_inlier_fraction.clamp(0.0, 1.0) * n as f64).ceil() as usize).max(5);
-    refine_consensus(points, *start, needed, opts)
+    Ok(((opts.min_inlier_fraction.clamp(0.0, 1.0) * n as f64).ceil() as usize).max(5))
 }
 
 /// Rounds of (fit on the inliers, re-selection by exact distance) until the set is stable.
