@@ -7,7 +7,7 @@
 //! - `reduce`: block averaging to the working image (about 256 px across);
 //! - `illumination`: the illumination model of both polarities on the reduced image;
 //! - `find`: reduction, illumination and candidate search (both polarities);
-//! - `rim`: the final sub-pixel rim pass around the true ellipse (2 px spacing, ±4 px);
+//! - `rim`: the final sub-pixel rim pass around the true ellipse (the pipeline's spacing, ±4 px);
 //! - `fit`: the robust geometric fit of those rim points;
 //! - `find_hole`: everything after decoding, as `measure` runs it.
 
@@ -64,7 +64,7 @@ fn kernels(c: &mut Criterion) {
             bounds: (0.0, 0.0, w as f64, h as f64),
             coarse: false,
         };
-        let n = (truth.ellipse.perimeter_px() / 2.0).round() as usize;
+        let n = (truth.ellipse.perimeter_px() / segment::RIM_SPACING_PX).round() as usize;
         g.bench_function("rim", |b| {
             b.iter(|| rim::search(black_box(&gray), &truth.ellipse, n, &search))
         });

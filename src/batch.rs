@@ -424,13 +424,8 @@ pub fn measure_file(
         Ok(b) => b,
         Err(msg) => return fail(msg),
     };
-    let (sha, img) = match std::fs::read(&input.path) {
-        Ok(bytes) => (
-            Some(image_io::sha256_hex(&bytes)),
-            backend.decode(&bytes, cfg.max_pixels),
-        ),
-        Err(e) => (None, Err(e.into())),
-    };
+    let (sha, img) =
+        image_io::load_with(&input.path, |bytes| backend.decode(bytes, cfg.max_pixels));
     let img = match img {
         Ok(img) => img,
         Err(e) => {

@@ -163,8 +163,10 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
     s
 }
 
-/// Decode an in-memory file (format detected from its content, not its name).
-pub fn decode(bytes: &[u8], max_pixels: u64) -> Result<DynamicImage, ImageIoError> {
+/// The checks every decoder makes before touching a pixel: a non-empty file in a supported
+/// format (from its content, not its name), a JPEG with its end-of-image marker, and a header
+/// within `max_pixels`. Returns the format.
+pub fn check_header(bytes: &[u8], max_pixels: u64) -> Result<ImageFormat, ImageIoError> {
     if bytes.is_empty() {
         return Err(ImageIoError::Empty);
     }
@@ -176,20 +178,25 @@ pub fn decode(bytes: &[u8], max_pixels: u64) -> Result<DynamicImage, ImageIoErro
         _ => return Err(ImageIoError::Unsupported),
     };
     if format == ImageFormat::Jpeg {
-        let tail = &bytes[bytes.len().saturating_sub(JPEG_TAIL_BYTES)..];
-        if !tail.windows(2).any(|w| w == [0xFF, 0xD9]) {
-            return Err(ImageIoError::TruncatedJpeg);
-        }
+        check_jpeg_end(bytes)?;
     }
-    let format_name = format!("{format:?}").to_uppercase();
-    let decode_error = |e: image::ImageError| ImageIoError::Decode {
-        format: format_name.clone(),
-        reason: e.to_string(),
-    };
-    // Read the header first so an oversized image is refused before any pixel is allocated.
-    let (width, height) = ImageReader::with_format(Cursor::new(bytes), format)
+    let (width, height) = reader
         .into_dimensions()
-        .map_err(decode_error)?;
+        .map_err(|e| decode_error(format, e.to_string()))?;
+    check_size(width, height, max_pixels)?;
+    Ok(format)
+}
+
+fn check_jpeg_end(bytes: &[u8]) -> Result<(), ImageIoError> {
+    let tail = &bytes[bytes.len().saturating_sub(JPEG_TAIL_BYTES)..];
+    if tail.windows(2).any(|w| w == [0xFF, 0xD9]) {
+        Ok(())
+    } else {
+        Err(ImageIoError::TruncatedJpeg)
+    }
+}
+
+fn check_size(width: u32, height: u32, max_pixels: u64) -> Result<(), ImageIoError> {
     if width as u64 * height as u64 > max_pixels {
         return Err(ImageIoError::TooLarge {
             width,
@@ -197,12 +204,29 @@ pub fn decode(bytes: &[u8], max_pixels: u64) -> Result<DynamicImage, ImageIoErro
             max_pixels,
         });
     }
+    Ok(())
+}
+
+/// A decoder's complaint about data in `format`.
+pub fn decode_error(format: ImageFormat, reason: String) -> ImageIoError {
+    ImageIoError::Decode {
+        format: format!("{format:?}").to_uppercase(),
+        reason,
+    }
+}
+
+/// Decode an in-memory file (format detected from its content, not its name).
+pub fn decode(bytes: &[u8], max_pixels: u64) -> Result<DynamicImage, ImageIoError> {
+    // The header first, so an oversized image is refused before any pixel is allocated.
+    let format = check_header(bytes, max_pixels)?;
     let mut reader = ImageReader::with_format(Cursor::new(bytes), format);
     let mut limits = Limits::default();
     // Room for the largest decoded buffer (4 channels × 32-bit float) plus decoder scratch.
     limits.max_alloc = Some(max_pixels.saturating_mul(16).max(512 << 20));
     reader.limits(limits);
-    reader.decode().map_err(decode_error)
+    reader
+        .decode()
+        .map_err(|e| decode_error(format, e.to_string()))
 }
 
 /// Decode an in-memory file to a [`Grey`] frame. JPEGs go straight to their luma channel;
@@ -242,54 +266,46 @@ pub fn decode_grey(bytes: &[u8], max_pixels: u64) -> Result<Grey, ImageIoError> 
 /// A JPEG decoded to its Y (luma) channel only, with the same checks as [`decode`].
 fn decode_jpeg_luma(bytes: &[u8], max_pixels: u64) -> Result<Grey, ImageIoError> {
     use zune_core::{bytestream::ZCursor, colorspace::ColorSpace, options::DecoderOptions};
-    let tail = &bytes[bytes.len().saturating_sub(JPEG_TAIL_BYTES)..];
-    if !tail.windows(2).any(|w| w == [0xFF, 0xD9]) {
-        return Err(ImageIoError::TruncatedJpeg);
-    }
-    let decode_error = |e: zune_jpeg::errors::DecodeErrors| ImageIoError::Decode {
-        format: "JPEG".into(),
-        reason: e.to_string(),
-    };
+    // The checks of `check_header`, on the header zune reads anyway.
+    check_jpeg_end(bytes)?;
+    let zune_error =
+        |e: zune_jpeg::errors::DecodeErrors| decode_error(ImageFormat::Jpeg, e.to_string());
     let options = DecoderOptions::default()
         .set_strict_mode(false)
         .set_max_width(usize::MAX)
         .set_max_height(usize::MAX)
         .jpeg_set_out_colorspace(ColorSpace::Luma);
     let mut decoder = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
-    decoder.decode_headers().map_err(decode_error)?;
+    decoder.decode_headers().map_err(zune_error)?;
     let (width, height) = decoder
         .dimensions()
         .expect("dimensions are known once the headers are decoded");
     let (width, height) = (width as u32, height as u32);
-    if width as u64 * height as u64 > max_pixels {
-        return Err(ImageIoError::TooLarge {
-            width,
-            height,
-            max_pixels,
-        });
-    }
-    let pixels = decoder.decode().map_err(decode_error)?;
+    check_size(width, height, max_pixels)?;
+    let pixels = decoder.decode().map_err(zune_error)?;
     image::GrayImage::from_raw(width, height, pixels)
         .map(Grey::U8)
-        .ok_or_else(|| ImageIoError::Decode {
-            format: "JPEG".into(),
-            reason: "decoder returned fewer pixels than the header announces".into(),
+        .ok_or_else(|| {
+            decode_error(
+                ImageFormat::Jpeg,
+                "decoder returned fewer pixels than the header announces".into(),
+            )
         })
-}
-
-/// Read and decode a file to a [`Grey`] frame, with its SHA-256 as for [`load`].
-pub fn load_grey(path: &Path, max_pixels: u64) -> (Option<String>, Result<Grey, ImageIoError>) {
-    match std::fs::read(path) {
-        Ok(bytes) => (Some(sha256_hex(&bytes)), decode_grey(&bytes, max_pixels)),
-        Err(e) => (None, Err(e.into())),
-    }
 }
 
 /// Read and decode a file. The SHA-256 of the bytes comes back whenever the file could be read,
 /// even if it could not be decoded, so the run record identifies every input.
 pub fn load(path: &Path, max_pixels: u64) -> (Option<String>, Result<DynamicImage, ImageIoError>) {
+    load_with(path, |bytes| decode(bytes, max_pixels))
+}
+
+/// [`load`] with another decoder (a measuring backend's, say).
+pub fn load_with<T>(
+    path: &Path,
+    decode: impl FnOnce(&[u8]) -> Result<T, ImageIoError>,
+) -> (Option<String>, Result<T, ImageIoError>) {
     match std::fs::read(path) {
-        Ok(bytes) => (Some(sha256_hex(&bytes)), decode(&bytes, max_pixels)),
+        Ok(bytes) => (Some(sha256_hex(&bytes)), decode(&bytes)),
         Err(e) => (None, Err(e.into())),
     }
 }

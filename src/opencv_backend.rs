@@ -26,7 +26,7 @@
 
 use crate::backend::Backend;
 use crate::ellipse::{check_finite, rms_distance, Ellipse, FitError};
-use crate::image_io::{Grey, GreyImage, ImageIoError, JPEG_TAIL_BYTES};
+use crate::image_io::{self, Grey, GreyImage, ImageIoError};
 use crate::segment::rim::{arc_length_parameters, RimPoint};
 use crate::segment::{
     ClassifiedRimPoint, Detection, Flag, HoleFit, Polarity, Roi, SegmentOptions, HIGH_RESIDUAL_PX,
@@ -115,11 +115,9 @@ impl Backend for OpencvBackend {
     }
 
     fn decode(&self, bytes: &[u8], max_pixels: u64) -> Result<Grey, ImageIoError> {
-        let format = check_header(bytes, max_pixels)?;
-        let decode_error = |reason: String| ImageIoError::Decode {
-            format: format.to_string(),
-            reason,
-        };
+        // The Rust backend's checks and messages, before OpenCV sees the bytes.
+        let format = image_io::check_header(bytes, max_pixels)?;
+        let decode_error = |reason: String| image_io::decode_error(format, reason);
         one_opencv_thread();
         let buf = Mat::from_slice(bytes).map_err(|e| decode_error(e.to_string()))?;
         let flags = imgcodecs::IMREAD_GRAYSCALE
@@ -147,42 +145,6 @@ fn one_opencv_thread() {
     ONCE.call_once(|| {
         let _ = core::set_num_threads(1);
     });
-}
-
-/// Refuse, from the header, what the Rust backend refuses: empty files, formats orifice does not
-/// read, JPEGs without their end marker (OpenCV would fill the missing rows in grey) and images
-/// above the pixel limit (before a pixel is allocated). Returns the format's name.
-fn check_header(bytes: &[u8], max_pixels: u64) -> Result<&'static str, ImageIoError> {
-    use image::ImageFormat;
-    if bytes.is_empty() {
-        return Err(ImageIoError::Empty);
-    }
-    let reader = image::ImageReader::new(std::io::Cursor::new(bytes)).with_guessed_format()?;
-    let format = match reader.format() {
-        Some(ImageFormat::Jpeg) => "JPEG",
-        Some(ImageFormat::Png) => "PNG",
-        Some(ImageFormat::Tiff) => "TIFF",
-        Some(ImageFormat::Bmp) => "BMP",
-        _ => return Err(ImageIoError::Unsupported),
-    };
-    if format == "JPEG" {
-        let tail = &bytes[bytes.len().saturating_sub(JPEG_TAIL_BYTES)..];
-        if !tail.windows(2).any(|w| w == [0xFF, 0xD9]) {
-            return Err(ImageIoError::TruncatedJpeg);
-        }
-    }
-    let (width, height) = reader.into_dimensions().map_err(|e| ImageIoError::Decode {
-        format: format.into(),
-        reason: e.to_string(),
-    })?;
-    if width as u64 * height as u64 > max_pixels {
-        return Err(ImageIoError::TooLarge {
-            width,
-            height,
-            max_pixels,
-        });
-    }
-    Ok(format)
 }
 
 /// A decoded single-channel `Mat` as a [`Grey`] frame at its own depth.
@@ -233,9 +195,9 @@ const SHAPE_TOLERANCE: f64 = 0.15;
 /// side are pores and follicles, not holes (the Rust backend's limit).
 const MIN_RADIUS_FRACTION: f64 = 0.04;
 
-/// With a scale, the equivalent radius must be within this factor of the expected one (the
-/// Rust backend's `implausible_size` range).
-const SIZE_RANGE: (f64, f64) = (0.33, 3.0);
+/// With a scale, the equivalent radius must be within the Rust backend's `implausible_size`
+/// range of the expected one.
+const SIZE_RANGE: (f64, f64) = crate::segment::PLAUSIBLE_SIZE_RATIO;
 
 /// Width (natural log) of the size prior `exp(−ln²(r/r0) / 2w²)`.
 const SIZE_PRIOR_LOG_WIDTH: f64 = 0.5;
@@ -433,12 +395,7 @@ fn measure(best: &Candidate, cands: &[Candidate], roi: Roi, opts: &SegmentOption
     if fit_rms_px > HIGH_RESIDUAL_PX {
         flags.push(Flag::HighResidual);
     }
-    let (hx, hy) = e.half_extents();
-    let inside = e.center_x_px - hx >= roi.x as f64
-        && e.center_y_px - hy >= roi.y as f64
-        && e.center_x_px + hx <= (roi.x + roi.w) as f64 - 1.0
-        && e.center_y_px + hy <= (roi.y + roi.h) as f64 - 1.0;
-    if best.touches_border || !inside {
+    if best.touches_border || !crate::segment::inside(&e, roi) {
         flags.push(Flag::TouchesBorder);
     }
     if let Some(r0) = opts.expected_radius_px {

@@ -123,10 +123,10 @@ pub fn flatten(img: &Reduced, polarity: Polarity) -> Reduced {
 #[derive(Debug, Clone)]
 pub struct Illumination {
     vals: Vec<f64>,
+    /// Median of the block medians (1.0 without blocks).
+    median: f64,
     design: Option<Vec<Row>>,
     start: Vec<f64>,
-    sx: f64,
-    sy: f64,
 }
 
 impl Illumination {
@@ -154,8 +154,10 @@ impl Illumination {
             }
         }
         let n = xs.len();
-        let p = (DEGREE + 1) * (DEGREE + 2) / 2;
-        let (design, start) = if n < 2 * p {
+        let mut sorted = vals.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted.get(n / 2).copied().unwrap_or(1.0);
+        let (design, start) = if n < 2 * TERMS {
             (None, Vec::new())
         } else {
             let mut m = Vec::new();
@@ -173,22 +175,18 @@ impl Illumination {
         };
         Illumination {
             vals,
+            median,
             design,
             start,
-            sx,
-            sy,
         }
     }
 
     /// The image divided by the illumination surface fitted for this polarity (tissue ≈ 1).
     pub fn flatten(&self, img: &Reduced, polarity: Polarity) -> Reduced {
-        let (vals, sx, sy) = (&self.vals, self.sx, self.sy);
+        let sx = 2.0 / img.width as f64;
+        let sy = 2.0 / img.height as f64;
         let coeffs = robust_poly_fit(self, polarity);
-        let floor = {
-            let mut v = vals.clone();
-            v.sort_by(f64::total_cmp);
-            0.1 * v.get(v.len() / 2).copied().unwrap_or(1.0).max(1e-3)
-        };
+        let floor = 0.1 * self.median.max(1e-3);
         let mut out = vec![0f32; img.data.len()];
         for y in 0..img.height {
             let yn = (y as f64 + 0.5) * sy - 1.0;
@@ -228,11 +226,7 @@ const QUADRIC_TERMS: usize = 6;
 
 fn robust_poly_fit(ill: &Illumination, polarity: Polarity) -> Vec<f64> {
     let vals = &ill.vals[..];
-    let n = vals.len();
-    let p = (DEGREE + 1) * (DEGREE + 2) / 2;
-    let mut sorted = vals.to_vec();
-    sorted.sort_by(f64::total_cmp);
-    let median = sorted.get(n / 2).copied().unwrap_or(1.0);
+    let (n, p, median) = (vals.len(), TERMS, ill.median);
     let mut coeffs = vec![0.0; p];
     coeffs[0] = median;
     let Some(design) = &ill.design else {

@@ -91,6 +91,9 @@ pub enum Flag {
 pub const PARTIAL_RIM_COVERAGE: f64 = 0.8;
 /// Below this rim coverage no hole is reported.
 pub const MIN_RIM_COVERAGE: f64 = 0.35;
+/// With a scale, a hole whose equivalent radius is outside this range of multiples of the
+/// expected one is flagged `implausible_size`.
+pub const PLAUSIBLE_SIZE_RATIO: (f64, f64) = (0.33, 3.0);
 /// Above this RMS residual (px) a measurement is flagged `high_residual`.
 pub const HIGH_RESIDUAL_PX: f64 = 1.0;
 
@@ -162,7 +165,7 @@ const MAX_REFINE_ATTEMPTS: usize = 4;
 /// Perimeter (px) per normal of the first, guiding rim pass.
 const GUIDE_SPACING_PX: f64 = 6.0;
 /// Perimeter (px) per normal of the final rim pass.
-const RIM_SPACING_PX: f64 = 3.0;
+pub const RIM_SPACING_PX: f64 = 3.0;
 
 /// Longer side of the reduced working image (px).
 pub const REDUCED_SIZE: u32 = 192;
@@ -414,12 +417,12 @@ fn refine<P: GreyPixel>(
     if robust.fit.rms_px > HIGH_RESIDUAL_PX {
         flags.push(Flag::HighResidual);
     }
-    if !inside(&ellipse, bounds) {
+    if !inside(&ellipse, roi) {
         flags.push(Flag::TouchesBorder);
     }
     if let Some(r0) = opts.expected_radius_px {
         let ratio = (ellipse.r1_px * ellipse.r2_px).sqrt() / r0;
-        if !(0.33..=3.0).contains(&ratio) {
+        if !(PLAUSIBLE_SIZE_RATIO.0..=PLAUSIBLE_SIZE_RATIO.1).contains(&ratio) {
             flags.push(Flag::ImplausibleSize);
         }
     }
@@ -472,13 +475,14 @@ fn rim_scatter_px(e: &Ellipse, points: &[(f64, f64)]) -> f64 {
     1.4826 * *m
 }
 
-/// Is the ellipse wholly inside the rectangle (its axis-aligned bounding box test)?
-fn inside(e: &Ellipse, (x0, y0, x1, y1): (f64, f64, f64, f64)) -> bool {
+/// Is the ellipse wholly inside the searched area (its axis-aligned bounding box test)? If not,
+/// it is flagged `touches_border`.
+pub fn inside(e: &Ellipse, roi: Roi) -> bool {
     let (hx, hy) = e.half_extents();
-    e.center_x_px - hx >= x0
-        && e.center_y_px - hy >= y0
-        && e.center_x_px + hx <= x1 - 1.0
-        && e.center_y_px + hy <= y1 - 1.0
+    e.center_x_px - hx >= roi.x as f64
+        && e.center_y_px - hy >= roi.y as f64
+        && e.center_x_px + hx <= (roi.x + roi.w) as f64 - 1.0
+        && e.center_y_px + hy <= (roi.y + roi.h) as f64 - 1.0
 }
 
 #[cfg(test)]

@@ -41,9 +41,8 @@ pub struct RimPoint {
 const STEP_PX: f64 = 0.5;
 const COARSE_STEP_PX: f64 = 1.0;
 const SMOOTH_SIGMA_PX: f64 = 1.0;
-/// Offsets along the tangent whose samples are averaged, to smooth texture along the rim; with
-/// normals 2 px apart, two profiles 1.5 px apart cover most of the rim at two-thirds the cost
-/// of three.
+/// Offsets along the tangent whose samples are averaged, to smooth texture along the rim: two
+/// profiles 1.5 px apart cost two-thirds of three and measured as accurately.
 const TANGENTIAL_PX: [f64; 2] = [-0.75, 0.75];
 
 /// Parameters t of `n` points spread uniformly in arc length around the ellipse.
@@ -107,10 +106,9 @@ pub fn search<P: GreyPixel>(
     let dkernel: Vec<f32> = (0..2 * dpad + 1)
         .map(|m| {
             let at = |i: isize| {
-                kernel
-                    .get(i as usize)
-                    .copied()
-                    .filter(|_| i >= 0)
+                usize::try_from(i)
+                    .ok()
+                    .and_then(|i| kernel.get(i).copied())
                     .unwrap_or(0.0)
             };
             let m = m as isize;
@@ -195,17 +193,6 @@ fn gaussian_kernel(sigma: f64) -> Vec<f32> {
 #[inline]
 fn in_bounds(x: f64, y: f64, (bx0, by0, bx1, by1): (f64, f64, f64, f64)) -> bool {
     x >= bx0 && y >= by0 && x <= bx1 - 1.0 && y <= by1 - 1.0
-}
-
-/// Bilinear sample at (x, y) with pixel centres at integers; `None` outside `bounds`.
-#[inline]
-pub fn sample<P: GreyPixel>(
-    gray: &GreyImage<P>,
-    x: f64,
-    y: f64,
-    bounds: (f64, f64, f64, f64),
-) -> Option<f32> {
-    (in_bounds(x, y, bounds) && x >= 0.0 && y >= 0.0).then(|| bilinear(gray, x, y))
 }
 
 /// Bilinear sample at a point known to be inside the image with x, y ≥ 0 (clamped to the last
