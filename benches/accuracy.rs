@@ -2,11 +2,15 @@
 //!
 //!     cargo bench --bench accuracy                 # 40 standard + 40 hard frames
 //!     cargo bench --bench accuracy -- --count 100 --seed 7 --frames
+//!     cargo bench --bench accuracy -- --validation ../shared/data/validation
 //!
 //! Frames come from `orifice synth` at its default sizes (4:3, 1280×960 to 2048×1536; the hole
 //! spans a third to three quarters of the frame height), are decoded from their JPEG bytes and
 //! measured with their true scale, exactly as `orifice measure` would. Prints the accuracy table
-//! per kind and the time per frame (decode + measure, one thread).
+//! per kind and the time per frame (decode + measure, one thread). With `--validation DIR`, it
+//! then measures every set under DIR (any folder with a `truth.csv`: frames from another
+//! generator, real crops with annotated outlines; see `orifice::validation`) and prints the
+//! same table, or for annotated crops the ratio of measured to annotated area.
 
 use orifice::accuracy::{evaluate, measure_synthetic_frame};
 use orifice::batch::MeasureConfig;
@@ -77,6 +81,67 @@ fn main() {
                     f.center_error_px.unwrap_or(f64::NAN),
                     t.r1_px.unwrap_or(f64::NAN),
                     t.flags
+                );
+            }
+            println!();
+        }
+    }
+    if let Some(i) = args.iter().position(|a| a == "--validation") {
+        let Some(dir) = args.get(i + 1) else {
+            eprintln!("--validation needs a folder");
+            std::process::exit(2);
+        };
+        validation(std::path::Path::new(dir), &cfg, per_frame);
+    }
+}
+
+fn validation(dir: &std::path::Path, cfg: &MeasureConfig, per_frame: bool) {
+    use orifice::validation::{evaluate_set, find_sets, SetReport};
+    let sets = find_sets(dir);
+    if sets.is_empty() {
+        eprintln!("{}: no folder with a truth.csv", dir.display());
+        std::process::exit(2);
+    }
+    println!("validation sets under {}\n", dir.display());
+    for set in sets {
+        let name = set.strip_prefix(dir).unwrap_or(&set).display().to_string();
+        let clock = Instant::now();
+        let (report, rows) = match evaluate_set(&set, cfg) {
+            Ok(r) => r,
+            Err(e) => {
+                eprintln!("{e}");
+                continue;
+            }
+        };
+        let ms = 1000.0 * clock.elapsed().as_secs_f64() / rows.len().max(1) as f64;
+        match &report {
+            SetReport::Frames(r) => print!("{}", r.summary.to_text(&name)),
+            SetReport::Masks(m) => print!("{}", m.to_text(&name)),
+        }
+        println!("time per frame (read + decode + measure, 1 thread): {ms:.1} ms\n");
+        if per_frame {
+            for row in &rows {
+                let area = row.ellipse().map(|e| e.area_px2()).unwrap_or(f64::NAN);
+                let error = match &report {
+                    SetReport::Frames(r) => r
+                        .frames
+                        .iter()
+                        .find(|f| f.file == row.file)
+                        .and_then(|f| f.area_error_pct)
+                        .map(|e| format!("area {e:+8.3} %")),
+                    SetReport::Masks(m) => m
+                        .ratios
+                        .iter()
+                        .find(|(f, _)| *f == row.file)
+                        .map(|(_, q)| format!("ratio {q:.3}")),
+                };
+                println!(
+                    "  {:48} {:>8} {:>16}  area {area:>10.1} px²  {} {}",
+                    row.file,
+                    row.status.to_string(),
+                    error.unwrap_or_default(),
+                    row.flags,
+                    row.message
                 );
             }
             println!();

@@ -66,9 +66,9 @@ fn kernels(c: &mut Criterion) {
         };
         let n = (truth.ellipse.perimeter_px() / segment::RIM_SPACING_PX).round() as usize;
         g.bench_function("rim", |b| {
-            b.iter(|| rim::search(black_box(&gray), &truth.ellipse, n, &search))
+            b.iter(|| rim::search(black_box(&gray), &truth.ellipse, n, None, &search))
         });
-        let points: Vec<(f64, f64)> = rim::search(&gray, &truth.ellipse, n, &search)
+        let points: Vec<(f64, f64)> = rim::search(&gray, &truth.ellipse, n, None, &search)
             .into_iter()
             .flatten()
             .map(|p| (p.x, p.y))

@@ -471,6 +471,7 @@ pub fn measure_image(
             row.fit_rms_px = Some(fit.fit_rms_px);
             row.rim_coverage = Some(fit.rim_coverage);
             row.flags = segment::join_flags(&fit.flags);
+            row.set_rim_shape(fit.area_rim_px2, fit.irregularity_pct, px_per_mm);
             (row, Some(fit))
         }
         Ok(Detection::NoHole(reason)) => {

@@ -26,6 +26,7 @@ pub mod segment;
 pub mod simulate;
 pub mod stats;
 pub mod synth;
+pub mod validation;
 
 pub use ellipse::Ellipse;
 pub use measurement::{Measurement, Status};

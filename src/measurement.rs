@@ -9,7 +9,7 @@ use std::fmt;
 use crate::ellipse::Ellipse;
 
 /// The columns of `measurements.csv`, in order.
-pub const COLUMNS: [&str; 16] = [
+pub const COLUMNS: [&str; 19] = [
     "file",
     "velocity_mm_s",
     "status",
@@ -26,6 +26,9 @@ pub const COLUMNS: [&str; 16] = [
     "rim_coverage",
     "flags",
     "message",
+    "area_rim_px2",
+    "area_rim_mm2",
+    "irregularity_pct",
 ];
 
 /// Outcome of measuring one image.
@@ -89,6 +92,16 @@ pub struct Measurement {
     pub flags: String,
     /// Why the status is `no_hole` or `error`; empty otherwise.
     pub message: String,
+    /// Area enclosed by the located rim itself, lobes and all (px²); the ellipse's area is
+    /// π·r1·r2.
+    #[serde(default)]
+    pub area_rim_px2: Option<f64>,
+    /// [`Measurement::area_rim_px2`] in mm² (with a scale).
+    #[serde(default)]
+    pub area_rim_mm2: Option<f64>,
+    /// RMS distance of the rim from the ellipse, in % of the equivalent radius √(r1·r2).
+    #[serde(default)]
+    pub irregularity_pct: Option<f64>,
 }
 
 impl Measurement {
@@ -111,6 +124,9 @@ impl Measurement {
             rim_coverage: None,
             flags: String::new(),
             message: String::new(),
+            area_rim_px2: None,
+            area_rim_mm2: None,
+            irregularity_pct: None,
         }
     }
 
@@ -143,6 +159,19 @@ impl Measurement {
         }
     }
 
+    /// Fill the rim-shape columns: the rim's enclosed area (px², and mm² with a scale) and its
+    /// irregularity.
+    pub fn set_rim_shape(
+        &mut self,
+        area_rim_px2: f64,
+        irregularity_pct: f64,
+        px_per_mm: Option<f64>,
+    ) {
+        self.area_rim_px2 = Some(area_rim_px2);
+        self.area_rim_mm2 = px_per_mm.map(|s| area_rim_px2 / (s * s));
+        self.irregularity_pct = Some(irregularity_pct);
+    }
+
     /// The fitted ellipse, when the row has one.
     pub fn ellipse(&self) -> Option<Ellipse> {
         Some(Ellipse::new(
@@ -172,7 +201,10 @@ mod tests {
         let text = String::from_utf8(w.into_inner().unwrap()).unwrap();
         let header = text.lines().next().unwrap();
         assert_eq!(header, COLUMNS.join(","));
-        assert_eq!(text.lines().nth(1).unwrap(), "a.jpg,,no_hole,,,,,,,,,,,,,");
+        assert_eq!(
+            text.lines().nth(1).unwrap(),
+            "a.jpg,,no_hole,,,,,,,,,,,,,,,,"
+        );
     }
 
     #[test]

@@ -414,6 +414,8 @@ fn measure(best: &Candidate, cands: &[Candidate], roi: Roi, opts: &SegmentOption
                 x,
                 y,
                 strength: 0.0,
+                inner: 0.0,
+                outer: 0.0,
             },
             accepted: e.signed_distance(x, y).abs() <= RIM_TOLERANCE_PX,
         })
@@ -425,7 +427,24 @@ fn measure(best: &Candidate, cands: &[Candidate], roi: Roi, opts: &SegmentOption
         flags,
         polarity: best.polarity,
         rim,
+        // The contour's own polygon: pixel centres, so about half a pixel inside the edge.
+        area_rim_px2: polygon_area_px2(&best.points),
+        irregularity_pct: 100.0 * fit_rms_px / (e.r1_px * e.r2_px).sqrt(),
+        rim_evidence: 0.0,
     })
+}
+
+/// Area of a closed polygon (the shoelace formula), px².
+fn polygon_area_px2(points: &[(f64, f64)]) -> f64 {
+    let n = points.len();
+    let twice: f64 = (0..n)
+        .map(|i| {
+            let (x0, y0) = points[i];
+            let (x1, y1) = points[(i + 1) % n];
+            x0 * y1 - x1 * y0
+        })
+        .sum();
+    0.5 * twice.abs()
 }
 
 /// Fraction of the ellipse's perimeter, cut into arcs of about 2 px, whose arc holds the foot

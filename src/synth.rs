@@ -157,6 +157,8 @@ impl Truth {
         m.fit_rms_px = Some(0.0);
         m.rim_coverage = Some(self.visible_fraction);
         m.flags = self.features.clone();
+        // The drawn rim is the ellipse itself.
+        m.set_rim_shape(self.ellipse.area_px2(), 0.0, Some(self.px_per_mm));
         m
     }
 }
@@ -1956,7 +1958,7 @@ mod tests {
         let csv = truth_csv(&[]);
         assert_eq!(
             csv.lines().next().unwrap(),
-            "file,velocity_mm_s,status,center_x_px,center_y_px,r1_px,r2_px,angle_deg,px_per_mm,r1_mm,r2_mm,area_mm2,fit_rms_px,rim_coverage,flags,message"
+            "file,velocity_mm_s,status,center_x_px,center_y_px,r1_px,r2_px,angle_deg,px_per_mm,r1_mm,r2_mm,area_mm2,fit_rms_px,rim_coverage,flags,message,area_rim_px2,area_rim_mm2,irregularity_pct"
         );
     }
 
@@ -2061,7 +2063,7 @@ mod tests {
         assert_eq!(lines[0], crate::measurement::COLUMNS.join(","));
         assert_eq!(lines.len(), 6);
         let f: Vec<&str> = lines[2].split(',').collect();
-        assert_eq!(f.len(), 16);
+        assert_eq!(f.len(), crate::measurement::COLUMNS.len());
         assert_eq!(
             (f[0], f[1], f[2], f[12], f[15]),
             ("v040/hole_0001.jpg", "40.0", "ok", "0.0", "")

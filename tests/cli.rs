@@ -11,7 +11,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 const HEADER: &str = "file,velocity_mm_s,status,center_x_px,center_y_px,r1_px,r2_px,angle_deg,\
-px_per_mm,r1_mm,r2_mm,area_mm2,fit_rms_px,rim_coverage,flags,message";
+px_per_mm,r1_mm,r2_mm,area_mm2,fit_rms_px,rim_coverage,flags,message,area_rim_px2,area_rim_mm2,\
+irregularity_pct";
 
 type Row = BTreeMap<String, String>;
 

@@ -221,6 +221,35 @@ impl Illumination {
     }
 }
 
+/// The image divided by one tissue level instead of a surface: the median of the tissue side of
+/// the image's Otsu split (the brighter side for a dark hole). The surface fit tolerates a hole
+/// covering up to half the frame; in a tight crop the hole covers more and the surface follows
+/// it, while one level cannot, so the candidates of both are tried.
+pub fn flatten_constant(img: &Reduced, polarity: Polarity) -> Reduced {
+    let top = img.data.iter().fold(0f32, |m, &v| m.max(v)).max(1e-6);
+    // Otsu reads values in [0, 1.5]: scale the brightest pixel to 1.
+    let scaled: Vec<f32> = img.data.iter().map(|v| v / top).collect();
+    let level = super::candidates::otsu(&scaled).map_or(1.0, |t| {
+        let tissue: Vec<f64> = scaled
+            .iter()
+            .filter(|&&v| (v > t) == (polarity != Polarity::Bright))
+            .map(|&v| v as f64)
+            .collect();
+        crate::stats::median(&tissue)
+    });
+    let level = if level.is_finite() && level > 0.0 {
+        level
+    } else {
+        1.0
+    } as f32;
+    Reduced {
+        width: img.width,
+        height: img.height,
+        factor: img.factor,
+        data: scaled.iter().map(|v| v / level).collect(),
+    }
+}
+
 /// Terms of the quadric the fit starts with, before the quartic terms are freed.
 const QUADRIC_TERMS: usize = 6;
 

@@ -325,7 +325,7 @@ fn percentile(values: &[f32], q: f64) -> f32 {
 }
 
 /// Otsu's threshold (Otsu 1979) of contrast values in [0, 1.5], if the histogram is not flat.
-fn otsu(values: &[f32]) -> Option<f32> {
+pub(super) fn otsu(values: &[f32]) -> Option<f32> {
     const BINS: usize = 256;
     const TOP: f32 = 1.5;
     let mut hist = [0u64; BINS];

@@ -15,8 +15,9 @@ pub mod candidates;
 pub mod labelling;
 pub mod morphology;
 pub mod rim;
+pub mod rim_model;
 
-use crate::ellipse::{fit_robust, fit_robust_from, Ellipse, RobustOptions};
+use crate::ellipse::{fit_robust, Ellipse, RobustOptions};
 #[cfg(test)]
 use crate::image_io::GrayF32;
 use crate::image_io::{Grey, GreyImage, GreyPixel};
@@ -81,7 +82,8 @@ pub enum Flag {
     PartialRim,
     /// Another, distinct region was nearly as convincing a hole.
     MultipleCandidates,
-    /// The rim points scatter more than [`HIGH_RESIDUAL_PX`] about the ellipse.
+    /// The rim points scatter more than [`HIGH_RESIDUAL_PX`] about the smooth rim (the
+    /// ellipse with its lobes; see [`rim_model`]).
     HighResidual,
     /// With a scale: the hole's size is far from what the needle makes.
     ImplausibleSize,
@@ -89,12 +91,15 @@ pub enum Flag {
 
 /// Below this rim coverage a measurement is flagged `partial_rim`.
 pub const PARTIAL_RIM_COVERAGE: f64 = 0.8;
-/// Below this rim coverage no hole is reported.
-pub const MIN_RIM_COVERAGE: f64 = 0.35;
+/// Below this rim coverage no hole is reported. The rim stage follows a torn rim whole, so the
+/// rim of a real hole is found on three quarters of its perimeter or more even under a flap
+/// (0.72 at the least over the validation frames and pores); an outline found on less than half
+/// is a pore, a follicle or texture, not a hole whose other half can be extrapolated.
+pub const MIN_RIM_COVERAGE: f64 = 0.5;
 /// With a scale, a hole whose equivalent radius is outside this range of multiples of the
 /// expected one is flagged `implausible_size`.
 pub const PLAUSIBLE_SIZE_RATIO: (f64, f64) = (0.33, 3.0);
-/// Above this RMS residual (px) a measurement is flagged `high_residual`.
+/// Above this robust scatter about the smooth rim (px) a measurement is flagged `high_residual`.
 pub const HIGH_RESIDUAL_PX: f64 = 1.0;
 
 impl Flag {
@@ -144,6 +149,16 @@ pub struct HoleFit {
     pub polarity: Polarity,
     /// The last pass's rim points, accepted and rejected (for overlays).
     pub rim: Vec<ClassifiedRimPoint>,
+    /// Area enclosed by the located rim itself, lobes and all (px²): what a traced outline
+    /// encloses (ImageJ's Area of a traced ROI). Where no rim point was accepted the smooth
+    /// rim model stands in.
+    pub area_rim_px2: f64,
+    /// RMS distance of the accepted rim points from the ellipse, in % of the equivalent radius
+    /// √(r1·r2): how far the rim is from an exact ellipse.
+    pub irregularity_pct: f64,
+    /// Edge evidence of the rim: the sum over accepted points of edge strength times the
+    /// perimeter each stands for (grey levels); compares hypotheses of the same frame.
+    pub rim_evidence: f64,
 }
 
 /// The outcome of looking for a hole.
@@ -221,21 +236,8 @@ pub fn find_hole<P: GreyPixel>(
     let roi = searched_area(opts.roi, fw, fh)?;
     let factor = background::reduction_factor(roi.w, roi.h, REDUCED_SIZE);
     let reduced = background::reduce(gray, roi.x, roi.y, roi.w, roi.h, factor);
-    let copts = candidates::CandidateOptions {
-        expected_radius: opts.expected_radius_px.map(|r| r / factor as f64),
-    };
-    let polarities: &[Polarity] = match opts.polarity {
-        Polarity::Auto => &[Polarity::Dark, Polarity::Bright],
-        Polarity::Dark => &[Polarity::Dark],
-        Polarity::Bright => &[Polarity::Bright],
-    };
-    let illumination = background::Illumination::of(&reduced);
-    let mut cands: Vec<candidates::Candidate> = polarities
-        .iter()
-        .flat_map(|&p| candidates::find(&illumination.flatten(&reduced, p), p, &copts))
-        .collect();
-    cands.sort_by(|a, b| b.score.total_cmp(&a.score));
-    let Some(best) = cands.first().cloned() else {
+    let cands = all_candidates(&reduced, factor, opts);
+    let Some(best) = cands.first() else {
         let what = match opts.polarity {
             Polarity::Auto => "darker or brighter than",
             Polarity::Dark => "darker than",
@@ -251,16 +253,30 @@ pub fn find_hole<P: GreyPixel>(
             best.score
         )));
     }
+    let frame = Frame {
+        gray,
+        reduced: &reduced,
+        factor,
+        roi,
+        opts,
+    };
     // A candidate whose rim cannot be confirmed (an inner grey level of a shaded hole, say)
     // hands over to the next: the same hole at another level, or another object.
-    let mut first_reason = None;
-    for cand in cands
+    let viable: Vec<&candidates::Candidate> = cands
         .iter()
         .filter(|c| c.score >= MIN_CANDIDATE_SCORE)
-        .take(MAX_REFINE_ATTEMPTS)
-    {
-        match refine(gray, cand, &cands, &reduced, factor, roi, opts) {
-            found @ Detection::Found(_) => return Ok(found),
+        .collect();
+    let mut first_reason = None;
+    for (i, cand) in viable.iter().take(MAX_REFINE_ATTEMPTS).enumerate() {
+        match refine(&frame, cand, &cands) {
+            Detection::Found(fit) => {
+                return Ok(Detection::Found(widest_confirmed(
+                    &frame,
+                    fit,
+                    &viable[i + 1..],
+                    &cands,
+                )));
+            }
             Detection::NoHole(reason) => {
                 first_reason.get_or_insert(reason);
             }
@@ -271,16 +287,340 @@ pub fn find_hole<P: GreyPixel>(
     ))
 }
 
-/// Measure the rim around one candidate.
-fn refine<P: GreyPixel>(
-    gray: &GreyImage<P>,
-    best: &candidates::Candidate,
-    cands: &[candidates::Candidate],
+/// Candidates of every polarity tried, from both flattenings of the illumination, best first.
+fn all_candidates(
     reduced: &background::Reduced,
     factor: usize,
-    roi: Roi,
     opts: &SegmentOptions,
+) -> Vec<candidates::Candidate> {
+    let copts = candidates::CandidateOptions {
+        expected_radius: opts.expected_radius_px.map(|r| r / factor as f64),
+    };
+    let polarities: &[Polarity] = match opts.polarity {
+        Polarity::Auto => &[Polarity::Dark, Polarity::Bright],
+        Polarity::Dark => &[Polarity::Dark],
+        Polarity::Bright => &[Polarity::Bright],
+    };
+    let illumination = background::Illumination::of(reduced);
+    let mut cands: Vec<candidates::Candidate> = polarities
+        .iter()
+        .flat_map(|&p| {
+            let surface = candidates::find(&illumination.flatten(reduced, p), p, &copts);
+            // One level stands in for the surface only where the surface cannot: for a hole
+            // covering much of the frame. Elsewhere uneven light makes its own dark and bright
+            // regions under one level.
+            let frame_px = (reduced.width * reduced.height) as f64;
+            let level = candidates::find(&background::flatten_constant(reduced, p), p, &copts)
+                .into_iter()
+                .filter(move |c| c.ellipse.area_px2() >= LEVEL_MIN_AREA_FRACTION * frame_px);
+            surface.into_iter().chain(level)
+        })
+        .collect();
+    cands.sort_by(|a, b| b.score.total_cmp(&a.score));
+    cands
+}
+
+/// A candidate found under one tissue level (not the illumination surface) is kept only if it
+/// covers at least this fraction of the searched area: the surface fit's least-median start
+/// tolerates a hole up to about half the frame, so below a fifth the surface's candidates are
+/// the right ones.
+const LEVEL_MIN_AREA_FRACTION: f64 = 0.2;
+
+/// What every rim search of a frame shares.
+struct Frame<'a, P: GreyPixel> {
+    gray: &'a GreyImage<P>,
+    reduced: &'a background::Reduced,
+    factor: usize,
+    roi: Roi,
+    opts: &'a SegmentOptions,
+}
+
+/// A hole measured inside a larger dark (or bright) region may be an inner grey level of the
+/// real hole: shading, a highlight, a hole filling most of the frame. Every weaker candidate
+/// that encloses the measured centre and is larger is measured too, and the one whose rim has
+/// the most edge evidence is kept: the opening itself, never a region inside it.
+fn widest_confirmed<P: GreyPixel>(
+    frame: &Frame<P>,
+    found: HoleFit,
+    rest: &[&candidates::Candidate],
+    all: &[candidates::Candidate],
+) -> HoleFit {
+    let mut best = found;
+    for cand in rest.iter().take(MAX_ENCLOSING_ATTEMPTS * 4) {
+        let e = frame.full_resolution(&cand.ellipse);
+        let (cx, cy) = (best.ellipse.center_x_px, best.ellipse.center_y_px);
+        let larger = e.area_px2() > ENCLOSING_AREA_RATIO * best.ellipse.area_px2();
+        if !(larger && e.signed_distance(cx, cy) < 0.0) {
+            continue;
+        }
+        if let Detection::Found(fit) = refine(frame, cand, all) {
+            if fit.rim_evidence > best.rim_evidence {
+                best = fit;
+            }
+        }
+    }
+    best
+}
+
+/// Enclosing candidates measured after the first confirmed hole, at most.
+const MAX_ENCLOSING_ATTEMPTS: usize = 2;
+/// A candidate encloses a measured hole when it contains its centre and is this much larger.
+const ENCLOSING_AREA_RATIO: f64 = 1.3;
+
+impl<P: GreyPixel> Frame<'_, P> {
+    /// A reduced-image ellipse at full resolution.
+    fn full_resolution(&self, e: &Ellipse) -> Ellipse {
+        let k = self.factor as f64;
+        Ellipse::new(
+            self.reduced.to_full(e.center_x_px) + self.roi.x as f64,
+            self.reduced.to_full(e.center_y_px) + self.roi.y as f64,
+            e.r1_px * k,
+            e.r2_px * k,
+            e.angle_rad,
+        )
+    }
+
+    fn bounds(&self) -> (f64, f64, f64, f64) {
+        let r = self.roi;
+        (
+            r.x as f64,
+            r.y as f64,
+            (r.x + r.w) as f64,
+            (r.y + r.h) as f64,
+        )
+    }
+
+    /// Rim points along `n` normals of `guide` (windows moved by `centres`), with the index of
+    /// the normal each was found on; edges weaker than a fifth of the median are left out.
+    fn locate(
+        &self,
+        guide: &Ellipse,
+        n: usize,
+        centres: Option<&[f64]>,
+        half_width_px: f64,
+        outward_sign: f32,
+        coarse: bool,
+    ) -> Vec<(usize, rim::RimPoint)> {
+        let found = rim::search(
+            self.gray,
+            guide,
+            n,
+            centres,
+            &rim::RimSearch {
+                half_width_px,
+                outward_sign,
+                bounds: self.bounds(),
+                coarse,
+            },
+        );
+        consistent_steps(strong_points(&found), outward_sign)
+    }
+}
+
+/// A rim point lies on the step from hole to tissue: the grey levels on its two sides are in
+/// the ratio of the hole's to the tissue's (a ratio that the illumination, common to both
+/// sides, leaves alone). Points whose ratio is far from the median of the rim are on another
+/// step: the edge of a flap over the hole (flap on the inner side), the flap's own outline
+/// over the tissue, a hair's edge, a highlight. Far means beyond [`STEP_SIGMAS`] robust standard
+/// deviations of the ratio, and never closer than [`STEP_MIN_TOLERANCE`] of the contrast.
+fn consistent_steps(
+    points: Vec<(usize, rim::RimPoint)>,
+    outward_sign: f32,
+) -> Vec<(usize, rim::RimPoint)> {
+    let ratio = |p: &rim::RimPoint| {
+        let (dark, bright) = if outward_sign > 0.0 {
+            (p.inner, p.outer)
+        } else {
+            (p.outer, p.inner)
+        };
+        f64::from(dark) / f64::from(bright).max(1e-9)
+    };
+    let ratios: Vec<f64> = points.iter().map(|(_, p)| ratio(p)).collect();
+    if ratios.len() < 12 {
+        return points;
+    }
+    let median = crate::stats::median(&ratios);
+    let deviations: Vec<f64> = ratios.iter().map(|q| (q - median).abs()).collect();
+    let sigma = 1.4826 * crate::stats::median(&deviations);
+    let tolerance = (STEP_SIGMAS * sigma).max(STEP_MIN_TOLERANCE * (1.0 - median).abs());
+    points
+        .into_iter()
+        .zip(ratios)
+        .filter(|(_, q)| (q - median).abs() <= tolerance)
+        .map(|(p, _)| p)
+        .collect()
+}
+
+/// Rim points whose side-to-side grey ratio is within this many robust standard deviations of
+/// the rim's median ratio are on the hole's own step.
+const STEP_SIGMAS: f64 = 4.0;
+/// …and always within this fraction of the rim's contrast (1 − median ratio), for rims so even
+/// that their ratios hardly scatter.
+const STEP_MIN_TOLERANCE: f64 = 0.15;
+
+/// Measure the rim around one candidate: a coarse pass to correct the reduced image's ellipse,
+/// a pass over a band wide enough for the rim's lobes, then a narrow pass along the smooth rim
+/// that pass found (see [`rim_model`]).
+fn refine<P: GreyPixel>(
+    frame: &Frame<P>,
+    best: &candidates::Candidate,
+    cands: &[candidates::Candidate],
 ) -> Detection {
+    let mut flags = candidate_flags(best, cands);
+    let e0 = frame.full_resolution(&best.ellipse);
+    let outward_sign = if best.polarity == Polarity::Bright {
+        -1.0
+    } else {
+        1.0
+    };
+    let no_points = |found: usize| {
+        Detection::NoHole(format!(
+            "only {found} rim points found around the candidate at ({:.0}, {:.0})",
+            e0.center_x_px, e0.center_y_px
+        ))
+    };
+    // 1. The guide: the reduced image knows the rim to about a block. Its consensus admits the
+    //    lobes of a torn rim (a share of the radius), since it only has to land near the rim.
+    let k = frame.factor as f64;
+    let n = normals(&e0, GUIDE_SPACING_PX);
+    let points = frame.locate(&e0, n, None, 2.0 * k + 5.0, outward_sign, true);
+    if points.len() < 12 {
+        return no_points(points.len());
+    }
+    let xy: Vec<(f64, f64)> = points.iter().map(|(_, p)| (p.x, p.y)).collect();
+    let radius0 = (e0.r1_px * e0.r2_px).sqrt();
+    let guide = match fit_robust(
+        &xy,
+        &RobustOptions {
+            inlier_threshold_px: (0.5 * rim_model::MAX_IRREGULARITY * radius0).max(2.0),
+            max_trials: 500,
+            seed: 0x0e11_fa5e,
+            min_inlier_fraction: 0.3,
+            geometric: false,
+        },
+    ) {
+        Ok(r) => r.fit.ellipse,
+        Err(e) => return Detection::NoHole(format!("rim does not fit an ellipse: {e}")),
+    };
+    // 2. The whole rim, in a band that holds its lobes.
+    let radius = (guide.r1_px * guide.r2_px).sqrt();
+    let band = rim_model::MAX_IRREGULARITY * radius + BAND_MARGIN_PX;
+    let n = normals(&guide, RIM_SPACING_PX);
+    let points = frame.locate(&guide, n, None, band, outward_sign, false);
+    if points.len() < 12 {
+        return no_points(points.len());
+    }
+    let model_opts = rim_model::RimModelOptions::default();
+    let xy: Vec<(f64, f64)> = points.iter().map(|(_, p)| (p.x, p.y)).collect();
+    let model = match rim_model::fit_rim(&xy, &guide, &model_opts) {
+        Ok(m) => m,
+        Err(e) => return Detection::NoHole(format!("rim does not fit an ellipse: {e}")),
+    };
+    // 3. Along the smooth rim, in a band that follows its scatter: where a hair or a highlight
+    //    hid the rim from the wide pass, the rim's own weaker edge is found here.
+    let guide = model.ellipse;
+    let n = normals(&guide, RIM_SPACING_PX);
+    let params = rim::arc_length_parameters(&guide, n);
+    let centres: Vec<f64> = params.iter().map(|&t| model.lobes.at(t)).collect();
+    let band = (NARROW_BAND_SIGMAS * model.scatter_px).max(MIN_NARROW_BAND_PX);
+    let points = frame.locate(&guide, n, Some(&centres), band, outward_sign, false);
+    if points.len() < 12 {
+        return no_points(points.len());
+    }
+    let xy: Vec<(f64, f64)> = points.iter().map(|(_, p)| (p.x, p.y)).collect();
+    let model = match rim_model::fit_rim(&xy, &guide, &model_opts) {
+        Ok(m) => m,
+        Err(e) => return Detection::NoHole(format!("rim does not fit an ellipse: {e}")),
+    };
+    // The rim of a hole confirms its blob; a rim that wandered far from it belongs to something
+    // else (a follicle's halo, a wrinkle), so there is no hole to report.
+    let ellipse = model.ellipse;
+    let size_ratio = (ellipse.r1_px * ellipse.r2_px / (e0.r1_px * e0.r2_px)).sqrt();
+    let shift = (ellipse.center_x_px - e0.center_x_px).hypot(ellipse.center_y_px - e0.center_y_px);
+    if !(0.67..=1.5).contains(&size_ratio) || shift > 0.5 * radius0 {
+        return Detection::NoHole(format!(
+            "the rim found does not confirm the candidate at ({:.0}, {:.0}): size ratio {size_ratio:.2}, shift {shift:.0} px",
+            e0.center_x_px, e0.center_y_px
+        ));
+    }
+    let accepted = model.accepted.iter().filter(|&&a| a).count();
+    let rim_coverage = accepted as f64 / n as f64;
+    if rim_coverage < MIN_RIM_COVERAGE {
+        return Detection::NoHole(format!(
+            "rim found on only {:.0} % of the perimeter of the candidate at ({:.0}, {:.0})",
+            100.0 * rim_coverage,
+            ellipse.center_x_px,
+            ellipse.center_y_px
+        ));
+    }
+    if rim_coverage < PARTIAL_RIM_COVERAGE {
+        flags.push(Flag::PartialRim);
+    }
+    if model.scatter_px > HIGH_RESIDUAL_PX {
+        flags.push(Flag::HighResidual);
+    }
+    if !inside(&ellipse, frame.roi) {
+        flags.push(Flag::TouchesBorder);
+    }
+    if let Some(r0) = frame.opts.expected_radius_px {
+        let ratio = (ellipse.r1_px * ellipse.r2_px).sqrt() / r0;
+        if !(PLAUSIBLE_SIZE_RATIO.0..=PLAUSIBLE_SIZE_RATIO.1).contains(&ratio) {
+            flags.push(Flag::ImplausibleSize);
+        }
+    }
+    flags.sort();
+    let spacing_px = guide.perimeter_px() / n as f64;
+    let mut offsets: Vec<Option<f64>> = vec![None; n];
+    let mut rim_evidence = 0.0;
+    for ((i, p), &ok) in points.iter().zip(&model.accepted) {
+        if ok {
+            offsets[*i] = Some(ellipse.signed_distance(p.x, p.y));
+            rim_evidence += p.strength as f64 * spacing_px;
+        }
+    }
+    // The rim's own parameters on the final ellipse, for its enclosed area.
+    let rim_params: Vec<f64> = params
+        .iter()
+        .zip(&centres)
+        .map(|(&t, &c)| {
+            let (x, y) = guide.point_at(t);
+            let (nx, ny) = guide.outward_normal_at(t);
+            model.parameter_of(x + c * nx, y + c * ny)
+        })
+        .collect();
+    let area_rim_px2 = rim_model::enclosed_area_px2(&model, &rim_params, &offsets);
+    let rim = points
+        .into_iter()
+        .zip(&model.accepted)
+        .map(|((_, point), &accepted)| ClassifiedRimPoint { point, accepted })
+        .collect();
+    Detection::Found(HoleFit {
+        ellipse,
+        fit_rms_px: model.rms_px,
+        rim_coverage,
+        flags,
+        polarity: best.polarity,
+        rim,
+        area_rim_px2,
+        irregularity_pct: 100.0 * model.rms_px / (ellipse.r1_px * ellipse.r2_px).sqrt(),
+        rim_evidence,
+    })
+}
+
+/// Beyond the lobes, the wide pass's band also covers the guide's own error (px).
+const BAND_MARGIN_PX: f64 = 3.0;
+/// The narrow pass searches ± this many of the wide pass's robust standard deviations…
+const NARROW_BAND_SIGMAS: f64 = 5.0;
+/// … and never less than this (px): the edge's own blur moves its maximum by about a pixel.
+const MIN_NARROW_BAND_PX: f64 = 2.0;
+
+/// Normals for one per `spacing_px` of the ellipse's perimeter.
+fn normals(e: &Ellipse, spacing_px: f64) -> usize {
+    ((e.perimeter_px() / spacing_px).round() as usize).clamp(64, 4096)
+}
+
+/// The flags a candidate earns before its rim is measured.
+fn candidate_flags(best: &candidates::Candidate, cands: &[candidates::Candidate]) -> Vec<Flag> {
     let mut flags = Vec::new();
     let distinct_rival = cands.iter().filter(|c| !std::ptr::eq(*c, best)).any(|c| {
         let d = (c.ellipse.center_x_px - best.ellipse.center_x_px)
@@ -297,154 +637,12 @@ fn refine<P: GreyPixel>(
     if low_contrast {
         flags.push(Flag::LowContrast);
     }
-
-    let k = factor as f64;
-    let e0 = Ellipse::new(
-        reduced.to_full(best.ellipse.center_x_px) + roi.x as f64,
-        reduced.to_full(best.ellipse.center_y_px) + roi.y as f64,
-        best.ellipse.r1_px * k,
-        best.ellipse.r2_px * k,
-        best.ellipse.angle_rad,
-    );
-    let bounds = (
-        roi.x as f64,
-        roi.y as f64,
-        (roi.x + roi.w) as f64,
-        (roi.y + roi.h) as f64,
-    );
-    let outward_sign = if best.polarity == Polarity::Bright {
-        -1.0
-    } else {
-        1.0
-    };
-    // Wide first pass (the reduced image knows the rim to about a block), then a narrow one
-    // around the refined ellipse that can no longer reach highlights or hairs nearby. The
-    // second pass's band and inlier threshold follow the scatter of the first pass's inliers:
-    // about 1 px for a clean elliptical rim, wider for a ragged real one, which is then fitted
-    // as a whole (and flagged `high_residual`) instead of being cut down to a few arcs.
-    let mut pass = (2.0 * k + 5.0, 2.0);
-    let mut guide = e0;
-    let mut result = None;
-    for i in 0..2 {
-        let (half_width_px, threshold_px) = pass;
-        // The first pass only guides the second, so it samples sparsely; the second samples a
-        // normal every RIM_SPACING_PX px of perimeter, each averaging two parallel profiles
-        // 1.5 px apart, so consecutive normals still see most of every stretch of the rim.
-        let spacing_px = if i == 0 {
-            GUIDE_SPACING_PX
-        } else {
-            RIM_SPACING_PX
-        };
-        let n = ((guide.perimeter_px() / spacing_px).round() as usize).clamp(64, 4096);
-        let found = rim::search(
-            gray,
-            &guide,
-            n,
-            &rim::RimSearch {
-                half_width_px,
-                outward_sign,
-                bounds,
-                coarse: i == 0,
-            },
-        );
-        let points: Vec<rim::RimPoint> = strong_points(&found);
-        if points.len() < 12 {
-            return Detection::NoHole(format!(
-                "only {} rim points found around the candidate at ({:.0}, {:.0})",
-                points.len(),
-                e0.center_x_px,
-                e0.center_y_px
-            ));
-        }
-        let xy: Vec<(f64, f64)> = points.iter().map(|p| (p.x, p.y)).collect();
-        let robust_opts = RobustOptions {
-            inlier_threshold_px: threshold_px,
-            max_trials: 500,
-            seed: 0x0e11_fa5e ^ i as u64,
-            min_inlier_fraction: 0.3,
-            geometric: i > 0,
-        };
-        // The second pass searched a narrow band around the first pass's robust fit: its
-        // consensus starts from that ellipse rather than from random samples.
-        let fitted = if i == 0 {
-            fit_robust(&xy, &robust_opts)
-        } else {
-            fit_robust_from(&xy, &guide, &robust_opts)
-        };
-        let robust = match fitted {
-            Ok(r) => r,
-            Err(e) => return Detection::NoHole(format!("rim does not fit an ellipse: {e}")),
-        };
-        guide = robust.fit.ellipse;
-        // The scatter of the inliers only: hairs and flaps (outliers) must not widen the band.
-        let inliers: Vec<(f64, f64)> = xy
-            .iter()
-            .zip(&robust.inliers)
-            .filter(|(_, &ok)| ok)
-            .map(|(p, _)| *p)
-            .collect();
-        let scatter = rim_scatter_px(&guide, &inliers);
-        let threshold = (3.0 * scatter).min(0.15 * guide.r2_px).max(1.0);
-        pass = (threshold + 3.0, threshold);
-        result = Some((robust, points, n));
-    }
-    let (robust, points, n) = result.expect("at least one pass ran");
-    // The rim of a hole confirms its blob; a rim that wandered far from it belongs to something
-    // else (a follicle's halo, a wrinkle), so there is no hole to report.
-    let refined = robust.fit.ellipse;
-    let size_ratio = (refined.r1_px * refined.r2_px / (e0.r1_px * e0.r2_px)).sqrt();
-    let shift = (refined.center_x_px - e0.center_x_px).hypot(refined.center_y_px - e0.center_y_px);
-    if !(0.67..=1.5).contains(&size_ratio) || shift > 0.5 * (e0.r1_px * e0.r2_px).sqrt() {
-        return Detection::NoHole(format!(
-            "the rim found does not confirm the candidate at ({:.0}, {:.0}): size ratio {size_ratio:.2}, shift {shift:.0} px",
-            e0.center_x_px, e0.center_y_px
-        ));
-    }
-    let accepted = robust.inliers.iter().filter(|&&a| a).count();
-    let rim_coverage = accepted as f64 / n as f64;
-    let ellipse = robust.fit.ellipse;
-    if rim_coverage < MIN_RIM_COVERAGE {
-        return Detection::NoHole(format!(
-            "rim found on only {:.0} % of the perimeter of the candidate at ({:.0}, {:.0})",
-            100.0 * rim_coverage,
-            ellipse.center_x_px,
-            ellipse.center_y_px
-        ));
-    }
-    if rim_coverage < PARTIAL_RIM_COVERAGE {
-        flags.push(Flag::PartialRim);
-    }
-    if robust.fit.rms_px > HIGH_RESIDUAL_PX {
-        flags.push(Flag::HighResidual);
-    }
-    if !inside(&ellipse, roi) {
-        flags.push(Flag::TouchesBorder);
-    }
-    if let Some(r0) = opts.expected_radius_px {
-        let ratio = (ellipse.r1_px * ellipse.r2_px).sqrt() / r0;
-        if !(PLAUSIBLE_SIZE_RATIO.0..=PLAUSIBLE_SIZE_RATIO.1).contains(&ratio) {
-            flags.push(Flag::ImplausibleSize);
-        }
-    }
-    flags.sort();
-    let rim = points
-        .into_iter()
-        .zip(robust.inliers)
-        .map(|(point, accepted)| ClassifiedRimPoint { point, accepted })
-        .collect();
-    Detection::Found(HoleFit {
-        ellipse,
-        fit_rms_px: robust.fit.rms_px,
-        rim_coverage,
-        flags,
-        polarity: best.polarity,
-        rim,
-    })
+    flags
 }
 
-/// Located points whose edge is at least a fifth as strong as the median: weaker maxima are
-/// texture where the rim is hidden (under a flap), not the rim.
-fn strong_points(found: &[Option<rim::RimPoint>]) -> Vec<rim::RimPoint> {
+/// Located points whose edge is at least a fifth as strong as the median, with the index of
+/// their normal: weaker maxima are texture where the rim is hidden (under a flap), not the rim.
+fn strong_points(found: &[Option<rim::RimPoint>]) -> Vec<(usize, rim::RimPoint)> {
     let mut strengths: Vec<f32> = found.iter().flatten().map(|p| p.strength).collect();
     if strengths.is_empty() {
         return Vec::new();
@@ -454,25 +652,9 @@ fn strong_points(found: &[Option<rim::RimPoint>]) -> Vec<rim::RimPoint> {
     let floor = 0.2 * *median;
     found
         .iter()
-        .flatten()
-        .filter(|p| p.strength >= floor)
-        .copied()
+        .enumerate()
+        .filter_map(|(i, p)| p.filter(|p| p.strength >= floor).map(|p| (i, p)))
         .collect()
-}
-
-/// Robust scatter of rim points about an ellipse: 1.4826 × the median absolute orthogonal
-/// distance (a standard deviation for Gaussian scatter, unmoved by a minority of outliers).
-fn rim_scatter_px(e: &Ellipse, points: &[(f64, f64)]) -> f64 {
-    let mut d: Vec<f64> = points
-        .iter()
-        .map(|&(x, y)| e.signed_distance(x, y).abs())
-        .collect();
-    if d.is_empty() {
-        return 0.0;
-    }
-    let mid = d.len() / 2;
-    let (_, m, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
-    1.4826 * *m
 }
 
 /// Is the ellipse wholly inside the searched area (its axis-aligned bounding box test)? If not,

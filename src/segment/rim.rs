@@ -36,7 +36,15 @@ pub struct RimPoint {
     pub y: f64,
     /// Peak derivative along the normal (grey levels per px, in the expected direction).
     pub strength: f32,
+    /// Mean grey level on the hole's side of the edge, [`LEVEL_OFFSETS_PX`] from it.
+    pub inner: f32,
+    /// Mean grey level on the tissue's side of the edge, as far from it.
+    pub outer: f32,
 }
+
+/// Distances (px) from a located edge at which the grey levels on its two sides are read: past
+/// the blur of the edge itself, close enough to stay on the hole and the tissue next to it.
+pub const LEVEL_OFFSETS_PX: [f64; 3] = [3.0, 4.0, 5.0];
 
 const STEP_PX: f64 = 0.5;
 const COARSE_STEP_PX: f64 = 1.0;
@@ -76,12 +84,16 @@ pub fn arc_length_parameters(e: &Ellipse, n: usize) -> Vec<f64> {
     out
 }
 
-/// Search the rim along `n` normals of `guide`; `None` where no edge of the expected sign is
-/// found inside the window or the window leaves the bounds.
+/// Search the rim along `n` normals of `guide`, at the parameters of
+/// [`arc_length_parameters`]; `None` where no edge of the expected sign is found inside the
+/// window or the window leaves the bounds. `centres[i]`, when given, moves normal i's window
+/// along the normal by that many px (outwards positive): where a smooth model of the rim
+/// expects it, rather than on the guide ellipse.
 pub fn search<P: GreyPixel>(
     gray: &GreyImage<P>,
     guide: &Ellipse,
     n: usize,
+    centres: Option<&[f64]>,
     opts: &RimSearch,
 ) -> Vec<Option<RimPoint>> {
     let (step_px, tangential): (f64, &[f64]) = if opts.coarse {
@@ -117,9 +129,14 @@ pub fn search<P: GreyPixel>(
         .collect();
     arc_length_parameters(guide, n)
         .into_iter()
-        .map(|t| {
-            let (px, py) = guide.point_at(t);
+        .enumerate()
+        .map(|(i, t)| {
             let (nx, ny) = guide.outward_normal_at(t);
+            let (px, py) = {
+                let (x, y) = guide.point_at(t);
+                let c = centres.map_or(0.0, |c| c[i]);
+                (x + c * nx, y + c * ny)
+            };
             let (tx, ty) = (-ny, nx);
             // The samples of a normal fill a rectangle: if its corners are in bounds, so is
             // every sample, and the inner loop needs no test.
@@ -171,10 +188,25 @@ pub fn search<P: GreyPixel>(
                 0.0
             };
             let s = ((j as isize - samples) as f64 + delta as f64) * step_px;
+            let (x, y) = (px + s * nx, py + s * ny);
+            let level = |side: f64| {
+                LEVEL_OFFSETS_PX
+                    .iter()
+                    .map(|&d| {
+                        let (bx0, by0, bx1, by1) = opts.bounds;
+                        let sx = (x + side * d * nx).clamp(bx0, bx1 - 1.0);
+                        let sy = (y + side * d * ny).clamp(by0, by1 - 1.0);
+                        bilinear(gray, sx, sy)
+                    })
+                    .sum::<f32>()
+                    / LEVEL_OFFSETS_PX.len() as f32
+            };
             Some(RimPoint {
-                x: px + s * nx,
-                y: py + s * ny,
+                x,
+                y,
                 strength: strength / (2.0 * step_px as f32),
+                inner: level(-1.0),
+                outer: level(1.0),
             })
         })
         .collect()
@@ -246,6 +278,7 @@ mod tests {
             &img,
             &guide,
             200,
+            None,
             &RimSearch {
                 half_width_px: 6.0,
                 outward_sign: 1.0,
@@ -278,7 +311,7 @@ mod tests {
             bounds: (0.0, 0.0, 120.0, 120.0),
             coarse: false,
         };
-        let pts: Vec<_> = search(&img, &truth, 64, &opts)
+        let pts: Vec<_> = search(&img, &truth, 64, None, &opts)
             .into_iter()
             .flatten()
             .collect();
@@ -287,7 +320,7 @@ mod tests {
             outward_sign: 1.0,
             ..opts
         };
-        let weak: Vec<_> = search(&img, &truth, 64, &wrong)
+        let weak: Vec<_> = search(&img, &truth, 64, None, &wrong)
             .into_iter()
             .flatten()
             .collect();
@@ -304,12 +337,13 @@ mod tests {
             bounds: (0.0, 0.0, 100.0, 100.0),
             coarse: false,
         };
-        let pts = search(&img, &e, 40, &opts);
+        let pts = search(&img, &e, 40, None, &opts);
         assert!(pts.iter().any(|p| p.is_none()));
         let pts = search(
             &img,
             &e,
             40,
+            None,
             &RimSearch {
                 coarse: true,
                 ..opts

@@ -1,0 +1,471 @@
+//! The rim as a torn hole has it: an ellipse plus smooth lobes, and which located edge points
+//! belong to it.
+//!
+//! The rim of a hole torn in tissue is not an exact ellipse: its radius wanders by a few per
+//! cent in smooth lobes. An inlier test at a fixed distance from one ellipse keeps only the
+//! arcs where the lobes happen to be small and extrapolates the rest, which on a 400 px hole
+//! with 2 % lobes is 40–60 % of the rim. So the rim is modelled as the ellipse E plus a smooth
+//! normal offset h(t) = Σ_{k=0..K} (aₖ cos kt + bₖ sin kt), t the parameter angle of E (see
+//! [`Ellipse`]), and E is the orthogonal-distance least-squares ellipse of the points that are
+//! rim: on a whole rim sampled evenly in arc length, the ellipse a person tracing the rim
+//! would draw, and the truth `orifice synth` gives for an irregular rim.
+//!
+//! A point is rim when it lies on the smooth curve E + h: within
+//! [`RimModelOptions::inlier_sigmas`] robust standard deviations of it (continuity along the
+//! rim), and no further from E than [`RimModelOptions::max_irregularity`] of the radius (a
+//! hole's rim, not a flap's edge). Hairs, cracks, highlights and flap edges break the
+//! continuity and fall out; lobes do not. The number of harmonics is chosen by the Bayesian
+//! information criterion, so an exact ellipse gets none and cannot bend towards a stray edge.
+//! E, h and the verdicts are refined in turn (iteratively reweighted least squares with
+//! Tukey's biweight for h: Beaton & Tukey, Technometrics 16(2), 1974).
+
+use crate::ellipse::{fit_geometric, Ellipse, FitError};
+use std::f64::consts::TAU;
+
+/// Tolerances of [`fit_rim`], each relative to the hole or to the measured scatter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RimModelOptions {
+    /// Highest lobe harmonic k; fewer when there are few points (at least ten per coefficient).
+    pub max_harmonic: usize,
+    /// A point is rim within this many robust standard deviations of the smooth rim.
+    pub inlier_sigmas: f64,
+    /// Floor of the robust standard deviation, px: sub-pixel edges on an ideal synthetic rim
+    /// scatter far less than texture lets a real one, and a model of a few harmonics cannot
+    /// follow a rim to better than this.
+    pub min_sigma_px: f64,
+    /// The same floor as a fraction of the equivalent radius, for large holes, whose
+    /// unmodelled fine structure grows with their size.
+    pub min_sigma_fraction: f64,
+    /// Largest distance from the ellipse, as a fraction of the equivalent radius √(r1·r2), of
+    /// a point that is still rim: torn rims deviate by a few per cent, flap edges and hairs by
+    /// more.
+    pub max_irregularity: f64,
+    /// Rounds of (lobes, verdicts, ellipse) at most; the verdicts are usually stable in three.
+    pub rounds: usize,
+}
+
+impl Default for RimModelOptions {
+    fn default() -> Self {
+        RimModelOptions {
+            max_harmonic: 12,
+            inlier_sigmas: 4.0,
+            min_sigma_px: 0.15,
+            min_sigma_fraction: 0.0005,
+            max_irregularity: MAX_IRREGULARITY,
+            rounds: 6,
+        }
+    }
+}
+
+/// Default of [`RimModelOptions::max_irregularity`]; also the search band of the rim stage.
+pub const MAX_IRREGULARITY: f64 = 0.05;
+
+/// Coefficients of the rim's smooth offset from its ellipse, h(t) = Σ_{k=0..} (aₖ cos kt +
+/// bₖ sin kt). Harmonics 0–2 stay small for the least-squares ellipse (they are nearly its own
+/// degrees of freedom); the lobes of a torn rim are k ≥ 3.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Lobes {
+    /// (aₖ, bₖ) for k = 0, 1, 2, …, px (b₀ is always 0).
+    pub coefficients: Vec<(f64, f64)>,
+}
+
+/// Harmonics below this are nearly the ellipse's own; the BIC counts them as free.
+const FIRST_LOBE: usize = 3;
+
+impl Lobes {
+    /// The rim's offset along E's outward normal at parameter t, px.
+    pub fn at(&self, t: f64) -> f64 {
+        self.coefficients
+            .iter()
+            .enumerate()
+            .map(|(i, &(a, b))| {
+                let (s, c) = ((i as f64) * t).sin_cos();
+                a * c + b * s
+            })
+            .sum()
+    }
+}
+
+/// The fitted rim.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RimModel {
+    /// The least-squares ellipse of the rim points, lobes taken off.
+    pub ellipse: Ellipse,
+    /// The smooth deviation of the rim from the ellipse.
+    pub lobes: Lobes,
+    /// `accepted[i]`: point i is on the rim.
+    pub accepted: Vec<bool>,
+    /// Robust standard deviation of the accepted points about the smooth rim (E + lobes), px.
+    pub scatter_px: f64,
+    /// RMS distance of the accepted points to the ellipse (lobes included), px.
+    pub rms_px: f64,
+}
+
+impl RimModel {
+    /// Parameter angle of a point relative to the model's ellipse (exact on the curve).
+    pub fn parameter_of(&self, x: f64, y: f64) -> f64 {
+        parameter_of(&self.ellipse, x, y)
+    }
+
+    /// The smooth rim's point at parameter t: E(t) moved along its normal by the lobes.
+    pub fn point_at(&self, t: f64) -> (f64, f64) {
+        let (px, py) = self.ellipse.point_at(t);
+        let (nx, ny) = self.ellipse.outward_normal_at(t);
+        let h = self.lobes.at(t);
+        (px + h * nx, py + h * ny)
+    }
+}
+
+/// Parameter angle t of (x, y) in the ellipse's own frame: the t with E(t) in its direction
+/// after scaling the axes to a circle.
+fn parameter_of(e: &Ellipse, x: f64, y: f64) -> f64 {
+    let (u, v) = e.world_to_local(x, y);
+    (v / e.r2_px).atan2(u / e.r1_px).rem_euclid(TAU)
+}
+
+/// Fits the rim model to located edge points, starting from an approximate ellipse.
+///
+/// Errors: [`FitError::TooFewInliers`] when fewer than five points stay rim, and the errors of
+/// [`fit_geometric`].
+pub fn fit_rim(
+    points: &[(f64, f64)],
+    start: &Ellipse,
+    opts: &RimModelOptions,
+) -> Result<RimModel, FitError> {
+    let n = points.len();
+    if n < 5 {
+        return Err(FitError::TooFewPoints { n });
+    }
+    let harmonics = harmonic_count(n, opts.max_harmonic);
+    let mut ellipse = *start;
+    let mut lobes = Lobes::default();
+    let mut accepted: Option<Vec<bool>> = None;
+    let mut scatter_px = f64::INFINITY;
+    for _ in 0..opts.rounds.max(1) {
+        let geometry = Geometry::of(&ellipse, points);
+        let radius = (ellipse.r1_px * ellipse.r2_px).sqrt();
+        let plausible: Vec<bool> = geometry
+            .distance
+            .iter()
+            .map(|d| d.abs() <= opts.max_irregularity * radius)
+            .collect();
+        let floor = opts.min_sigma_px.max(opts.min_sigma_fraction * radius);
+        (lobes, scatter_px) = select_lobes(&geometry, &plausible, harmonics, floor);
+        let limit = opts.inlier_sigmas * scatter_px;
+        let next: Vec<bool> = (0..n)
+            .map(|i| {
+                plausible[i] && (geometry.distance[i] - lobes.at(geometry.t[i])).abs() <= limit
+            })
+            .collect();
+        let count = next.iter().filter(|&&a| a).count();
+        if count < 5 {
+            return Err(FitError::TooFewInliers {
+                inliers: count,
+                total: n,
+                needed: 5,
+            });
+        }
+        let stable = accepted.as_ref() == Some(&next);
+        let rim: Vec<(f64, f64)> = (0..n).filter(|&i| next[i]).map(|i| points[i]).collect();
+        accepted = Some(next);
+        if stable {
+            break;
+        }
+        ellipse = fit_geometric(&rim, Some(ellipse))?.ellipse;
+    }
+    let accepted = accepted.expect("at least one round ran");
+    let geometry = Geometry::of(&ellipse, points);
+    let (ss, count) = geometry
+        .distance
+        .iter()
+        .zip(&accepted)
+        .filter(|(_, &a)| a)
+        .fold((0.0, 0usize), |(s, c), (d, _)| (s + d * d, c + 1));
+    Ok(RimModel {
+        ellipse,
+        lobes,
+        accepted,
+        scatter_px,
+        rms_px: (ss / count.max(1) as f64).sqrt(),
+    })
+}
+
+/// Harmonics 0..=K (K + 1 of them) with K at most `max` and at least ten points per
+/// coefficient.
+fn harmonic_count(n: usize, max: usize) -> usize {
+    (n / 20).min(max + 1)
+}
+
+/// Each point's parameter, signed distance and outward normal relative to an ellipse.
+struct Geometry {
+    t: Vec<f64>,
+    distance: Vec<f64>,
+    normal: Vec<(f64, f64)>,
+}
+
+impl Geometry {
+    fn of(e: &Ellipse, points: &[(f64, f64)]) -> Geometry {
+        let mut g = Geometry {
+            t: Vec::with_capacity(points.len()),
+            distance: Vec::with_capacity(points.len()),
+            normal: Vec::with_capacity(points.len()),
+        };
+        for &(x, y) in points {
+            let t = parameter_of(e, x, y);
+            g.t.push(t);
+            g.distance.push(e.signed_distance(x, y));
+            g.normal.push(e.outward_normal_at(t));
+        }
+        g
+    }
+}
+
+/// Tukey's biweight tuning constant (95 % efficiency at the normal distribution).
+const TUKEY_C: f64 = 4.685;
+/// Reweighting rounds of the lobe fit.
+const LOBE_ROUNDS: usize = 4;
+/// Ridge on the lobe coefficients, relative to the points per coefficient and growing as k⁴,
+/// so that harmonics cannot swing through a gap in the rim where no point holds them.
+const LOBE_RIDGE: f64 = 0.01;
+
+/// Harmonic counts tried (0..=K for K + 1 = the count): the ellipse's own 0–2 alone, then
+/// lobes up to k = 4, 6, 8 and 12; the largest is capped by [`harmonic_count`].
+const HARMONIC_COUNTS: [usize; 5] = [3, 5, 7, 9, 13];
+
+/// The lobes with the fewest harmonics that the rim asks for: of the counts of
+/// [`HARMONIC_COUNTS`], the one with the smallest Bayesian information criterion
+/// n·ln σ² + p·ln n (Schwarz, Ann. Statist. 6(2), 1978), σ the robust scatter about the
+/// smooth rim. An exact ellipse gets no lobes, so the lobes cannot bend towards a flap or a
+/// hair; a torn rim gets as many as its lobes need. The robust σ ignores a minority of stray
+/// points, so harmonics that only follow those do not pay for themselves.
+fn select_lobes(
+    g: &Geometry,
+    use_point: &[bool],
+    max_harmonics: usize,
+    floor: f64,
+) -> (Lobes, f64) {
+    let n = use_point.iter().filter(|&&u| u).count().max(1) as f64;
+    let bic =
+        |sigma: f64, harmonics: usize| n * (sigma * sigma).ln() + (2 * harmonics) as f64 * n.ln();
+    let first = HARMONIC_COUNTS[0].min(max_harmonics);
+    let mut best = fit_lobes(g, use_point, first, floor);
+    let mut best_bic = bic(best.1, 0);
+    for &h in HARMONIC_COUNTS[1..].iter().filter(|&&h| h <= max_harmonics) {
+        let candidate = fit_lobes(g, use_point, h, floor);
+        let score = bic(candidate.1, h.saturating_sub(FIRST_LOBE));
+        if score < best_bic {
+            (best, best_bic) = (candidate, score);
+        }
+    }
+    best
+}
+
+/// Robust least squares of the lobes to the distances of the plausible points, and the robust
+/// standard deviation about them (never below `floor`).
+fn fit_lobes(g: &Geometry, use_point: &[bool], harmonics: usize, floor: f64) -> (Lobes, f64) {
+    let idx: Vec<usize> = (0..g.t.len()).filter(|&i| use_point[i]).collect();
+    let mut lobes = Lobes {
+        coefficients: vec![(0.0, 0.0); harmonics],
+    };
+    let mut sigma = robust_sigma(idx.iter().map(|&i| g.distance[i]), floor);
+    if harmonics == 0 || idx.len() < 4 * harmonics {
+        return (Lobes::default(), sigma);
+    }
+    let m = 2 * harmonics;
+    for _ in 0..LOBE_ROUNDS {
+        let mut ata = vec![0.0; m * m];
+        let mut atb = vec![0.0; m];
+        let mut basis = vec![0.0; m];
+        for &i in &idx {
+            let r = g.distance[i] - lobes.at(g.t[i]);
+            let u = r / (TUKEY_C * sigma);
+            if u.abs() >= 1.0 {
+                continue;
+            }
+            let w = (1.0 - u * u).powi(2);
+            for k in 0..harmonics {
+                let (s, c) = ((k as f64) * g.t[i]).sin_cos();
+                basis[2 * k] = c;
+                basis[2 * k + 1] = s;
+            }
+            for a in 0..m {
+                atb[a] += w * basis[a] * g.distance[i];
+                for b in 0..=a {
+                    ata[a * m + b] += w * basis[a] * basis[b];
+                }
+            }
+        }
+        let per_coefficient = idx.len() as f64 / m as f64;
+        for k in 0..harmonics {
+            let rel = k as f64 / harmonics.max(2) as f64;
+            // b₀ multiplies sin 0 = 0: a tiny ridge keeps the system regular.
+            let ridge = per_coefficient * (LOBE_RIDGE * rel.powi(4)).max(1e-9);
+            ata[2 * k * m + 2 * k] += ridge;
+            ata[(2 * k + 1) * m + 2 * k + 1] += ridge;
+        }
+        for a in 0..m {
+            for b in 0..a {
+                ata[b * m + a] = ata[a * m + b];
+            }
+        }
+        let Some(sol) = nalgebra::DMatrix::from_row_slice(m, m, &ata)
+            .cholesky()
+            .map(|c| c.solve(&nalgebra::DVector::from_vec(atb)))
+        else {
+            break;
+        };
+        lobes.coefficients = (0..harmonics)
+            .map(|k| (sol[2 * k], sol[2 * k + 1]))
+            .collect();
+        sigma = robust_sigma(idx.iter().map(|&i| g.distance[i] - lobes.at(g.t[i])), floor);
+    }
+    (lobes, sigma)
+}
+
+/// 1.4826 × the median absolute value: a standard deviation for Gaussian scatter that a
+/// minority of outliers does not move.
+fn robust_sigma(values: impl Iterator<Item = f64>, floor: f64) -> f64 {
+    let abs: Vec<f64> = values.map(f64::abs).collect();
+    if abs.is_empty() {
+        return floor;
+    }
+    (1.4826 * crate::stats::median(&abs)).max(floor)
+}
+
+/// Area enclosed by the rim, px²: the ellipse's area plus what the rim's offsets d(s) from it
+/// add, A = A_E + ∮ d ds + ½ ∮ κ d² ds (the area between a curve and its offset curve), with
+/// the offsets of `n` normals evenly spaced in E's arc length. Where `offsets[i]` is `None`
+/// (no rim point there) the smooth model's lobes stand in.
+pub fn enclosed_area_px2(model: &RimModel, params: &[f64], offsets: &[Option<f64>]) -> f64 {
+    let e = &model.ellipse;
+    let n = params.len();
+    if n == 0 {
+        return e.area_px2();
+    }
+    let ds = e.perimeter_px() / n as f64;
+    let (a, b) = (e.r1_px, e.r2_px);
+    let added: f64 = params
+        .iter()
+        .zip(offsets)
+        .map(|(&t, d)| {
+            let d = d.unwrap_or_else(|| model.lobes.at(t));
+            let (s, c) = t.sin_cos();
+            let speed2 = (a * s).powi(2) + (b * c).powi(2);
+            let curvature = a * b / speed2.powf(1.5);
+            (d + 0.5 * curvature * d * d) * ds
+        })
+        .sum();
+    e.area_px2() + added
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ellipse::test_util::Noise;
+
+    /// Points on an ellipse with lobes r·(1 + ε sin(kt + ψ)) along the normal, evenly spaced
+    /// in arc length.
+    fn lobed(e: &Ellipse, n: usize, lobes: &[(usize, f64, f64)], noise_px: f64) -> Vec<(f64, f64)> {
+        let radius = (e.r1_px * e.r2_px).sqrt();
+        let mut rng = Noise(7);
+        crate::segment::rim::arc_length_parameters(e, n)
+            .into_iter()
+            .map(|t| {
+                let (px, py) = e.point_at(t);
+                let (nx, ny) = e.outward_normal_at(t);
+                let h: f64 = lobes
+                    .iter()
+                    .map(|&(k, eps, psi)| eps * radius * (k as f64 * t + psi).sin())
+                    .sum::<f64>()
+                    + noise_px * rng.gauss();
+                (px + h * nx, py + h * ny)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn lobes_keep_the_whole_rim_and_give_its_least_squares_ellipse() {
+        let base = Ellipse::new(600.0, 500.0, 420.0, 330.0, 0.7);
+        let lobes = [(3, 0.02, 0.4), (5, 0.012, 2.0), (9, 0.005, 1.0)];
+        let truth = fit_geometric(&lobed(&base, 4096, &lobes, 0.0), Some(base))
+            .unwrap()
+            .ellipse;
+        let pts = lobed(&base, 900, &lobes, 0.05);
+        let start = Ellipse::new(606.0, 497.0, 410.0, 340.0, 0.65);
+        let m = fit_rim(&pts, &start, &RimModelOptions::default()).unwrap();
+        let coverage = m.accepted.iter().filter(|&&a| a).count() as f64 / pts.len() as f64;
+        assert!(coverage > 0.99, "coverage {coverage}");
+        let area_err = m.ellipse.area_px2() / truth.area_px2() - 1.0;
+        assert!(area_err.abs() < 2e-4, "area error {area_err}");
+        let centre = (m.ellipse.center_x_px - truth.center_x_px)
+            .hypot(m.ellipse.center_y_px - truth.center_y_px);
+        assert!(centre < 0.05, "centre {centre}");
+        // The noise is 0.05 px; what is reported is the floor (0.0005 of the radius).
+        assert!(m.scatter_px < 0.19, "scatter {}", m.scatter_px);
+    }
+
+    #[test]
+    fn an_exact_ellipse_gets_no_lobes() {
+        let e = Ellipse::new(300.0, 200.0, 150.0, 100.0, 0.2);
+        let pts = lobed(&e, 400, &[], 0.1);
+        let m = fit_rim(&pts, &e.scaled(1.01), &RimModelOptions::default()).unwrap();
+        assert!(m.lobes.coefficients.len() <= FIRST_LOBE, "{:?}", m.lobes);
+    }
+
+    #[test]
+    fn a_hair_and_a_flap_edge_are_not_rim() {
+        let truth = Ellipse::new(300.0, 300.0, 200.0, 150.0, 0.3);
+        let mut pts = lobed(&truth, 400, &[(4, 0.015, 1.0)], 0.08);
+        // A hair: 12 consecutive normals find its edge 9 px outside the rim.
+        for p in &mut pts[50..62] {
+            let (nx, ny) = {
+                let t = parameter_of(&truth, p.0, p.1);
+                truth.outward_normal_at(t)
+            };
+            *p = (p.0 + 9.0 * nx, p.1 + 9.0 * ny);
+        }
+        // A flap: a fifth of the rim replaced by an edge up to 30 px inside.
+        for (j, p) in pts[200..280].iter_mut().enumerate() {
+            let depth = 30.0 * (std::f64::consts::PI * j as f64 / 80.0).sin();
+            let t = parameter_of(&truth, p.0, p.1);
+            let (nx, ny) = truth.outward_normal_at(t);
+            *p = (p.0 - depth * nx, p.1 - depth * ny);
+        }
+        let m = fit_rim(&pts, &truth.scaled(0.98), &RimModelOptions::default()).unwrap();
+        assert!(m.accepted[50..62].iter().all(|&a| !a), "hair kept");
+        assert!(m.accepted[220..260].iter().all(|&a| !a), "flap kept");
+        let area_err = m.ellipse.area_px2() / truth.area_px2() - 1.0;
+        assert!(area_err.abs() < 0.01, "area error {area_err}");
+    }
+
+    #[test]
+    fn the_enclosed_area_follows_the_lobes() {
+        let e = Ellipse::new(0.0, 0.0, 100.0, 60.0, 0.0);
+        let model = RimModel {
+            ellipse: e,
+            lobes: Lobes::default(),
+            accepted: vec![],
+            scatter_px: 0.0,
+            rms_px: 0.0,
+        };
+        let n = 720;
+        let params = crate::segment::rim::arc_length_parameters(&e, n);
+        // A constant outward offset of 2 px: the offset curve of an ellipse encloses
+        // A + 2·P + π·2².
+        let offsets = vec![Some(2.0); n];
+        let got = enclosed_area_px2(&model, &params, &offsets);
+        let want = e.area_px2() + 2.0 * e.perimeter_px() + std::f64::consts::PI * 4.0;
+        assert!((got / want - 1.0).abs() < 1e-4, "{got} {want}");
+        let none = vec![None; n];
+        assert!((enclosed_area_px2(&model, &params, &none) / e.area_px2() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn few_points_are_an_error() {
+        let e = Ellipse::new(0.0, 0.0, 10.0, 5.0, 0.0);
+        assert!(matches!(
+            fit_rim(&[(1.0, 1.0); 4], &e, &RimModelOptions::default()),
+            Err(FitError::TooFewPoints { n: 4 })
+        ));
+    }
+}
