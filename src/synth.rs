@@ -1791,6 +1791,63 @@ mod tests {
         assert_eq!(t, ta);
     }
 
+    /// SHA-256 of a frame's JPEG bytes and of its truth row, as hex.
+    fn frame_digest(seed: u64, index: u32, opts: &SynthOptions) -> String {
+        use sha2::{Digest, Sha256};
+        let (jpeg, truth) = render_jpeg(seed, index, opts);
+        let mut hasher = Sha256::new();
+        hasher.update(&jpeg);
+        hasher.update(crate::export::measurements_csv(&[truth.to_measurement()]));
+        format!("{:x}", hasher.finalize())
+    }
+
+    /// The frames made without the newer options must stay byte-identical: the committed samples
+    /// and the accuracy tests depend on them. The digests were taken before those options existed.
+    #[test]
+    fn default_hard_and_bright_frames_are_unchanged() {
+        let sized = |hard: bool, bright_hole: bool| SynthOptions {
+            hard,
+            bright_hole,
+            width: Some(320),
+            height: Some(240),
+            ..Default::default()
+        };
+        let cases = [
+            (
+                sized(false, false),
+                0,
+                "a7aa3516526ead9d19b1c0dbf934465ac7489db7dc88fed36f539f254a0adf87",
+            ),
+            (
+                sized(false, false),
+                1,
+                "ee600a02e7cc2ba618741806c28a1e6ff5b5abb03d6cdffc798a12ec0d9004a9",
+            ),
+            (
+                sized(true, false),
+                2,
+                "5870c2579e50d3a3deaba9776d9eb17eabd6b6739bbb7fda77de47191e44e7d3",
+            ),
+            (
+                sized(false, true),
+                3,
+                "47155c24ebf1ad7277145cff766880c62efdf79dc95cff983e920ea260128606",
+            ),
+            (
+                SynthOptions::default(),
+                5,
+                "a6b87dc6842a84af356aeb72cbc050ad546f81bd67057185046ed5ff642993ff",
+            ),
+        ];
+        let all: Vec<String> = cases
+            .iter()
+            .map(|(opts, index, _)| frame_digest(2026, *index, opts))
+            .collect();
+        for ((opts, index, want), got) in cases.iter().zip(&all) {
+            assert_eq!(got, want, "frame {index} of {opts:?} (all: {all:#?})");
+        }
+    }
+
     #[test]
     fn coverage_sums_to_exact_area() {
         for idx in 0..12 {
