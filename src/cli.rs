@@ -420,10 +420,25 @@ pub struct SynthArgs {
     /// Dark-field frames: a bright hole on dark tissue.
     #[arg(long)]
     pub bright: bool,
+    /// Irregular rims, as torn tissue shows them: 1–4 lobe harmonics (3–12 lobes, up to 3 % of
+    /// the radius), a tag or notch in a quarter of the frames, a compressed ring 0–15 % of the
+    /// radius outside the rim in half of them, wrinkles passing close to the rim. The truth is
+    /// the rim's least-squares ellipse; truth.csv's area_rim_px2 and area_rim_mm2 give the
+    /// exact enclosed area.
+    #[arg(long)]
+    pub irregular: bool,
+    /// Tight crops: the hole spans 75–90 % of each side of the frame (--size then gives the
+    /// frame the crop is cut from).
+    #[arg(long)]
+    pub tight: bool,
+    /// Small holes (r1 15–50 px) in small frames (48–256 px a side), cropped and shrunk as if
+    /// resampled.
+    #[arg(long)]
+    pub small: bool,
     /// Stage-micrometer slides instead of holes (slide_NNNN.png and truth.csv with the exact
     /// px/mm): 5–40 px per division, any rotation, blur, noise, both polarities, partial scales,
     /// clutter.
-    #[arg(long, conflicts_with_all = ["hard", "bright", "size"])]
+    #[arg(long, conflicts_with_all = ["hard", "bright", "size", "irregular", "tight", "small"])]
     pub micrometer: bool,
     /// Frame size WIDTHxHEIGHT (default: a 4:3 size between 1280x960 and 2048x1536 per frame).
     #[arg(long, value_name = "WxH", value_parser = parse_size)]

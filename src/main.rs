@@ -102,6 +102,9 @@ fn run_synth(args: cli::SynthArgs) -> u8 {
         jpeg_quality: args.jpeg_quality,
         width: args.size.map(|s| s.0),
         height: args.size.map(|s| s.1),
+        irregular: args.irregular,
+        tight: args.tight,
+        small: args.small,
     };
     match orifice::synth::write_set(&args.out_dir, args.count, args.seed, &opts) {
         Ok(truths) => {

@@ -2,9 +2,12 @@
 //! with exact ground truth.
 //!
 //! Every frame is a pure function of `(seed, index, options)`. The hole
-//! boundary is the true ellipse: the hole mask is the exact area coverage of
-//! each pixel (exact along x, 64-row midpoint rule along y), composited over
-//! the tissue *before* the optical blur, so the blurred edge is unbiased.
+//! boundary is the true ellipse, or with [`SynthOptions::irregular`] an
+//! irregular rim made from it (see `rim`): the hole mask is the exact area
+//! coverage of each pixel (exact along x, 64-row midpoint rule along y),
+//! composited over the tissue *before* the optical blur, so the blurred edge is
+//! unbiased. Tight crops and small frames are cut and shrunk from the blurred
+//! frame (see `reframe`), so their truth is as exact.
 //!
 //! Conventions: x = columns rightwards, y = rows downwards, (0,0) is the
 //! centre of the top-left pixel (pixel (i,j) covers [i-0.5,i+0.5]×[j-0.5,j+0.5]).
@@ -16,8 +19,15 @@ use std::fmt::Write as _;
 use std::fs;
 use std::path::Path;
 
+mod near_rim;
+mod reframe;
+mod rim;
+
 use crate::ellipse::Ellipse;
 use crate::measurement::{Measurement, Status};
+use near_rim::{compressed_ring, rim_wrinkles, Ring};
+use reframe::{Reframe, ReframeKind};
+use rim::{Rim, RimShape};
 
 use image::RgbImage;
 use rand::{RngExt, SeedableRng};
@@ -33,6 +43,15 @@ pub const AREA_RANGES_MM2: [(f64, f64); 4] =
 /// Header of `manifest.csv`.
 pub const MANIFEST_CSV_HEADER: &str = "file,velocity_mm_s,px_per_mm";
 
+/// Columns `truth.csv` has after the measurement columns ([`crate::measurement::COLUMNS`]).
+pub const TRUTH_EXTRA_COLUMNS: [&str; 2] = ["area_rim_px2", "area_rim_mm2"];
+
+/// Random streams of the newer options (0–15 belong to the standard frames).
+const STREAM_RIM_SHAPE: u64 = 16;
+const STREAM_RING: u64 = 17;
+const STREAM_RIM_WRINKLES: u64 = 18;
+const STREAM_REFRAME: u64 = 19;
+
 /// Options of the generator.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SynthOptions {
@@ -46,6 +65,20 @@ pub struct SynthOptions {
     pub width: Option<u32>,
     /// Frame height; see `width`.
     pub height: Option<u32>,
+    /// Irregular rims as real torn tissue shows them: the ellipse's radius times
+    /// 1 + Σ ε_k sin(k t + ψ_k) (1–4 harmonics, k = 3..12, Σ|ε_k| up to 3 %, t the ellipse's
+    /// parametric angle), with a tag or notch of 2–5 % in a quarter of the frames; a
+    /// compressed ring 0–15 % of r1 outside the rim in half of them, and wrinkles passing
+    /// within 0.5–4 % of r1 of the rim. The truth is the rim's least-squares ellipse and its
+    /// exact area.
+    pub irregular: bool,
+    /// Crop the frame around the hole so that the hole spans 75–90 % of each side. `width`
+    /// and `height` then give the frame the crop is cut from.
+    pub tight: bool,
+    /// Small holes (r1 15–50 px) in small frames (48–256 px a side, or as `tight` makes them):
+    /// the frame is cropped and shrunk by an integer factor, as if resampled, so the blur
+    /// shrinks with it.
+    pub small: bool,
 }
 
 impl Default for SynthOptions {
@@ -56,6 +89,9 @@ impl Default for SynthOptions {
             jpeg_quality: 90,
             width: None,
             height: None,
+            irregular: false,
+            tight: false,
+            small: false,
         }
     }
 }
@@ -77,6 +113,10 @@ pub struct Truth {
     pub r2_mm: f64,
     /// π r1_mm r2_mm.
     pub area_mm2: f64,
+    /// The exact area enclosed by the rim (px²): π r1 r2 for an exact ellipse.
+    pub area_rim_px2: f64,
+    /// The exact area enclosed by the rim (mm²).
+    pub area_rim_mm2: f64,
     /// Fraction of the rim perimeter (by arc length) not hidden by flap or hairs.
     pub visible_fraction: f64,
     /// Whether the frame was made with the hard options.
@@ -142,10 +182,34 @@ pub fn write_set(
     Ok(truths)
 }
 
-/// `truth.csv` contents: the measurement columns, so truth and measurements compare directly.
+/// The rim's exact area, the columns `truth.csv` appends to the measurement columns.
+#[derive(serde::Serialize)]
+struct RimArea {
+    area_rim_px2: f64,
+    area_rim_mm2: f64,
+}
+
+/// `truth.csv` contents: the measurement columns, so truth and measurements compare directly
+/// (readers of measurements ignore the rest), then [`TRUTH_EXTRA_COLUMNS`].
 pub fn truth_csv(truths: &[Truth]) -> String {
-    let rows: Vec<Measurement> = truths.iter().map(Truth::to_measurement).collect();
-    String::from_utf8(crate::export::measurements_csv(&rows)).expect("CSV of UTF-8 fields")
+    let mut w = csv::Writer::from_writer(Vec::new());
+    if truths.is_empty() {
+        let header = crate::measurement::COLUMNS
+            .iter()
+            .chain(&TRUTH_EXTRA_COLUMNS);
+        w.write_record(header)
+            .expect("writing to memory cannot fail");
+    }
+    for t in truths {
+        let area = RimArea {
+            area_rim_px2: t.area_rim_px2,
+            area_rim_mm2: t.area_rim_mm2,
+        };
+        w.serialize((t.to_measurement(), area))
+            .expect("writing to memory cannot fail");
+    }
+    String::from_utf8(w.into_inner().expect("writing to memory cannot fail"))
+        .expect("CSV of UTF-8 fields")
 }
 
 impl Truth {
@@ -204,7 +268,14 @@ fn frame_seed(seed: u64, index: u32, opts: &SynthOptions) -> u64 {
     h = mix64(h ^ index as u64);
     h = mix64(h ^ (opts.hard as u64) ^ ((opts.bright_hole as u64) << 1));
     h = mix64(h ^ opts.width.map_or(0, |w| w as u64 + 1));
-    mix64(h ^ (opts.height.map_or(0, |v| v as u64 + 1) << 20))
+    h = mix64(h ^ (opts.height.map_or(0, |v| v as u64 + 1) << 20));
+    // Mixed in only when set, so that frames without them keep their seeds.
+    let newer = (opts.irregular as u64) | ((opts.tight as u64) << 1) | ((opts.small as u64) << 2);
+    if newer == 0 {
+        h
+    } else {
+        mix64(h ^ (newer << 40))
+    }
 }
 
 fn rng_for(fseed: u64, stream: u64) -> Pcg64Mcg {
@@ -381,17 +452,33 @@ struct Coverage {
 /// unbiased on average).
 const COVERAGE_SUBROWS: usize = 64;
 
+/// The ellipse's coverage, from its exact interval on each sub-row.
 fn coverage(geo: &Geo) -> Coverage {
     let (ex, ey) = geo.half_extents();
-    let x0 = (geo.cx - ex).floor() as i64 - 2;
-    let x1 = (geo.cx + ex).ceil() as i64 + 2;
-    let y0 = (geo.cy - ey).floor() as i64 - 2;
-    let y1 = (geo.cy + ey).ceil() as i64 + 2;
+    coverage_from_spans(
+        (geo.cx - ex, geo.cx + ex),
+        (geo.cy - ey, geo.cy + ey),
+        |y, spans| spans.extend(geo.span_at_y(y)),
+    )
+}
+
+/// Per-pixel coverage of a region within `x_range` × `y_range` (px) from its intervals on
+/// the horizontal line y, which `spans_at(y, spans)` appends (disjoint, in any order).
+fn coverage_from_spans(
+    x_range: (f64, f64),
+    y_range: (f64, f64),
+    mut spans_at: impl FnMut(f64, &mut Vec<(f64, f64)>),
+) -> Coverage {
+    let x0 = x_range.0.floor() as i64 - 2;
+    let x1 = x_range.1.ceil() as i64 + 2;
+    let y0 = y_range.0.floor() as i64 - 2;
+    let y1 = y_range.1.ceil() as i64 + 2;
     let w = (x1 - x0 + 1) as usize;
     let h = (y1 - y0 + 1) as usize;
     let mut m = vec![0f32; w * h];
     let mut row = vec![0f64; w];
     let mut diff = vec![0f64; w + 1];
+    let mut spans = Vec::new();
     let wt = 1.0 / COVERAGE_SUBROWS as f64;
     for j in 0..h {
         row.iter_mut().for_each(|v| *v = 0.0);
@@ -400,24 +487,11 @@ fn coverage(geo: &Geo) -> Coverage {
         let mut any = false;
         for k in 0..COVERAGE_SUBROWS {
             let y = yc - 0.5 + (k as f64 + 0.5) * wt;
-            let Some((xl, xh)) = geo.span_at_y(y) else {
-                continue;
-            };
-            any = true;
-            // In u = x + 0.5 - x0, local pixel i covers [i, i+1].
-            let u = xl + 0.5 - x0 as f64;
-            let v = xh + 0.5 - x0 as f64;
-            let i0 = u.floor() as usize;
-            let i1 = v.floor() as usize;
-            if i0 == i1 {
-                row[i0] += (v - u) * wt;
-            } else {
-                row[i0] += (i0 as f64 + 1.0 - u) * wt;
-                row[i1] += (v - i1 as f64) * wt;
-                if i1 > i0 + 1 {
-                    diff[i0 + 1] += wt;
-                    diff[i1] -= wt;
-                }
+            spans.clear();
+            spans_at(y, &mut spans);
+            for &(xl, xh) in &spans {
+                any = true;
+                add_span(&mut row, &mut diff, (xl, xh), x0 as f64, wt);
             }
         }
         if !any {
@@ -430,6 +504,27 @@ fn coverage(geo: &Geo) -> Coverage {
         }
     }
     Coverage { x0, y0, w, h, m }
+}
+
+/// Adds the interval [xl, xh] (px) of one sub-row of weight `wt` to a box whose first pixel
+/// centre is at `x0`: partial pixels at its ends into `row`, the whole ones between as a
+/// difference into `diff`.
+fn add_span(row: &mut [f64], diff: &mut [f64], (xl, xh): (f64, f64), x0: f64, wt: f64) {
+    // In u = x + 0.5 - x0, local pixel i covers [i, i+1].
+    let u = xl + 0.5 - x0;
+    let v = xh + 0.5 - x0;
+    let i0 = u.floor() as usize;
+    let i1 = v.floor() as usize;
+    if i0 == i1 {
+        row[i0] += (v - u) * wt;
+    } else {
+        row[i0] += (i0 as f64 + 1.0 - u) * wt;
+        row[i1] += (v - i1 as f64) * wt;
+        if i1 > i0 + 1 {
+            diff[i0 + 1] += wt;
+            diff[i1] -= wt;
+        }
+    }
 }
 
 // ---------------------------------------------------------------------------
@@ -774,9 +869,15 @@ struct NoiseParams {
 struct Rendered {
     planes: Planes,
     truth: Truth,
-    /// The exact hole coverage mask (used by the tests).
+    /// The exact hole coverage mask, in the frame before any crop (used by the tests).
     #[allow(dead_code)]
     cov: Coverage,
+    /// The rim, in the frame before any crop (used by the tests).
+    #[allow(dead_code)]
+    rim: Rim,
+    /// The crop and shrink applied, if any (used by the tests).
+    #[allow(dead_code)]
+    reframe: Option<Reframe>,
     noise: NoiseParams,
     /// Nominal contrast: hole/tissue (bright field) or tissue/hole (dark field).
     #[allow(dead_code)]
@@ -848,32 +949,34 @@ fn with_luma(c: [f32; 3], target: f32) -> [f32; 3] {
     [c[0] * k, c[1] * k, c[2] * k]
 }
 
-fn render_core(seed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Rendered {
-    let fseed = frame_seed(seed, index, opts);
-    let (w, h) = frame_size(&mut rng_for(fseed, 1), opts);
-    let (wf, hf) = (w as f32, h as f32);
-    let vel_idx = (index % 4) as usize;
-    let velocity = VELOCITIES_MM_S[vel_idx];
-    let hole = choose_hole(&mut rng_for(fseed, 2), w, h, vel_idx);
-    let geo = Geo::new(&hole.ellipse);
-    let hard = opts.hard;
-    let dark_field = opts.bright_hole;
-    let mut features: Vec<&str> = Vec::new();
+/// The hole's colour against the tissue's.
+struct Appearance {
+    /// Nominal contrast: hole/tissue (bright field) or tissue/hole (dark field).
+    contrast: f64,
+    tissue_rgb: [f32; 3],
+    hole_rgb: [f32; 3],
+}
 
-    // ---- appearance -------------------------------------------------------
-    let mut ar = rng_for(fseed, 3);
+impl Appearance {
+    /// Sign of "hole-like" features: cracks pull tissue towards the hole level.
+    fn hole_over_tissue(&self) -> f32 {
+        luma(self.hole_rgb) / luma(self.tissue_rgb)
+    }
+}
+
+fn appearance(ar: &mut Pcg64Mcg, hard: bool, dark_field: bool) -> Appearance {
     let contrast = if hard {
-        uf(&mut ar, 0.43, 0.57)
+        uf(ar, 0.43, 0.57)
     } else {
-        uf(&mut ar, 0.16, 0.34)
+        uf(ar, 0.16, 0.34)
     };
     let base_bf = [
-        0.86 * uf32(&mut ar, 0.97, 1.03),
-        0.67 * uf32(&mut ar, 0.95, 1.05),
-        0.55 * uf32(&mut ar, 0.92, 1.08),
+        0.86 * uf32(ar, 0.97, 1.03),
+        0.67 * uf32(ar, 0.95, 1.05),
+        0.55 * uf32(ar, 0.92, 1.08),
     ];
     let (tissue_rgb, hole_rgb) = if !dark_field {
-        let t = with_luma(base_bf, uf32(&mut ar, 0.60, 0.70));
+        let t = with_luma(base_bf, uf32(ar, 0.60, 0.70));
         let tint = if hard {
             [1.12, 0.93, 0.92]
         } else {
@@ -886,353 +989,142 @@ fn render_core(seed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Rendere
         ];
         (t, with_luma(hc, luma(t) * contrast as f32))
     } else {
-        let hole_l = uf32(&mut ar, 0.58, 0.72);
+        let hole_l = uf32(ar, 0.58, 0.72);
         let t = with_luma([0.62, 0.44, 0.40], hole_l * contrast as f32);
         (t, with_luma([0.98, 0.90, 0.86], hole_l))
     };
+    Appearance {
+        contrast,
+        tissue_rgb,
+        hole_rgb,
+    }
+}
+
+/// The ring around the rim: the standard frames' flush ring (its draws always made, from
+/// stream 4, so that frames without the newer options stay as they were), or for irregular
+/// rims one at a distance (stream 17).
+fn choose_ring(fseed: u64, opts: &SynthOptions, kn: Knobs, r1_px: f64) -> Ring {
+    let mut rr = rng_for(fseed, 4);
+    let rim_on = rr.random_bool(0.65) && kn.decorations;
+    let width_px = uf32(&mut rr, 4.0, 25.0);
+    let gain = uf32(&mut rr, 0.05, 0.20);
+    if !kn.decorations {
+        Ring::Off
+    } else if opts.irregular {
+        Ring::draw_offset(&mut rng_for(fseed, STREAM_RING), r1_px)
+    } else if rim_on {
+        Ring::Flush { width_px, gain }
+    } else {
+        Ring::Off
+    }
+}
+
+fn render_core(seed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Rendered {
+    let fseed = frame_seed(seed, index, opts);
+    let (w, h) = frame_size(&mut rng_for(fseed, 1), opts);
+    let vel_idx = (index % 4) as usize;
+    let velocity = VELOCITIES_MM_S[vel_idx];
+    let hole = choose_hole(&mut rng_for(fseed, 2), w, h, vel_idx);
+    let rim = if opts.irregular {
+        let shape = RimShape::draw(&mut rng_for(fseed, STREAM_RIM_SHAPE));
+        Rim::irregular(hole.ellipse, shape)
+    } else {
+        Rim::exact(hole.ellipse)
+    };
+    let geo = Geo::new(&hole.ellipse);
+    let hard = opts.hard;
+    let dark_field = opts.bright_hole;
+    let mut features: Vec<&str> = Vec::new();
+
+    let look = appearance(&mut rng_for(fseed, 3), hard, dark_field);
     if dark_field {
         features.push("bright_hole");
     }
     if hard {
         features.push("low_contrast");
     }
-    // Sign of "hole-like" features: cracks pull tissue towards the hole level.
-    let hole_over_tissue = luma(hole_rgb) / luma(tissue_rgb);
+    if let Some(shape) = rim.shape() {
+        features.push("irregular_rim");
+        features.extend(shape.bump_name());
+    }
 
     // ---- tissue albedo ------------------------------------------------------
     let mut alb = vec![1.0f32; w * h];
-    let mut rr = rng_for(fseed, 4);
-    let rim_on = rr.random_bool(0.65) && kn.decorations;
-    let rim_w = uf32(&mut rr, 4.0, 25.0);
-    let rim_gain = uf32(&mut rr, 0.05, 0.20);
-    let keep_out = |x: f64, y: f64, r: f64| -> bool {
-        geo.sdist(x, y) < r + if rim_on { rim_w as f64 } else { 0.0 } + 8.0
-    };
-
+    let ring = choose_ring(fseed, opts, kn, hole.ellipse.r1_px);
+    let keep_out =
+        |x: f64, y: f64, r: f64| -> bool { rim.sdist(x, y) < r + ring.keep_clear_px() + 8.0 };
     if kn.texture {
         texture_base(&mut alb, w, h, &mut rng_for(fseed, 5));
         wrinkles(&mut alb, w, h, &mut rng_for(fseed, 6), &geo);
         features.push("wrinkles");
-        // pores
-        let mut pr = rng_for(fseed, 7);
-        let n_pores = ((wf * hf / 3.0e6) * uf32(&mut pr, 40.0, 140.0)).round() as usize + 20;
-        for _ in 0..n_pores {
-            let x = uf(&mut pr, 0.0, w as f64);
-            let y = uf(&mut pr, 0.0, h as f64);
-            let r = 2.0 + 6.0 * pr.random::<f64>().powi(2);
-            let depth = uf32(&mut pr, 0.15, 0.45);
-            let elong = uf32(&mut pr, 1.0, 1.5);
-            let ang = uf32(&mut pr, 0.0, std::f32::consts::PI);
-            if keep_out(x, y, r + 2.0) {
-                continue;
-            }
-            stamp_spot(
-                &mut alb, w, h, x as f32, y as f32, r as f32, elong, ang, depth, 0.0,
-            );
-        }
+        pores(&mut alb, (w, h), &keep_out, &mut rng_for(fseed, 7));
         features.push("pores");
-        // follicles with stubs
-        let mut fr = rng_for(fseed, 8);
-        let n_fol = fr.random_range(3..=12usize);
-        let lay = uf32(&mut fr, 0.0, 2.0 * std::f32::consts::PI);
-        let mut stubs = 0;
-        for _ in 0..n_fol {
-            let x = uf(&mut fr, 0.0, w as f64);
-            let y = uf(&mut fr, 0.0, h as f64);
-            let r = uf(&mut fr, 7.0, 15.0);
-            let depth = uf32(&mut fr, 0.35, 0.6);
-            let elong = uf32(&mut fr, 1.0, 1.4);
-            let ang = uf32(&mut fr, 0.0, std::f32::consts::PI);
-            let stub = fr.random_bool(0.55);
-            let sdir = lay + 0.3 * gauss(&mut fr) as f32;
-            let slen = uf32(&mut fr, 12.0, 45.0);
-            let shw = uf32(&mut fr, 1.0, 2.0);
-            if keep_out(x, y, 1.6 * r) {
-                continue;
-            }
-            stamp_spot(
-                &mut alb, w, h, x as f32, y as f32, r as f32, elong, ang, depth, 0.12,
-            );
-            if stub {
-                let (ex, ey) = (
-                    x + (slen * sdir.cos()) as f64,
-                    y + (slen * sdir.sin()) as f64,
-                );
-                if keep_out(ex, ey, shw as f64 + 2.0) {
-                    continue;
-                }
-                let n = 8;
-                let s = Stroke {
-                    pts: (0..=n)
-                        .map(|k| {
-                            let t = k as f32 / n as f32;
-                            [
-                                x as f32 + t * (ex - x) as f32,
-                                y as f32 + t * (ey - y) as f32,
-                            ]
-                        })
-                        .collect(),
-                    hw: (0..=n)
-                        .map(|k| shw * (1.0 - 0.6 * k as f32 / n as f32))
-                        .collect(),
-                    st: vec![0.8; n + 1],
-                };
-                apply_stroke_scalar(&mut alb, w, h, &s, 0.3);
-                stubs += 1;
-            }
-        }
+        let stubs = follicles(&mut alb, (w, h), &keep_out, &mut rng_for(fseed, 8));
         features.push("follicles");
         if stubs > 0 {
             features.push("hair_stubs");
         }
     }
-
-    // cracks (radial, from the rim outwards; more at low velocity)
     if kn.decorations {
-        let mut cr = rng_for(fseed, 9);
-        let (lo, hi) = [(3, 7), (2, 5), (1, 3), (0, 2)][vel_idx];
-        let n = cr.random_range(lo..=hi);
-        let len_scale = [1.0, 0.8, 0.65, 0.55][vel_idx];
-        let target = 1.0 + (hole_over_tissue - 1.0) * 0.75;
-        for _ in 0..n {
-            let t = uf(&mut cr, 0.0, 2.0 * PI);
-            let (px, py) = geo.point(t);
-            let (nx, ny) = geo.normal(t);
-            let mut dir = ny.atan2(nx) + 0.25 * gauss(&mut cr);
-            let len = uf(&mut cr, 12.0, 70.0) * len_scale;
-            let hw0 = uf32(&mut cr, 0.8, 1.7);
-            let s0 = uf32(&mut cr, 0.7, 1.0);
-            let (mut x, mut y) = (px - 2.5 * nx, py - 2.5 * ny);
-            let steps = ((len + 2.5) / 1.5).ceil() as usize;
-            let mut s = Stroke {
-                pts: vec![],
-                hw: vec![],
-                st: vec![],
-            };
-            for k in 0..=steps {
-                let f = k as f32 / steps as f32;
-                s.pts.push([x as f32, y as f32]);
-                s.hw.push(hw0 * (1.0 - 0.75 * f));
-                s.st.push(s0 * (1.0 - 0.85 * f));
-                dir += 0.12 * gauss(&mut cr);
-                x += 1.5 * dir.cos();
-                y += 1.5 * dir.sin();
-            }
-            apply_stroke_scalar(&mut alb, w, h, &s, target);
-        }
-        if n > 0 {
+        let target = 1.0 + (look.hole_over_tissue() - 1.0) * 0.75;
+        if cracks(
+            &mut alb,
+            (w, h),
+            &rim,
+            vel_idx,
+            target,
+            &mut rng_for(fseed, 9),
+        ) > 0
+        {
             features.push("cracks");
         }
     }
-
-    // compressed rim ring just outside the edge
-    if rim_on {
-        let pol = if dark_field { -1.0 } else { 1.0 };
-        let (ex, ey) = geo.half_extents();
-        let pad = 2.0 * rim_w as f64 + 3.0;
-        let x0 = (geo.cx - ex - pad).floor().max(0.0) as usize;
-        let x1 = ((geo.cx + ex + pad).ceil() as usize).min(w - 1);
-        let y0 = (geo.cy - ey - pad).floor().max(0.0) as usize;
-        let y1 = ((geo.cy + ey + pad).ceil() as usize).min(h - 1);
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                let d = geo.sdist(x as f64, y as f64) as f32;
-                if d > 2.0 * rim_w {
-                    continue;
-                }
-                let p = if d <= 0.0 {
-                    1.0
-                } else {
-                    (-3.0 * d / rim_w).exp()
-                };
-                alb[y * w + x] *= 1.0 + pol * rim_gain * p;
-            }
-        }
-        features.push(if dark_field { "dark_rim" } else { "bright_rim" });
-    }
-
-    // ---- colour the tissue ------------------------------------------------------
-    let mut ch = [vec![0f32; w * h], vec![0f32; w * h], vec![0f32; w * h]];
-    {
-        let mut cr = rng_for(fseed, 10);
-        let red = {
-            let c = hf / uf32(&mut cr, 3.0, 6.0);
-            Grid::new(&mut cr, w, h, c)
-        };
-        let red2 = {
-            let c = uf32(&mut cr, 30.0, 60.0);
-            Grid::new(&mut cr, w, h, c)
-        };
-        let amp = if kn.texture {
-            uf32(&mut cr, 0.04, 0.09)
-        } else {
-            0.0
-        };
-        let mut rrow = vec![0f32; w];
-        for y in 0..h {
-            rrow.iter_mut().for_each(|v| *v = 0.0);
-            if amp > 0.0 {
-                red.add_row(y, 0, &mut rrow, amp);
-                red2.add_row(y, 0, &mut rrow, 0.4 * amp);
-            }
-            let o = y * w;
-            for x in 0..w {
-                let a = alb[o + x];
-                let r = rrow[x];
-                ch[0][o + x] = tissue_rgb[0] * a * (1.0 + 0.9 * r);
-                ch[1][o + x] = tissue_rgb[1] * a * (1.0 - 0.35 * r);
-                ch[2][o + x] = tissue_rgb[2] * a * (1.0 - 0.3 * r);
-            }
+    compressed_ring(&mut alb, (w, h), &rim, &ring, dark_field);
+    features.extend(ring.feature(dark_field));
+    if kn.decorations && rim.shape().is_some() {
+        let r1 = hole.ellipse.r1_px;
+        if rim_wrinkles(
+            &mut alb,
+            (w, h),
+            &rim,
+            r1,
+            &mut rng_for(fseed, STREAM_RIM_WRINKLES),
+        ) > 0
+        {
+            features.push("rim_wrinkles");
         }
     }
+    let mut ch = colour_tissue(&alb, (w, h), look.tissue_rgb, kn, &mut rng_for(fseed, 10));
     drop(alb);
 
-    // ---- the hole -----------------------------------------------------------
-    let cov = coverage(&geo);
-    {
-        let mut hr = rng_for(fseed, 11);
-        let k_shade = if !kn.shading {
-            0.0
-        } else if hard {
-            uf(&mut hr, 0.2, 0.6)
-        } else {
-            uf(&mut hr, 0.3, 0.8)
-        };
-        // bright field: darker towards the centre; dark field: brighter towards it
-        let k_shade = if dark_field { -0.5 * k_shade } else { k_shade };
-        let var_big = {
-            let c = (geo.b as f32 * uf32(&mut hr, 0.4, 0.9)).max(4.0);
-            Grid::new(&mut hr, w, h, c)
-        };
-        let var_fine = {
-            let c = uf32(&mut hr, 5.0, 12.0);
-            Grid::new(&mut hr, w, h, c)
-        };
-        let (va, vb) = if kn.texture {
-            (uf32(&mut hr, 0.06, 0.14), uf32(&mut hr, 0.03, 0.06))
-        } else {
-            (0.0, 0.0)
-        };
-        // specular highlights inside the hole, clear of the rim
-        let mut hl = vec![0f32; cov.w * cov.h];
-        if kn.decorations {
-            let n = hr.random_range(2..=6usize);
-            let clear = if hard { 2.5 } else { 4.0 };
-            let amp_scale = if dark_field { 0.35 } else { 1.0 };
-            for _ in 0..n {
-                let sigma = uf(&mut hr, 1.0, 3.5);
-                let elong = uf(&mut hr, 1.0, 2.2);
-                let amp = uf32(&mut hr, 0.25, 0.7) * amp_scale;
-                let ang = uf(&mut hr, 0.0, PI);
-                let reach = 3.0 * sigma * elong;
-                let rho_max = 1.0 - (clear + reach) / geo.b;
-                let rho = rho_max.max(0.0) * hr.random::<f64>().sqrt();
-                let t = uf(&mut hr, 0.0, 2.0 * PI);
-                if rho_max <= 0.0 {
-                    continue;
-                }
-                let (u, v) = (geo.a * rho * t.cos(), geo.b * rho * t.sin());
-                let px = geo.cx + u * geo.c - v * geo.s;
-                let py = geo.cy + u * geo.s + v * geo.c;
-                let (sa, ca) = ang.sin_cos();
-                let r = reach.ceil() as i64;
-                for yy in (py.round() as i64 - r)..=(py.round() as i64 + r) {
-                    for xx in (px.round() as i64 - r)..=(px.round() as i64 + r) {
-                        let (dx, dy) = (xx as f64 - px, yy as f64 - py);
-                        let (lu, lv) = ((dx * ca + dy * sa) / elong, -dx * sa + dy * ca);
-                        let q = (lu * lu + lv * lv) / (sigma * sigma);
-                        if q > 9.0 {
-                            continue;
-                        }
-                        let (li, lj) = (xx - cov.x0, yy - cov.y0);
-                        if li >= 0 && lj >= 0 && (li as usize) < cov.w && (lj as usize) < cov.h {
-                            hl[lj as usize * cov.w + li as usize] += amp * (-0.5 * q).exp() as f32;
-                        }
-                    }
-                }
-            }
-            if n > 0 {
-                features.push("highlights");
-            }
-        }
-        let mut vrow = vec![0f32; cov.w];
-        for j in 0..cov.h {
-            let y = cov.y0 + j as i64;
-            if y < 0 || y >= h as i64 {
-                continue;
-            }
-            let yu = y as usize;
-            // columns of the box inside the frame
-            let xs = cov.x0.max(0) as usize;
-            let xe = ((cov.x0 + cov.w as i64).min(w as i64)) as usize;
-            if xe <= xs {
-                continue;
-            }
-            let row = &mut vrow[..xe - xs];
-            row.iter_mut().for_each(|v| *v = 0.0);
-            if va > 0.0 {
-                var_big.add_row(yu, xs, row, va);
-                var_fine.add_row(yu, xs, row, vb);
-            }
-            for (k, x) in (xs..xe).enumerate() {
-                let li = (x as i64 - cov.x0) as usize;
-                let m = cov.m[j * cov.w + li];
-                if m <= 0.0 {
-                    continue;
-                }
-                let r2 = geo.rho2(x as f64, y as f64).min(1.5);
-                let shade = (1.0 + k_shade * (r2 - 0.5)) as f32 * (1.0 + row[k]);
-                let hlv = hl[j * cov.w + li];
-                let o = yu * w + x;
-                for (c, plane) in ch.iter_mut().enumerate() {
-                    let hv = hole_rgb[c] * shade + hlv * [1.0, 0.97, 0.95][c];
-                    plane[o] = m * hv + (1.0 - m) * plane[o];
-                }
-            }
-        }
+    // ---- the hole, then what covers its rim -----------------------------------
+    let cov = rim.coverage();
+    let hole_draw = HoleDraw {
+        geo: &geo,
+        rim: &rim,
+        cov: &cov,
+        hole_rgb: look.hole_rgb,
+        hard,
+        dark_field,
+        kn,
+    };
+    if composite_hole(&mut ch, (w, h), &hole_draw, &mut rng_for(fseed, 11)) {
+        features.push("highlights");
     }
-
-    // ---- occluders (hard frames) ---------------------------------------------
-    let perim = perimeter_samples(&geo, 3600);
-    let mut hidden = vec![false; perim.len()];
-    if hard && kn.occluders {
-        flap(
-            &mut ch,
-            w,
-            h,
-            &geo,
-            &perim,
-            &mut hidden,
-            tissue_rgb,
-            &mut rng_for(fseed, 12),
-        );
-        features.push("flap");
-        let nh = hairs(
-            &mut ch,
-            w,
-            h,
-            &geo,
-            &perim,
-            &mut hidden,
-            dark_field,
-            &mut rng_for(fseed, 13),
-        );
-        if nh > 0 {
-            features.push("hairs");
-        }
-    }
-    let total: f64 = perim.iter().map(|p| p.2).sum();
-    let vis: f64 = perim
-        .iter()
-        .zip(&hidden)
-        .filter(|(_, h)| !**h)
-        .map(|(p, _)| p.2)
-        .sum();
-    let visible_fraction = vis / total;
+    let visible_fraction = occlude_rim(
+        &mut ch,
+        (w, h),
+        &geo,
+        hard && kn.occluders,
+        look.tissue_rgb,
+        dark_field,
+        fseed,
+        &mut features,
+    );
 
     // ---- illumination ---------------------------------------------------------
     if kn.illumination {
-        illuminate(&mut ch, w, h, hard, contrast, &mut rng_for(fseed, 14));
+        illuminate(&mut ch, w, h, hard, look.contrast, &mut rng_for(fseed, 14));
         features.push("vignette");
         if hard {
             features.push("dark_corners");
@@ -1256,24 +1148,429 @@ fn render_core(seed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Rendere
         enabled: kn.noise,
     };
 
-    let truth = Truth {
-        file: format!("{}/hole_{:04}.jpg", velocity_dir(velocity), index),
-        velocity_mm_s: velocity,
-        ellipse: hole.ellipse,
-        px_per_mm: hole.px_per_mm,
-        r1_mm: hole.r1_mm,
-        r2_mm: hole.r2_mm,
-        area_mm2: hole.area_mm2,
-        visible_fraction,
-        hard,
-        features: features.join(";"),
+    // ---- crop and shrink ----------------------------------------------------------
+    let kind = ReframeKind {
+        tight: opts.tight,
+        small: opts.small,
     };
+    let reframe = Reframe::choose(
+        &mut rng_for(fseed, STREAM_REFRAME),
+        kind,
+        (w, h),
+        rim.bounding_box(),
+        hole.ellipse.r1_px,
+    );
+    let planes = Planes { w, h, ch };
+    let planes = match &reframe {
+        Some(r) => r.apply(&planes),
+        None => planes,
+    };
+    if opts.tight {
+        features.push("tight_crop");
+    }
+    if opts.small {
+        features.push("small");
+    }
+
+    let truth = hole_truth(
+        index,
+        velocity,
+        &hole,
+        &rim,
+        reframe.as_ref(),
+        FrameFacts {
+            visible_fraction,
+            hard,
+            features: features.join(";"),
+        },
+    );
     Rendered {
-        planes: Planes { w, h, ch },
+        planes,
         truth,
         cov,
+        rim,
+        reframe,
         noise,
-        contrast,
+        contrast: look.contrast,
+    }
+}
+
+/// Darker pores scattered over the tissue, kept clear of the rim.
+fn pores(
+    alb: &mut [f32],
+    (w, h): (usize, usize),
+    keep_out: &dyn Fn(f64, f64, f64) -> bool,
+    pr: &mut Pcg64Mcg,
+) {
+    let (wf, hf) = (w as f32, h as f32);
+    let n_pores = ((wf * hf / 3.0e6) * uf32(pr, 40.0, 140.0)).round() as usize + 20;
+    for _ in 0..n_pores {
+        let x = uf(pr, 0.0, w as f64);
+        let y = uf(pr, 0.0, h as f64);
+        let r = 2.0 + 6.0 * pr.random::<f64>().powi(2);
+        let depth = uf32(pr, 0.15, 0.45);
+        let elong = uf32(pr, 1.0, 1.5);
+        let ang = uf32(pr, 0.0, std::f32::consts::PI);
+        if keep_out(x, y, r + 2.0) {
+            continue;
+        }
+        stamp_spot(
+            alb, w, h, x as f32, y as f32, r as f32, elong, ang, depth, 0.0,
+        );
+    }
+}
+
+/// Hair follicles, some with a cut hair stub lying along a common direction; returns the
+/// number of stubs.
+fn follicles(
+    alb: &mut [f32],
+    (w, h): (usize, usize),
+    keep_out: &dyn Fn(f64, f64, f64) -> bool,
+    fr: &mut Pcg64Mcg,
+) -> usize {
+    let n_fol = fr.random_range(3..=12usize);
+    let lay = uf32(fr, 0.0, 2.0 * std::f32::consts::PI);
+    let mut stubs = 0;
+    for _ in 0..n_fol {
+        let x = uf(fr, 0.0, w as f64);
+        let y = uf(fr, 0.0, h as f64);
+        let r = uf(fr, 7.0, 15.0);
+        let depth = uf32(fr, 0.35, 0.6);
+        let elong = uf32(fr, 1.0, 1.4);
+        let ang = uf32(fr, 0.0, std::f32::consts::PI);
+        let stub = fr.random_bool(0.55);
+        let sdir = lay + 0.3 * gauss(fr) as f32;
+        let slen = uf32(fr, 12.0, 45.0);
+        let shw = uf32(fr, 1.0, 2.0);
+        if keep_out(x, y, 1.6 * r) {
+            continue;
+        }
+        stamp_spot(
+            alb, w, h, x as f32, y as f32, r as f32, elong, ang, depth, 0.12,
+        );
+        if stub {
+            let (ex, ey) = (
+                x + (slen * sdir.cos()) as f64,
+                y + (slen * sdir.sin()) as f64,
+            );
+            if keep_out(ex, ey, shw as f64 + 2.0) {
+                continue;
+            }
+            let n = 8;
+            let s = Stroke {
+                pts: (0..=n)
+                    .map(|k| {
+                        let t = k as f32 / n as f32;
+                        [
+                            x as f32 + t * (ex - x) as f32,
+                            y as f32 + t * (ey - y) as f32,
+                        ]
+                    })
+                    .collect(),
+                hw: (0..=n)
+                    .map(|k| shw * (1.0 - 0.6 * k as f32 / n as f32))
+                    .collect(),
+                st: vec![0.8; n + 1],
+            };
+            apply_stroke_scalar(alb, w, h, &s, 0.3);
+            stubs += 1;
+        }
+    }
+    stubs
+}
+
+/// Radial cracks from the rim outwards, more and longer at low velocity; returns how many.
+fn cracks(
+    alb: &mut [f32],
+    (w, h): (usize, usize),
+    rim: &Rim,
+    vel_idx: usize,
+    target: f32,
+    cr: &mut Pcg64Mcg,
+) -> usize {
+    let (lo, hi) = [(3, 7), (2, 5), (1, 3), (0, 2)][vel_idx];
+    let n = cr.random_range(lo..=hi);
+    let len_scale = [1.0, 0.8, 0.65, 0.55][vel_idx];
+    for _ in 0..n {
+        let t = uf(cr, 0.0, 2.0 * PI);
+        let (px, py) = rim.point(t);
+        let (nx, ny) = rim.normal(t);
+        let mut dir = ny.atan2(nx) + 0.25 * gauss(cr);
+        let len = uf(cr, 12.0, 70.0) * len_scale;
+        let hw0 = uf32(cr, 0.8, 1.7);
+        let s0 = uf32(cr, 0.7, 1.0);
+        let (mut x, mut y) = (px - 2.5 * nx, py - 2.5 * ny);
+        let steps = ((len + 2.5) / 1.5).ceil() as usize;
+        let mut s = Stroke {
+            pts: vec![],
+            hw: vec![],
+            st: vec![],
+        };
+        for k in 0..=steps {
+            let f = k as f32 / steps as f32;
+            s.pts.push([x as f32, y as f32]);
+            s.hw.push(hw0 * (1.0 - 0.75 * f));
+            s.st.push(s0 * (1.0 - 0.85 * f));
+            dir += 0.12 * gauss(cr);
+            x += 1.5 * dir.cos();
+            y += 1.5 * dir.sin();
+        }
+        apply_stroke_scalar(alb, w, h, &s, target);
+    }
+    n
+}
+
+/// The tissue's colour planes: albedo times the tissue colour, with a blotchy redness.
+fn colour_tissue(
+    alb: &[f32],
+    (w, h): (usize, usize),
+    tissue_rgb: [f32; 3],
+    kn: Knobs,
+    cr: &mut Pcg64Mcg,
+) -> [Vec<f32>; 3] {
+    let hf = h as f32;
+    let mut ch = [vec![0f32; w * h], vec![0f32; w * h], vec![0f32; w * h]];
+    let red = {
+        let c = hf / uf32(cr, 3.0, 6.0);
+        Grid::new(cr, w, h, c)
+    };
+    let red2 = {
+        let c = uf32(cr, 30.0, 60.0);
+        Grid::new(cr, w, h, c)
+    };
+    let amp = if kn.texture {
+        uf32(cr, 0.04, 0.09)
+    } else {
+        0.0
+    };
+    let mut rrow = vec![0f32; w];
+    for y in 0..h {
+        rrow.iter_mut().for_each(|v| *v = 0.0);
+        if amp > 0.0 {
+            red.add_row(y, 0, &mut rrow, amp);
+            red2.add_row(y, 0, &mut rrow, 0.4 * amp);
+        }
+        let o = y * w;
+        for x in 0..w {
+            let a = alb[o + x];
+            let r = rrow[x];
+            ch[0][o + x] = tissue_rgb[0] * a * (1.0 + 0.9 * r);
+            ch[1][o + x] = tissue_rgb[1] * a * (1.0 - 0.35 * r);
+            ch[2][o + x] = tissue_rgb[2] * a * (1.0 - 0.3 * r);
+        }
+    }
+    ch
+}
+
+/// What [`composite_hole`] needs to know about the hole.
+struct HoleDraw<'a> {
+    geo: &'a Geo,
+    rim: &'a Rim,
+    cov: &'a Coverage,
+    hole_rgb: [f32; 3],
+    hard: bool,
+    dark_field: bool,
+    kn: Knobs,
+}
+
+/// Composites the hole (shaded, with mottling and highlights) over the tissue by its exact
+/// coverage; returns whether highlights were drawn.
+fn composite_hole(
+    ch: &mut [Vec<f32>; 3],
+    (w, h): (usize, usize),
+    d: &HoleDraw,
+    hr: &mut Pcg64Mcg,
+) -> bool {
+    let (geo, cov, kn) = (d.geo, d.cov, d.kn);
+    let k_shade = if !kn.shading {
+        0.0
+    } else if d.hard {
+        uf(hr, 0.2, 0.6)
+    } else {
+        uf(hr, 0.3, 0.8)
+    };
+    // bright field: darker towards the centre; dark field: brighter towards it
+    let k_shade = if d.dark_field {
+        -0.5 * k_shade
+    } else {
+        k_shade
+    };
+    let var_big = {
+        let c = (geo.b as f32 * uf32(hr, 0.4, 0.9)).max(4.0);
+        Grid::new(hr, w, h, c)
+    };
+    let var_fine = {
+        let c = uf32(hr, 5.0, 12.0);
+        Grid::new(hr, w, h, c)
+    };
+    let (va, vb) = if kn.texture {
+        (uf32(hr, 0.06, 0.14), uf32(hr, 0.03, 0.06))
+    } else {
+        (0.0, 0.0)
+    };
+    let hl = if kn.decorations {
+        highlights(d, hr)
+    } else {
+        vec![0f32; cov.w * cov.h]
+    };
+    let mut vrow = vec![0f32; cov.w];
+    for j in 0..cov.h {
+        let y = cov.y0 + j as i64;
+        if y < 0 || y >= h as i64 {
+            continue;
+        }
+        let yu = y as usize;
+        // columns of the box inside the frame
+        let xs = cov.x0.max(0) as usize;
+        let xe = ((cov.x0 + cov.w as i64).min(w as i64)) as usize;
+        if xe <= xs {
+            continue;
+        }
+        let row = &mut vrow[..xe - xs];
+        row.iter_mut().for_each(|v| *v = 0.0);
+        if va > 0.0 {
+            var_big.add_row(yu, xs, row, va);
+            var_fine.add_row(yu, xs, row, vb);
+        }
+        for (k, x) in (xs..xe).enumerate() {
+            let li = (x as i64 - cov.x0) as usize;
+            let m = cov.m[j * cov.w + li];
+            if m <= 0.0 {
+                continue;
+            }
+            let r2 = geo.rho2(x as f64, y as f64).min(1.5);
+            let shade = (1.0 + k_shade * (r2 - 0.5)) as f32 * (1.0 + row[k]);
+            let hlv = hl[j * cov.w + li];
+            let o = yu * w + x;
+            for (c, plane) in ch.iter_mut().enumerate() {
+                let hv = d.hole_rgb[c] * shade + hlv * [1.0, 0.97, 0.95][c];
+                plane[o] = m * hv + (1.0 - m) * plane[o];
+            }
+        }
+    }
+    kn.decorations
+}
+
+/// 2–6 specular highlights inside the hole, clear of the rim (of its innermost dent, for an
+/// irregular rim), on the coverage's box.
+fn highlights(d: &HoleDraw, hr: &mut Pcg64Mcg) -> Vec<f32> {
+    let (geo, cov) = (d.geo, d.cov);
+    let mut hl = vec![0f32; cov.w * cov.h];
+    let n = hr.random_range(2..=6usize);
+    let clear = if d.hard { 2.5 } else { 4.0 };
+    let amp_scale = if d.dark_field { 0.35 } else { 1.0 };
+    let innermost = d.rim.stretch_bounds().0;
+    for _ in 0..n {
+        let sigma = uf(hr, 1.0, 3.5);
+        let elong = uf(hr, 1.0, 2.2);
+        let amp = uf32(hr, 0.25, 0.7) * amp_scale;
+        let ang = uf(hr, 0.0, PI);
+        let reach = 3.0 * sigma * elong;
+        let rho_max = innermost - (clear + reach) / geo.b;
+        let rho = rho_max.max(0.0) * hr.random::<f64>().sqrt();
+        let t = uf(hr, 0.0, 2.0 * PI);
+        if rho_max <= 0.0 {
+            continue;
+        }
+        let (u, v) = (geo.a * rho * t.cos(), geo.b * rho * t.sin());
+        let px = geo.cx + u * geo.c - v * geo.s;
+        let py = geo.cy + u * geo.s + v * geo.c;
+        let (sa, ca) = ang.sin_cos();
+        let r = reach.ceil() as i64;
+        for yy in (py.round() as i64 - r)..=(py.round() as i64 + r) {
+            for xx in (px.round() as i64 - r)..=(px.round() as i64 + r) {
+                let (dx, dy) = (xx as f64 - px, yy as f64 - py);
+                let (lu, lv) = ((dx * ca + dy * sa) / elong, -dx * sa + dy * ca);
+                let q = (lu * lu + lv * lv) / (sigma * sigma);
+                if q > 9.0 {
+                    continue;
+                }
+                let (li, lj) = (xx - cov.x0, yy - cov.y0);
+                if li >= 0 && lj >= 0 && (li as usize) < cov.w && (lj as usize) < cov.h {
+                    hl[lj as usize * cov.w + li as usize] += amp * (-0.5 * q).exp() as f32;
+                }
+            }
+        }
+    }
+    hl
+}
+
+/// Hard frames: a flap and hairs over the rim. Returns the visible fraction of the (base
+/// ellipse's) perimeter, by arc length, and adds what it drew to `features`.
+#[allow(clippy::too_many_arguments)]
+fn occlude_rim(
+    ch: &mut [Vec<f32>; 3],
+    (w, h): (usize, usize),
+    geo: &Geo,
+    occlude: bool,
+    tissue_rgb: [f32; 3],
+    dark_field: bool,
+    fseed: u64,
+    features: &mut Vec<&str>,
+) -> f64 {
+    let perim = perimeter_samples(geo, 3600);
+    let mut hidden = vec![false; perim.len()];
+    if occlude {
+        let mut fr = rng_for(fseed, 12);
+        flap(ch, w, h, geo, &perim, &mut hidden, tissue_rgb, &mut fr);
+        features.push("flap");
+        let mut hr = rng_for(fseed, 13);
+        let nh = hairs(ch, w, h, geo, &perim, &mut hidden, dark_field, &mut hr);
+        if nh > 0 {
+            features.push("hairs");
+        }
+    }
+    let total: f64 = perim.iter().map(|p| p.2).sum();
+    let vis: f64 = perim
+        .iter()
+        .zip(&hidden)
+        .filter(|(_, h)| !**h)
+        .map(|(p, _)| p.2)
+        .sum();
+    vis / total
+}
+
+/// What the truth records about the drawing, beyond the geometry.
+struct FrameFacts {
+    visible_fraction: f64,
+    hard: bool,
+    features: String,
+}
+
+/// The frame's truth, in the final frame's pixels: the base ellipse for an exact rim, the
+/// least-squares ellipse of an irregular one, and the rim's exact area.
+fn hole_truth(
+    index: u32,
+    velocity: f64,
+    hole: &Hole,
+    rim: &Rim,
+    reframe: Option<&Reframe>,
+    facts: FrameFacts,
+) -> Truth {
+    let fitted = rim.truth_ellipse();
+    let shrink = reframe.map_or(1.0, |r| r.factor as f64);
+    let ellipse = reframe.map_or(fitted, |r| r.map_ellipse(&fitted));
+    let px_per_mm = hole.px_per_mm / shrink;
+    let area_rim_px2 = rim.area_px2() / (shrink * shrink);
+    let (r1_mm, r2_mm, area_mm2) = if rim.shape().is_none() {
+        (hole.r1_mm, hole.r2_mm, hole.area_mm2)
+    } else {
+        let (r1, r2) = (fitted.r1_px / hole.px_per_mm, fitted.r2_px / hole.px_per_mm);
+        (r1, r2, PI * r1 * r2)
+    };
+    Truth {
+        file: format!("{}/hole_{:04}.jpg", velocity_dir(velocity), index),
+        velocity_mm_s: velocity,
+        ellipse,
+        px_per_mm,
+        r1_mm,
+        r2_mm,
+        area_mm2,
+        area_rim_px2,
+        area_rim_mm2: area_rim_px2 / (px_per_mm * px_per_mm),
+        visible_fraction: facts.visible_fraction,
+        hard: facts.hard,
+        features: facts.features,
     }
 }
 
@@ -2013,7 +2310,7 @@ mod tests {
         let csv = truth_csv(&[]);
         assert_eq!(
             csv.lines().next().unwrap(),
-            "file,velocity_mm_s,status,center_x_px,center_y_px,r1_px,r2_px,angle_deg,px_per_mm,r1_mm,r2_mm,area_mm2,fit_rms_px,rim_coverage,flags,message"
+            "file,velocity_mm_s,status,center_x_px,center_y_px,r1_px,r2_px,angle_deg,px_per_mm,r1_mm,r2_mm,area_mm2,fit_rms_px,rim_coverage,flags,message,area_rim_px2,area_rim_mm2"
         );
     }
 
@@ -2115,10 +2412,20 @@ mod tests {
         }
         let truth = fs::read_to_string(dir.path().join("truth.csv")).unwrap();
         let lines: Vec<&str> = truth.lines().collect();
-        assert_eq!(lines[0], crate::measurement::COLUMNS.join(","));
+        let columns: Vec<&str> = crate::measurement::COLUMNS
+            .iter()
+            .chain(&TRUTH_EXTRA_COLUMNS)
+            .copied()
+            .collect();
+        assert_eq!(lines[0], columns.join(","));
         assert_eq!(lines.len(), 6);
         let f: Vec<&str> = lines[2].split(',').collect();
-        assert_eq!(f.len(), 16);
+        assert_eq!(f.len(), 18);
+        let rim_area: f64 = f[16].parse().unwrap();
+        assert_eq!(rim_area, truths[1].area_rim_px2);
+        // measurement readers still take it
+        let rows = crate::export::read_measurements(&dir.path().join("truth.csv")).unwrap();
+        assert_eq!(rows[1], truths[1].to_measurement());
         assert_eq!(
             (f[0], f[1], f[2], f[12], f[15]),
             ("v040/hole_0001.jpg", "40.0", "ok", "0.0", "")
@@ -2135,5 +2442,156 @@ mod tests {
                 assert!(!n.starts_with('.'), "leftover {n}");
             }
         }
+    }
+
+    fn irregular(seed_index: u32) -> SynthOptions {
+        SynthOptions {
+            irregular: true,
+            hard: seed_index % 3 == 2,
+            width: Some(640),
+            height: Some(480),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn exact_rims_have_the_ellipse_area() {
+        for idx in 0..4 {
+            let r = render_core(21, idx, &small(idx % 2 == 1), CLEAN);
+            let t = &r.truth;
+            let want = t.ellipse.area_px2();
+            assert!((t.area_rim_px2 - want).abs() < 1e-9 * want);
+            let mm = t.area_rim_px2 / (t.px_per_mm * t.px_per_mm);
+            assert!((t.area_rim_mm2 - mm).abs() < 1e-12 * mm);
+            assert!((t.area_rim_mm2 - t.area_mm2).abs() < 1e-9 * t.area_mm2);
+        }
+    }
+
+    #[test]
+    fn irregular_mask_covers_the_exact_rim_area() {
+        for idx in 0..6 {
+            let r = render_core(31, idx, &irregular(idx), CLEAN);
+            let t = &r.truth;
+            let sum: f64 = r.cov.m.iter().map(|&v| v as f64).sum();
+            assert!(
+                ((sum - t.area_rim_px2) / t.area_rim_px2).abs() < 1e-4,
+                "mask {sum} vs rim area {}",
+                t.area_rim_px2
+            );
+            assert!(t.features.contains("irregular_rim"), "{}", t.features);
+            // the truth is the rim's least-squares ellipse, close to but not the base ellipse
+            let base = r.rim.truth_ellipse();
+            assert_eq!(base, t.ellipse);
+            let rel = t.area_rim_px2 / t.ellipse.area_px2() - 1.0;
+            assert!(rel.abs() < 0.01, "rim area vs LS ellipse {rel}");
+            assert!((t.area_mm2 - PI * t.r1_mm * t.r2_mm).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn irregular_frames_show_rings_tags_and_rim_wrinkles() {
+        let mut seen = std::collections::BTreeSet::new();
+        for idx in 0..24 {
+            let r = render_core(41, idx, &irregular(idx), Knobs::FULL);
+            seen.extend(r.truth.features.split(';').map(str::to_string));
+        }
+        for f in ["bright_ring", "rim_wrinkles", "irregular_rim"] {
+            assert!(seen.contains(f), "{f} never drawn: {seen:?}");
+        }
+        assert!(seen.contains("tag") || seen.contains("notch"), "{seen:?}");
+        assert!(
+            !seen.contains("bright_rim"),
+            "the flush ring is for exact rims"
+        );
+    }
+
+    /// The hole's box in the final frame's pixels.
+    fn final_box(r: &Rendered) -> (f64, f64, f64, f64) {
+        let (x0, x1, y0, y1) = r.rim.bounding_box();
+        let f = r.reframe.unwrap();
+        let k = f.factor as f64;
+        let map = |v: f64, o: usize| (v - o as f64 - (k - 1.0) / 2.0) / k;
+        (map(x0, f.x0), map(x1, f.x0), map(y0, f.y0), map(y1, f.y0))
+    }
+
+    #[test]
+    fn tight_frames_hold_the_whole_hole_with_a_thin_margin() {
+        for idx in 0..12 {
+            let opts = SynthOptions {
+                tight: true,
+                irregular: idx % 4 != 3,
+                hard: idx % 3 == 0,
+                width: Some(800),
+                height: Some(600),
+                ..Default::default()
+            };
+            let r = render_core(51, idx, &opts, CLEAN);
+            let (w, h) = (r.planes.w as f64, r.planes.h as f64);
+            let (x0, x1, y0, y1) = final_box(&r);
+            assert!(
+                x0 > -0.5 && y0 > -0.5 && x1 < w - 0.5 && y1 < h - 0.5,
+                "hole leaves the frame"
+            );
+            let fill_x = (x1 - x0) / w;
+            let fill_y = (y1 - y0) / h;
+            assert!(
+                fill_x > 0.75 - 0.01 && fill_y > 0.75 - 0.01,
+                "{fill_x} {fill_y}"
+            );
+            let margin = (1.0 - fill_x).min(1.0 - fill_y);
+            assert!(margin < 0.25, "margin {margin}");
+            let t = &r.truth;
+            assert!(t.features.contains("tight_crop"));
+            // the truth moved with the crop
+            let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+            assert!((t.ellipse.center_x_px - cx).abs() < 0.1 * t.ellipse.r1_px);
+            assert!((t.ellipse.center_y_px - cy).abs() < 0.1 * t.ellipse.r1_px);
+        }
+    }
+
+    #[test]
+    fn small_frames_have_small_holes() {
+        for idx in 0..16 {
+            let opts = SynthOptions {
+                small: true,
+                irregular: idx % 2 == 0,
+                ..Default::default()
+            };
+            let r = render_core(61, idx, &opts, CLEAN);
+            let t = &r.truth;
+            let (w, h) = (r.planes.w, r.planes.h);
+            assert!(
+                (48..=256).contains(&w) && (48..=256).contains(&h),
+                "{w}×{h}"
+            );
+            assert!(
+                (15.0..=50.0).contains(&t.ellipse.r1_px),
+                "r1 {}",
+                t.ellipse.r1_px
+            );
+            let (x0, x1, y0, y1) = final_box(&r);
+            assert!(x0 > -0.5 && y0 > -0.5 && x1 < w as f64 - 0.5 && y1 < h as f64 - 0.5);
+            // the scale and the exact area shrink with the frame
+            let k = r.reframe.unwrap().factor as f64;
+            let src_area = r.rim.area_px2();
+            assert!((t.area_rim_px2 * k * k - src_area).abs() < 1e-9 * src_area);
+            assert!((t.ellipse.r1_px / t.px_per_mm - t.r1_mm).abs() < 1e-9 * t.r1_mm);
+            // the mask's mean over the window is the hole's share of the final frame
+            let frame_area = (w * h) as f64;
+            assert!(t.area_rim_px2 < frame_area);
+        }
+    }
+
+    #[test]
+    fn small_and_tight_frames_encode() {
+        let opts = SynthOptions {
+            small: true,
+            tight: true,
+            irregular: true,
+            ..Default::default()
+        };
+        let (img, t) = render_frame(71, 2, &opts);
+        assert!(img.width() >= 2.0 as u32 * t.ellipse.r2_px as u32);
+        assert!(t.features.contains("small") && t.features.contains("tight_crop"));
     }
 }

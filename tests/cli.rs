@@ -1156,7 +1156,7 @@ fn synth_is_reproducible_and_writes_the_measurement_columns() {
         "another seed, another frame"
     );
     let (header, truth) = read_csv(&tmp.path().join("a/truth.csv"));
-    assert_eq!(header, HEADER);
+    assert_eq!(header, format!("{HEADER},area_rim_px2,area_rim_mm2"));
     assert_eq!(truth.len(), 2);
     let (mheader, manifest) = read_csv(&tmp.path().join("a/manifest.csv"));
     assert!(mheader.starts_with("file,"), "{mheader}");
@@ -1166,6 +1166,48 @@ fn synth_is_reproducible_and_writes_the_measurement_columns() {
         let img = image::image_dimensions(tmp.path().join("a").join(&t["file"])).unwrap();
         assert_eq!(img, (640, 480));
     }
+}
+
+#[test]
+fn synth_makes_irregular_tight_and_small_frames_with_their_rim_area() {
+    let tmp = tempfile::tempdir().unwrap();
+    let make = |name: &str, flags: &[&str]| {
+        let dir = tmp.path().join(name);
+        let o = run(orifice()
+            .arg("synth")
+            .arg(&dir)
+            .args(["--count", "2", "--seed", "5", "--size", "640x480"])
+            .args(flags));
+        assert_eq!(o.code, 0, "{}", o.stderr);
+        let (_, truth) = read_csv(&dir.join("truth.csv"));
+        assert_eq!(truth.len(), 2);
+        (dir, truth)
+    };
+    let (_, irregular) = make("irregular", &["--irregular"]);
+    for t in &irregular {
+        assert!(t["flags"].contains("irregular_rim"), "{t:?}");
+        // the exact area is close to, but not, the least-squares ellipse's
+        let ellipse = std::f64::consts::PI * num(t, "r1_px") * num(t, "r2_px");
+        let rel = num(t, "area_rim_px2") / ellipse - 1.0;
+        assert!(rel.abs() < 0.01 && rel != 0.0, "{rel}");
+    }
+    let (dir, tight) = make("tight", &["--irregular", "--tight"]);
+    for t in &tight {
+        let (w, h) = image::image_dimensions(dir.join(&t["file"])).unwrap();
+        let fill = 2.0 * num(t, "r1_px") / w.max(h) as f64;
+        assert!(fill > 0.6 && fill < 1.3, "{fill} in {w}×{h}");
+    }
+    let (dir, small) = make("small", &["--small"]);
+    for t in &small {
+        let (w, h) = image::image_dimensions(dir.join(&t["file"])).unwrap();
+        assert!(
+            (48..=256).contains(&w) && (48..=256).contains(&h),
+            "{w}×{h}"
+        );
+        assert!((15.0..=50.0).contains(&num(t, "r1_px")), "{t:?}");
+    }
+    let o = run(orifice().args(["synth", "x", "--micrometer", "--irregular"]));
+    assert_eq!(o.code, 2, "{}", o.stderr);
 }
 
 #[test]
