@@ -1,12 +1,15 @@
 //! The accuracy benchmark of `orifice measure` on synthetic frames with exact truth.
 //!
-//!     cargo bench --bench accuracy                 # 40 standard + 40 hard frames
+//!     cargo bench --bench accuracy                 # 40 frames of each kind
 //!     cargo bench --bench accuracy -- --count 100 --seed 7 --frames
 //!
 //! Frames come from `orifice synth` at its default sizes (4:3, 1280×960 to 2048×1536; the hole
 //! spans a third to three quarters of the frame height), are decoded from their JPEG bytes and
 //! measured with their true scale, exactly as `orifice measure` would. Prints the accuracy table
-//! per kind and the time per frame (decode + measure, one thread).
+//! per kind and the time per frame (decode + measure, one thread). The kinds: standard, hard,
+//! dark-field, and irregular rims (`--irregular`: lobes, tags and notches, offset rings, rim
+//! wrinkles) alone, hard, in tight crops and as small frames. Irregular rims are judged against
+//! their least-squares ellipse (π·r1·r2 of the truth row), as every frame is.
 
 use orifice::accuracy::{evaluate, measure_synthetic_frame};
 use orifice::batch::MeasureConfig;
@@ -40,6 +43,37 @@ fn main() {
             "dark-field",
             SynthOptions {
                 bright_hole: true,
+                ..Default::default()
+            },
+        ),
+        (
+            "irregular",
+            SynthOptions {
+                irregular: true,
+                ..Default::default()
+            },
+        ),
+        (
+            "irregular-hard",
+            SynthOptions {
+                irregular: true,
+                hard: true,
+                ..Default::default()
+            },
+        ),
+        (
+            "tight",
+            SynthOptions {
+                irregular: true,
+                tight: true,
+                ..Default::default()
+            },
+        ),
+        (
+            "small",
+            SynthOptions {
+                irregular: true,
+                small: true,
                 ..Default::default()
             },
         ),
