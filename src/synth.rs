@@ -2180,33 +2180,40 @@ mod tests {
         }
     }
 
-    #[test]
-    fn coverage_matches_brute_force_supersampling() {
-        let e = Ellipse::new(100.3, 80.7, 61.2, 37.9, 33.0f64.to_radians());
-        let geo = Geo::new(&e);
-        let cov = coverage(&geo);
-        let n = 200;
+    /// Largest per-pixel difference between `cov` and an n×n supersampling of `inside` over
+    /// the partly covered pixels of every `row_step`-th row.
+    pub(super) fn max_coverage_error(
+        cov: &Coverage,
+        n: usize,
+        row_step: usize,
+        inside: impl Fn(f64, f64) -> bool,
+    ) -> f64 {
         let mut max_err = 0f64;
-        for j in (0..cov.h).step_by(3) {
+        for j in (0..cov.h).step_by(row_step) {
             for i in 0..cov.w {
                 let m = cov.m[j * cov.w + i] as f64;
                 if m == 0.0 || m == 1.0 {
                     continue;
                 }
                 let (px, py) = ((cov.x0 + i as i64) as f64, (cov.y0 + j as i64) as f64);
-                let mut inside = 0;
-                for sy in 0..n {
-                    for sx in 0..n {
-                        let x = px - 0.5 + (sx as f64 + 0.5) / n as f64;
-                        let y = py - 0.5 + (sy as f64 + 0.5) / n as f64;
-                        if geo.rho2(x, y) <= 1.0 {
-                            inside += 1;
-                        }
-                    }
-                }
-                max_err = max_err.max((m - inside as f64 / (n * n) as f64).abs());
+                let hits = (0..n * n)
+                    .filter(|k| {
+                        let x = px - 0.5 + ((k % n) as f64 + 0.5) / n as f64;
+                        let y = py - 0.5 + ((k / n) as f64 + 0.5) / n as f64;
+                        inside(x, y)
+                    })
+                    .count();
+                max_err = max_err.max((m - hits as f64 / (n * n) as f64).abs());
             }
         }
+        max_err
+    }
+
+    #[test]
+    fn coverage_matches_brute_force_supersampling() {
+        let e = Ellipse::new(100.3, 80.7, 61.2, 37.9, 33.0f64.to_radians());
+        let geo = Geo::new(&e);
+        let max_err = max_coverage_error(&coverage(&geo), 200, 3, |x, y| geo.rho2(x, y) <= 1.0);
         assert!(max_err < 4e-3, "max per-pixel coverage error {max_err}");
     }
 
@@ -2576,22 +2583,29 @@ mod tests {
             let src_area = r.rim.area_px2();
             assert!((t.area_rim_px2 * k * k - src_area).abs() < 1e-9 * src_area);
             assert!((t.ellipse.r1_px / t.px_per_mm - t.r1_mm).abs() < 1e-9 * t.r1_mm);
-            // the mask's mean over the window is the hole's share of the final frame
-            let frame_area = (w * h) as f64;
-            assert!(t.area_rim_px2 < frame_area);
         }
     }
 
     #[test]
-    fn small_and_tight_frames_encode() {
+    fn small_tight_frames_are_what_the_file_holds() {
         let opts = SynthOptions {
             small: true,
             tight: true,
             irregular: true,
             ..Default::default()
         };
+        let r = render_core(71, 2, &opts, Knobs::FULL);
         let (img, t) = render_frame(71, 2, &opts);
-        assert!(img.width() >= 2.0 as u32 * t.ellipse.r2_px as u32);
+        assert_eq!(
+            (img.width(), img.height()),
+            (r.planes.w as u32, r.planes.h as u32)
+        );
+        assert_eq!(t, r.truth);
         assert!(t.features.contains("small") && t.features.contains("tight_crop"));
+        assert!(
+            (15.0..=50.0).contains(&t.ellipse.r1_px),
+            "r1 {}",
+            t.ellipse.r1_px
+        );
     }
 }

@@ -211,13 +211,8 @@ impl Rim {
             let (cx, cy) = self.centre();
             return (cx - ex, cx + ex, cy - ey, cy + ey);
         }
-        let rows = PolygonRows::new(self.polygon());
-        (
-            rows.x_range.0,
-            rows.x_range.1,
-            rows.y_range.0,
-            rows.y_range.1,
-        )
+        let (x, y) = bounds(&self.polygon());
+        (x.0, x.1, y.0, y.1)
     }
 
     /// Approximate signed distance to the rim (positive outside), exact to first order at the
@@ -322,6 +317,14 @@ impl Rim {
     }
 }
 
+/// The (min, max) of x and of y over `pts`.
+fn bounds(pts: &[(f64, f64)]) -> ((f64, f64), (f64, f64)) {
+    let init = ((f64::MAX, f64::MIN), (f64::MAX, f64::MIN));
+    pts.iter().fold(init, |(x, y), p| {
+        ((x.0.min(p.0), x.1.max(p.0)), (y.0.min(p.1), y.1.max(p.1)))
+    })
+}
+
 /// A polygon's edges bucketed by pixel row, for its intervals along horizontal lines.
 struct PolygonRows {
     pts: Vec<(f64, f64)>,
@@ -335,17 +338,7 @@ struct PolygonRows {
 
 impl PolygonRows {
     fn new(pts: Vec<(f64, f64)>) -> PolygonRows {
-        let fold = |f: fn(f64, f64) -> f64, init: f64, pick: fn(&(f64, f64)) -> f64| {
-            pts.iter().map(pick).fold(init, f)
-        };
-        let x_range = (
-            fold(f64::min, f64::MAX, |p| p.0),
-            fold(f64::max, f64::MIN, |p| p.0),
-        );
-        let y_range = (
-            fold(f64::min, f64::MAX, |p| p.1),
-            fold(f64::max, f64::MIN, |p| p.1),
-        );
+        let (x_range, y_range) = bounds(&pts);
         // Pixel row j holds y in [j - 0.5, j + 0.5).
         let row_of = |y: f64| (y + 0.5).floor() as i64;
         let row0 = row_of(y_range.0);
@@ -389,6 +382,7 @@ impl PolygonRows {
 #[cfg(test)]
 mod tests {
     use super::super::rng_for;
+    use super::super::tests::max_coverage_error;
     use super::*;
 
     fn base() -> Ellipse {
@@ -505,26 +499,7 @@ mod tests {
     fn coverage_matches_brute_force_supersampling() {
         let shape = shapes(60).into_iter().find(|s| s.bump.is_some()).unwrap();
         let rim = Rim::irregular(base(), shape);
-        let cov = rim.coverage();
-        let n = 64;
-        let mut max_err = 0f64;
-        for j in (0..cov.h).step_by(5) {
-            for i in 0..cov.w {
-                let m = cov.m[j * cov.w + i] as f64;
-                if m == 0.0 || m == 1.0 {
-                    continue;
-                }
-                let (px, py) = ((cov.x0 + i as i64) as f64, (cov.y0 + j as i64) as f64);
-                let inside = (0..n * n)
-                    .filter(|k| {
-                        let x = px - 0.5 + ((k % n) as f64 + 0.5) / n as f64;
-                        let y = py - 0.5 + ((k / n) as f64 + 0.5) / n as f64;
-                        rim.sdist(x, y) <= 0.0
-                    })
-                    .count();
-                max_err = max_err.max((m - inside as f64 / (n * n) as f64).abs());
-            }
-        }
+        let max_err = max_coverage_error(&rim.coverage(), 64, 5, |x, y| rim.sdist(x, y) <= 0.0);
         assert!(max_err < 0.02, "max per-pixel coverage error {max_err}");
     }
 
