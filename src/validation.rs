@@ -5,7 +5,8 @@
 //! -- --validation DIR`).
 //!
 //! A set is a folder with `truth.csv` and the frames it names (relative paths, possibly under
-//! `holes/`), and optionally `manifest.csv` with the scale. Its kind follows its truth columns:
+//! `holes/`), and optionally `manifest.csv` with the scale (without one, frames are measured
+//! without a scale, so without the needle's size prior). Its kind follows its truth columns:
 //! - `area_px2` (exact area, px²) or `r1_px`/`r2_px` (the rim's least-squares ellipse): area
 //!   errors as for synthetic frames;
 //! - `area_px` (an annotated mask's pixel count): the ratio of the measured area to the mask's,
@@ -210,7 +211,9 @@ fn read_truth(dir: &Path) -> Result<Vec<TruthRow>, ValidationError> {
         };
         let located = locate(dir, &file).ok_or_else(|| bad(&format!("{file} not found")))?;
         rows.push(TruthRow {
-            px_per_mm: scales.get(&file).copied().or_else(|| num("px_per_mm")),
+            // Only a manifest sets the scale (and with it the needle's size prior): a truth
+            // table's own px_per_mm may belong to objects that are not needle holes.
+            px_per_mm: scales.get(&file).copied(),
             mask_area_px: if ellipse.is_some() && num("area_px2").is_some() {
                 None
             } else {

@@ -75,14 +75,34 @@ const FIRST_LOBE: usize = 3;
 impl Lobes {
     /// The rim's offset along E's outward normal at parameter t, px.
     pub fn at(&self, t: f64) -> f64 {
+        let mut basis = [0.0; 2 * MAX_HARMONICS];
+        let n = self.coefficients.len().min(MAX_HARMONICS);
+        harmonics(t, &mut basis[..2 * n]);
+        self.dot(&basis[..2 * n])
+    }
+
+    /// The offset from a point's precomputed (cos kt, sin kt) pairs.
+    fn dot(&self, basis: &[f64]) -> f64 {
         self.coefficients
             .iter()
-            .enumerate()
-            .map(|(i, &(a, b))| {
-                let (s, c) = ((i as f64) * t).sin_cos();
-                a * c + b * s
-            })
+            .zip(basis.chunks_exact(2))
+            .map(|(&(a, b), cs)| a * cs[0] + b * cs[1])
             .sum()
+    }
+}
+
+/// Most harmonics (0..=12) a rim model has.
+const MAX_HARMONICS: usize = 13;
+
+/// (cos kt, sin kt) for k = 0, 1, … into consecutive pairs of `out`, by the angle-addition
+/// recurrence from one sin_cos: the lobe fits evaluate them for every point many times.
+fn harmonics(t: f64, out: &mut [f64]) {
+    let (s1, c1) = t.sin_cos();
+    let (mut s, mut c) = (0.0, 1.0);
+    for pair in out.chunks_exact_mut(2) {
+        pair[0] = c;
+        pair[1] = s;
+        (s, c) = (s * c1 + c * s1, c * c1 - s * s1);
     }
 }
 
@@ -141,7 +161,8 @@ pub fn fit_rim(
     let mut lobes = Lobes::default();
     let mut accepted: Option<Vec<bool>> = None;
     let mut scatter_px = f64::INFINITY;
-    for _ in 0..opts.rounds.max(1) {
+    let mut chosen_harmonics = None;
+    for round in 0..opts.rounds.max(1) {
         let geometry = Geometry::of(&ellipse, points);
         let radius = (ellipse.r1_px * ellipse.r2_px).sqrt();
         let plausible: Vec<bool> = geometry
@@ -150,12 +171,21 @@ pub fn fit_rim(
             .map(|d| d.abs() <= opts.max_irregularity * radius)
             .collect();
         let floor = opts.min_sigma_px.max(opts.min_sigma_fraction * radius);
-        (lobes, scatter_px) = select_lobes(&geometry, &plausible, harmonics, floor);
+        // The number of harmonics is chosen while the ellipse settles, then kept: later rounds
+        // only move the verdicts at the margin.
+        (lobes, scatter_px) = match chosen_harmonics {
+            Some(h) => {
+                let (lobes, sigma, _) = fit_lobes(&geometry, &plausible, h, floor);
+                (lobes, sigma)
+            }
+            None => select_lobes(&geometry, &plausible, harmonics, floor),
+        };
+        if round + 1 >= SELECTION_ROUNDS {
+            chosen_harmonics.get_or_insert(lobes.coefficients.len());
+        }
         let limit = opts.inlier_sigmas * scatter_px;
         let next: Vec<bool> = (0..n)
-            .map(|i| {
-                plausible[i] && (geometry.distance[i] - lobes.at(geometry.t[i])).abs() <= limit
-            })
+            .map(|i| plausible[i] && geometry.residual(i, &lobes).abs() <= limit)
             .collect();
         let count = next.iter().filter(|&&a| a).count();
         if count < 5 {
@@ -190,17 +220,21 @@ pub fn fit_rim(
     })
 }
 
+/// Rounds of [`fit_rim`] in which the number of harmonics is chosen afresh.
+const SELECTION_ROUNDS: usize = 2;
+
 /// Harmonics 0..=K (K + 1 of them) with K at most `max` and at least ten points per
 /// coefficient.
 fn harmonic_count(n: usize, max: usize) -> usize {
-    (n / 20).min(max + 1)
+    (n / 20).min(max + 1).min(MAX_HARMONICS)
 }
 
-/// Each point's parameter, signed distance and outward normal relative to an ellipse.
+/// Each point's parameter, signed distance and harmonics (cos kt, sin kt), k = 0..13,
+/// relative to an ellipse.
 struct Geometry {
     t: Vec<f64>,
     distance: Vec<f64>,
-    normal: Vec<(f64, f64)>,
+    basis: Vec<[f64; 2 * MAX_HARMONICS]>,
 }
 
 impl Geometry {
@@ -208,22 +242,29 @@ impl Geometry {
         let mut g = Geometry {
             t: Vec::with_capacity(points.len()),
             distance: Vec::with_capacity(points.len()),
-            normal: Vec::with_capacity(points.len()),
+            basis: Vec::with_capacity(points.len()),
         };
         for &(x, y) in points {
             let t = parameter_of(e, x, y);
+            let mut b = [0.0; 2 * MAX_HARMONICS];
+            harmonics(t, &mut b);
             g.t.push(t);
             g.distance.push(e.signed_distance(x, y));
-            g.normal.push(e.outward_normal_at(t));
+            g.basis.push(b);
         }
         g
+    }
+
+    /// Point i's distance from the smooth rim E + lobes.
+    fn residual(&self, i: usize, lobes: &Lobes) -> f64 {
+        self.distance[i] - lobes.dot(&self.basis[i])
     }
 }
 
 /// Tukey's biweight tuning constant (95 % efficiency at the normal distribution).
 const TUKEY_C: f64 = 4.685;
 /// Reweighting rounds of the lobe fit.
-const LOBE_ROUNDS: usize = 4;
+const LOBE_ROUNDS: usize = 3;
 /// Ridge on the lobe coefficients, relative to the points per coefficient and growing as k⁴,
 /// so that harmonics cannot swing through a gap in the rim where no point holds them.
 const LOBE_RIDGE: f64 = 0.01;
@@ -247,47 +288,85 @@ fn select_lobes(
     let n = use_point.iter().filter(|&&u| u).count().max(1) as f64;
     let bic =
         |sigma: f64, harmonics: usize| n * (sigma * sigma).ln() + (2 * harmonics) as f64 * n.ln();
-    let first = HARMONIC_COUNTS[0].min(max_harmonics);
-    let mut best = fit_lobes(g, use_point, first, floor);
-    let mut best_bic = bic(best.1, 0);
-    for &h in HARMONIC_COUNTS[1..].iter().filter(|&&h| h <= max_harmonics) {
-        let candidate = fit_lobes(g, use_point, h, floor);
-        let score = bic(candidate.1, h.saturating_sub(FIRST_LOBE));
-        if score < best_bic {
-            (best, best_bic) = (candidate, score);
+    // Every count is judged with the weights of the largest one's fit: with the harmonics
+    // ordered by k, a smaller count's normal equations are the leading block of the largest
+    // one's, so each costs a small solve instead of a fit of its own.
+    let Some(largest) = HARMONIC_COUNTS.iter().rev().find(|&&h| h <= max_harmonics) else {
+        let (lobes, sigma, _) = fit_lobes(g, use_point, max_harmonics, floor);
+        return (lobes, sigma);
+    };
+    let (full, full_sigma, system) = fit_lobes(g, use_point, *largest, floor);
+    let Some((ata, atb)) = system else {
+        return (full, full_sigma);
+    };
+    let idx: Vec<usize> = (0..g.t.len()).filter(|&i| use_point[i]).collect();
+    let mut best = (
+        *largest,
+        bic(full_sigma, largest.saturating_sub(FIRST_LOBE)),
+    );
+    for &h in HARMONIC_COUNTS.iter().filter(|&&h| h < *largest) {
+        let Some(lobes) = solve_block(&ata, &atb, 2 * largest, h) else {
+            continue;
+        };
+        let sigma = robust_sigma(idx.iter().map(|&i| g.residual(i, &lobes)), floor);
+        let score = bic(sigma, h.saturating_sub(FIRST_LOBE));
+        if score < best.1 {
+            best = (h, score);
         }
     }
-    best
+    if best.0 == *largest {
+        (full, full_sigma)
+    } else {
+        let (lobes, sigma, _) = fit_lobes(g, use_point, best.0, floor);
+        (lobes, sigma)
+    }
+}
+
+/// The lobes of the first `harmonics` harmonics from the leading block of a larger system's
+/// normal equations (`ata` is m × m, row-major, complete).
+fn solve_block(ata: &[f64], atb: &[f64], m: usize, harmonics: usize) -> Option<Lobes> {
+    let k = 2 * harmonics;
+    let a = nalgebra::DMatrix::from_fn(k, k, |r, c| ata[r * m + c]);
+    let b = nalgebra::DVector::from_fn(k, |r, _| atb[r]);
+    let sol = a.cholesky()?.solve(&b);
+    Some(Lobes {
+        coefficients: (0..harmonics)
+            .map(|h| (sol[2 * h], sol[2 * h + 1]))
+            .collect(),
+    })
 }
 
 /// Robust least squares of the lobes to the distances of the plausible points, and the robust
 /// standard deviation about them (never below `floor`).
-fn fit_lobes(g: &Geometry, use_point: &[bool], harmonics: usize, floor: f64) -> (Lobes, f64) {
+/// The normal equations of its last round come back too, when there were any.
+#[allow(clippy::type_complexity)]
+fn fit_lobes(
+    g: &Geometry,
+    use_point: &[bool],
+    harmonics: usize,
+    floor: f64,
+) -> (Lobes, f64, Option<(Vec<f64>, Vec<f64>)>) {
     let idx: Vec<usize> = (0..g.t.len()).filter(|&i| use_point[i]).collect();
     let mut lobes = Lobes {
         coefficients: vec![(0.0, 0.0); harmonics],
     };
     let mut sigma = robust_sigma(idx.iter().map(|&i| g.distance[i]), floor);
     if harmonics == 0 || idx.len() < 4 * harmonics {
-        return (Lobes::default(), sigma);
+        return (Lobes::default(), sigma, None);
     }
     let m = 2 * harmonics;
+    let mut system = None;
     for _ in 0..LOBE_ROUNDS {
         let mut ata = vec![0.0; m * m];
         let mut atb = vec![0.0; m];
-        let mut basis = vec![0.0; m];
         for &i in &idx {
-            let r = g.distance[i] - lobes.at(g.t[i]);
+            let r = g.residual(i, &lobes);
             let u = r / (TUKEY_C * sigma);
             if u.abs() >= 1.0 {
                 continue;
             }
             let w = (1.0 - u * u).powi(2);
-            for k in 0..harmonics {
-                let (s, c) = ((k as f64) * g.t[i]).sin_cos();
-                basis[2 * k] = c;
-                basis[2 * k + 1] = s;
-            }
+            let basis = &g.basis[i][..m];
             for a in 0..m {
                 atb[a] += w * basis[a] * g.distance[i];
                 for b in 0..=a {
@@ -310,26 +389,30 @@ fn fit_lobes(g: &Geometry, use_point: &[bool], harmonics: usize, floor: f64) -> 
         }
         let Some(sol) = nalgebra::DMatrix::from_row_slice(m, m, &ata)
             .cholesky()
-            .map(|c| c.solve(&nalgebra::DVector::from_vec(atb)))
+            .map(|c| c.solve(&nalgebra::DVector::from_column_slice(&atb)))
         else {
             break;
         };
+        system = Some((ata, atb));
         lobes.coefficients = (0..harmonics)
             .map(|k| (sol[2 * k], sol[2 * k + 1]))
             .collect();
-        sigma = robust_sigma(idx.iter().map(|&i| g.distance[i] - lobes.at(g.t[i])), floor);
+        sigma = robust_sigma(idx.iter().map(|&i| g.residual(i, &lobes)), floor);
     }
-    (lobes, sigma)
+    (lobes, sigma, system)
 }
 
 /// 1.4826 × the median absolute value: a standard deviation for Gaussian scatter that a
 /// minority of outliers does not move.
 fn robust_sigma(values: impl Iterator<Item = f64>, floor: f64) -> f64 {
-    let abs: Vec<f64> = values.map(f64::abs).collect();
+    let mut abs: Vec<f64> = values.map(f64::abs).collect();
     if abs.is_empty() {
         return floor;
     }
-    (1.4826 * crate::stats::median(&abs)).max(floor)
+    // The upper median by selection: this runs for every lobe fit, on a thousand points.
+    let mid = abs.len() / 2;
+    let (_, m, _) = abs.select_nth_unstable_by(mid, f64::total_cmp);
+    (1.4826 * *m).max(floor)
 }
 
 /// Area enclosed by the rim, px²: the ellipse's area plus what the rim's offsets d(s) from it
