@@ -214,11 +214,7 @@ fn read_truth(dir: &Path) -> Result<Vec<TruthRow>, ValidationError> {
             // Only a manifest sets the scale (and with it the needle's size prior): a truth
             // table's own px_per_mm may belong to objects that are not needle holes.
             px_per_mm: scales.get(&file).copied(),
-            mask_area_px: if ellipse.is_some() && num("area_px2").is_some() {
-                None
-            } else {
-                num("area_px")
-            },
+            mask_area_px: num("area_px"),
             file,
             path: located,
             ellipse,

@@ -346,7 +346,7 @@ fn widest_confirmed<P: GreyPixel>(
     all: &[candidates::Candidate],
 ) -> HoleFit {
     let mut best = found;
-    for cand in rest.iter().take(MAX_ENCLOSING_ATTEMPTS * 4) {
+    for cand in rest.iter().take(ENCLOSING_LOOKAHEAD) {
         let e = frame.full_resolution(&cand.ellipse);
         let (cx, cy) = (best.ellipse.center_x_px, best.ellipse.center_y_px);
         let larger = e.area_px2() > ENCLOSING_AREA_RATIO * best.ellipse.area_px2();
@@ -362,8 +362,9 @@ fn widest_confirmed<P: GreyPixel>(
     best
 }
 
-/// Enclosing candidates measured after the first confirmed hole, at most.
-const MAX_ENCLOSING_ATTEMPTS: usize = 2;
+/// How many of the candidates after the first confirmed hole are looked at; every one of them
+/// that encloses the hole is measured.
+const ENCLOSING_LOOKAHEAD: usize = 8;
 /// A candidate encloses a measured hole when it contains its centre and is this much larger.
 const ENCLOSING_AREA_RATIO: f64 = 1.3;
 
