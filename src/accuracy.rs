@@ -205,7 +205,7 @@ pub fn measure_synthetic_bytes(
                 &img,
                 &truth.file,
                 Some(truth.velocity_mm_s),
-                Some(truth.px_per_mm),
+                Some(crate::calibrate::Scale::exact(truth.px_per_mm)),
                 cfg,
             )
             .0

@@ -1,5 +1,6 @@
 //! The batch: which files to measure, with which velocity and scale, and the parallel run.
 
+use crate::calibrate::Scale;
 use crate::export::overlay;
 use crate::image_io;
 use crate::measurement::{Measurement, Status};
@@ -341,6 +342,9 @@ pub struct MeasureConfig {
     pub zoom: Option<String>,
     /// Who decodes the frames and finds the holes.
     pub backend: crate::backend::BackendKind,
+    /// A hole whose area has a relative standard error (from the rim evidence) above this, in
+    /// %, is put to `review`.
+    pub max_area_se_pct: f64,
 }
 
 /// The paper's biopsy needle (mm).
@@ -358,9 +362,15 @@ impl Default for MeasureConfig {
             calibration: None,
             zoom: None,
             backend: crate::backend::BackendKind::default(),
+            max_area_se_pct: DEFAULT_MAX_AREA_SE_PCT,
         }
     }
 }
+
+/// Default of [`MeasureConfig::max_area_se_pct`]: a hole whose area is known to worse than 1 %
+/// (1σ) may be 2–3 % off, as large as the differences between the paper's velocities that
+/// Table 3 is meant to show.
+pub const DEFAULT_MAX_AREA_SE_PCT: f64 = 1.0;
 
 /// Expected equivalent radius √(r1·r2) of a hole, as a fraction of the needle's radius. The
 /// paper's holes (1.22–3.33 mm² from a 2.10 mm needle) have √(A/π) = 0.62–1.03 mm.
@@ -403,8 +413,8 @@ pub fn measure_file(
     // The scale: the manifest's own px_per_mm, else the calibration entry of the image's zoom
     // (manifest `zoom`, else --zoom, else `default`), else --scale.
     let mut calibration_zoom = None;
-    let px_per_mm = match (entry.and_then(|e| e.px_per_mm), &cfg.calibration) {
-        (Some(s), _) => Some(s),
+    let scale = match (entry.and_then(|e| e.px_per_mm), &cfg.calibration) {
+        (Some(s), _) => Some(Scale::exact(s)),
         (None, Some(cal)) => {
             let zoom = entry
                 .and_then(|e| e.zoom.clone())
@@ -413,12 +423,15 @@ pub fn measure_file(
             match cal.entry(&zoom) {
                 Ok(c) => {
                     calibration_zoom = Some(zoom);
-                    Some(c.px_per_mm)
+                    Some(Scale {
+                        px_per_mm: c.px_per_mm,
+                        px_per_mm_se: c.px_per_mm_se,
+                    })
                 }
                 Err(msg) => return fail(msg),
             }
         }
-        (None, None) => cfg.px_per_mm,
+        (None, None) => cfg.px_per_mm.map(Scale::exact),
     };
     let backend = match cfg.backend.backend() {
         Ok(b) => b,
@@ -435,7 +448,7 @@ pub fn measure_file(
             return out;
         }
     };
-    let (row, fit) = measure_image(&img, &input.file, velocity_mm_s, px_per_mm, cfg);
+    let (row, fit) = measure_image(&img, &input.file, velocity_mm_s, scale, cfg);
     let overlay = cfg.overlays.then(|| {
         let lines = overlay_text(&row);
         overlay::render(&img.to_rgb8(), fit.as_ref(), &lines)
@@ -453,9 +466,10 @@ pub fn measure_image(
     grey: &image_io::Grey,
     file: &str,
     velocity_mm_s: Option<f64>,
-    px_per_mm: Option<f64>,
+    scale: Option<Scale>,
     cfg: &MeasureConfig,
 ) -> (Measurement, Option<HoleFit>) {
+    let px_per_mm = scale.map(|s| s.px_per_mm);
     let mut seg = cfg.segment.clone();
     seg.expected_radius_px =
         px_per_mm.map(|s| HOLE_TO_NEEDLE_RADIUS * 0.5 * cfg.needle_diameter_mm * s);
@@ -472,6 +486,11 @@ pub fn measure_image(
             row.rim_coverage = Some(fit.rim_coverage);
             row.flags = segment::join_flags(&fit.flags);
             row.set_rim_shape(fit.area_rim_px2, fit.irregularity_pct, px_per_mm);
+            row.set_uncertainty(
+                &fit.uncertainty,
+                px_per_mm,
+                scale.map_or(0.0, |s| s.px_per_mm_se),
+            );
             (row, Some(fit))
         }
         Ok(Detection::NoHole(reason)) => {

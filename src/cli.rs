@@ -369,6 +369,15 @@ pub struct MeasureArgs {
     /// Who decodes the frames and finds the holes. The columns are the same either way.
     #[arg(long, value_enum, default_value = "rust")]
     pub backend: BackendArg,
+    /// Put a hole to `review` when the relative standard error of its area, from the rim
+    /// evidence alone, is above this (%).
+    #[arg(
+        long,
+        value_name = "PCT",
+        default_value_t = orifice::batch::DEFAULT_MAX_AREA_SE_PCT,
+        allow_negative_numbers = true
+    )]
+    pub max_area_se_pct: f64,
 }
 
 /// `orifice fit`.
@@ -510,6 +519,7 @@ impl MeasureArgs {
         positive(self.scale, "--scale")?;
         positive(self.velocity, "--velocity")?;
         positive(Some(self.needle_diameter_mm), "--needle-diameter-mm")?;
+        positive(Some(self.max_area_se_pct), "--max-area-se-pct")?;
         if self.inputs.is_empty() && self.manifest.is_none() {
             return Err("give at least one image file or folder, or --manifest".into());
         }
@@ -552,6 +562,7 @@ impl MeasureArgs {
                     .map_err(|e| e.to_string())?,
                 zoom: self.zoom,
                 backend,
+                max_area_se_pct: self.max_area_se_pct,
             },
             command_line,
             checkpoint_interval: orifice::commands::measure::DEFAULT_CHECKPOINT_INTERVAL,

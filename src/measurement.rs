@@ -9,7 +9,7 @@ use std::fmt;
 use crate::ellipse::Ellipse;
 
 /// The columns of `measurements.csv`, in order.
-pub const COLUMNS: [&str; 19] = [
+pub const COLUMNS: [&str; 25] = [
     "file",
     "velocity_mm_s",
     "status",
@@ -29,6 +29,12 @@ pub const COLUMNS: [&str; 19] = [
     "area_rim_px2",
     "area_rim_mm2",
     "irregularity_pct",
+    "r1_se_px",
+    "r2_se_px",
+    "area_se_px2",
+    "r1_se_mm",
+    "r2_se_mm",
+    "area_se_mm2",
 ];
 
 /// Outcome of measuring one image.
@@ -37,8 +43,13 @@ pub const COLUMNS: [&str; 19] = [
 pub enum Status {
     /// A hole was found and fitted.
     Ok,
+    /// A hole was found and fitted, but the evidence in the image does not pin the ellipse
+    /// down (`message` says why): left out of Table 3 until a person accepts it.
+    Review,
     /// The image was read, but no plausible insertion hole was found in it.
     NoHole,
+    /// A person rejected the measurement (a decisions file); left out of Table 3.
+    Rejected,
     /// The input could not be read or processed; `message` says why.
     Error,
 }
@@ -47,7 +58,9 @@ impl fmt::Display for Status {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
             Status::Ok => "ok",
+            Status::Review => "review",
             Status::NoHole => "no_hole",
+            Status::Rejected => "rejected",
             Status::Error => "error",
         })
     }
@@ -64,7 +77,7 @@ pub struct Measurement {
     pub file: String,
     /// Insertion velocity (mm/s), from the manifest, `--velocity` or the path; empty if unknown.
     pub velocity_mm_s: Option<f64>,
-    /// `ok`, `no_hole` or `error`.
+    /// `ok`, `review`, `no_hole`, `rejected` or `error`.
     pub status: Status,
     /// Ellipse centre, x (px).
     pub center_x_px: Option<f64>,
@@ -102,6 +115,25 @@ pub struct Measurement {
     /// RMS distance of the rim from the ellipse, in % of the equivalent radius √(r1·r2).
     #[serde(default)]
     pub irregularity_pct: Option<f64>,
+    /// Standard error (1σ) of `r1_px` from the rim evidence alone (px); see
+    /// [`crate::segment::Uncertainty`].
+    #[serde(default)]
+    pub r1_se_px: Option<f64>,
+    /// Standard error of `r2_px` (px).
+    #[serde(default)]
+    pub r2_se_px: Option<f64>,
+    /// Standard error of the ellipse's area π·r1·r2 (px²).
+    #[serde(default)]
+    pub area_se_px2: Option<f64>,
+    /// Standard error of `r1_mm`: the rim's, with the scale's own in quadrature (mm).
+    #[serde(default)]
+    pub r1_se_mm: Option<f64>,
+    /// Standard error of `r2_mm` (mm).
+    #[serde(default)]
+    pub r2_se_mm: Option<f64>,
+    /// Standard error of `area_mm2` (mm²).
+    #[serde(default)]
+    pub area_se_mm2: Option<f64>,
 }
 
 impl Measurement {
@@ -127,6 +159,12 @@ impl Measurement {
             area_rim_px2: None,
             area_rim_mm2: None,
             irregularity_pct: None,
+            r1_se_px: None,
+            r2_se_px: None,
+            area_se_px2: None,
+            r1_se_mm: None,
+            r2_se_mm: None,
+            area_se_mm2: None,
         }
     }
 
@@ -172,6 +210,39 @@ impl Measurement {
         self.irregularity_pct = Some(irregularity_pct);
     }
 
+    /// Fill the standard-error columns from the rim's uncertainty (px) and, with a scale, the
+    /// millimetre ones, with the scale's own standard error `px_per_mm_se` in quadrature: a
+    /// length goes as 1/s and an area as 1/s², so their relative variances gain (σ_s/s)² and
+    /// (2σ_s/s)².
+    pub fn set_uncertainty(
+        &mut self,
+        se: &crate::segment::Uncertainty,
+        px_per_mm: Option<f64>,
+        px_per_mm_se: f64,
+    ) {
+        self.r1_se_px = Some(se.r1_se_px);
+        self.r2_se_px = Some(se.r2_se_px);
+        self.area_se_px2 = Some(se.area_se_px2);
+        let (Some(s), Some(r1_px), Some(r2_px)) = (px_per_mm, self.r1_px, self.r2_px) else {
+            return;
+        };
+        let scale_rel = px_per_mm_se / s;
+        let length = |value_px: f64, se_px: f64| {
+            let rel = (se_px / value_px).hypot(scale_rel);
+            value_px / s * rel
+        };
+        self.r1_se_mm = Some(length(r1_px, se.r1_se_px));
+        self.r2_se_mm = Some(length(r2_px, se.r2_se_px));
+        let area_px2 = std::f64::consts::PI * r1_px * r2_px;
+        let rel = (se.area_se_px2 / area_px2).hypot(2.0 * scale_rel);
+        self.area_se_mm2 = Some(area_px2 / (s * s) * rel);
+    }
+
+    /// The relative standard error of the area from the rim evidence alone, in %.
+    pub fn area_se_pct(&self) -> Option<f64> {
+        Some(100.0 * self.area_se_px2? / (std::f64::consts::PI * self.r1_px? * self.r2_px?))
+    }
+
     /// The fitted ellipse, when the row has one.
     pub fn ellipse(&self) -> Option<Ellipse> {
         Some(Ellipse::new(
@@ -203,7 +274,7 @@ mod tests {
         assert_eq!(header, COLUMNS.join(","));
         assert_eq!(
             text.lines().nth(1).unwrap(),
-            "a.jpg,,no_hole,,,,,,,,,,,,,,,,"
+            "a.jpg,,no_hole,,,,,,,,,,,,,,,,,,,,,,"
         );
     }
 

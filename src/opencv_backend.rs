@@ -431,6 +431,7 @@ fn measure(best: &Candidate, cands: &[Candidate], roi: Roi, opts: &SegmentOption
         area_rim_px2: polygon_area_px2(&best.points),
         irregularity_pct: 100.0 * fit_rms_px / (e.r1_px * e.r2_px).sqrt(),
         rim_evidence: 0.0,
+        uncertainty: Default::default(),
     })
 }
 

@@ -14,6 +14,7 @@
 
 use crate::accuracy::{evaluate, AccuracyReport};
 use crate::batch::{measure_image, MeasureConfig};
+use crate::calibrate::Scale;
 use crate::image_io;
 use crate::measurement::{Measurement, Status};
 use crate::Ellipse;
@@ -152,7 +153,7 @@ fn measure_row(t: &TruthRow, cfg: &MeasureConfig) -> Measurement {
         .map_err(|e| e.to_string())
         .and_then(|bytes| image_io::decode_grey(&bytes, cfg.max_pixels).map_err(|e| e.to_string()));
     match grey {
-        Ok(g) => measure_image(&g, &t.file, None, t.px_per_mm, cfg).0,
+        Ok(g) => measure_image(&g, &t.file, None, t.px_per_mm.map(Scale::exact), cfg).0,
         Err(e) => Measurement::error(&t.file, None, format!("{}: {e}", t.path.display())),
     }
 }

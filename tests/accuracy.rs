@@ -124,7 +124,10 @@ fn skin_without_a_hole_is_no_hole() {
             )
             .to_image();
             let img = orifice::image_io::Grey::U8(image::DynamicImage::ImageRgb8(crop).to_luma8());
-            for scale in [None, Some(truth.px_per_mm)] {
+            for scale in [
+                None,
+                Some(orifice::calibrate::Scale::exact(truth.px_per_mm)),
+            ] {
                 let (row, _) = orifice::batch::measure_image(
                     &img,
                     "strip",

@@ -20,6 +20,26 @@ pub use slide::{
 
 pub use crate::image_io::GrayF32;
 
+/// The scale a frame is measured with, and its standard error (0 where none is known: a
+/// manifest's or `--scale`'s value is taken as exact).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scale {
+    /// Pixels per millimetre.
+    pub px_per_mm: f64,
+    /// Its standard error (px/mm).
+    pub px_per_mm_se: f64,
+}
+
+impl Scale {
+    /// A scale taken as exact.
+    pub fn exact(px_per_mm: f64) -> Scale {
+        Scale {
+            px_per_mm,
+            px_per_mm_se: 0.0,
+        }
+    }
+}
+
 /// Whether the measured marks are darker or brighter than their background.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Polarity {

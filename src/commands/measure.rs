@@ -120,6 +120,8 @@ struct Parameters {
     max_pixels: u64,
     overlays: bool,
     jobs: usize,
+    /// Holes with a larger relative area SE (%) are put to `review`.
+    max_area_se_pct: f64,
     /// Who decoded and measured the frames (`rust` or `opencv`).
     backend: crate::backend::BackendKind,
     /// The OpenCV library's version, when it did.
@@ -347,6 +349,7 @@ fn run_record<'a>(
             max_pixels: opts.config.max_pixels,
             overlays: opts.config.overlays,
             jobs: opts.jobs,
+            max_area_se_pct: opts.config.max_area_se_pct,
             backend: opts.config.backend,
             opencv_version: crate::build_info::backend_library_version(opts.config.backend),
         },

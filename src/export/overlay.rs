@@ -177,6 +177,7 @@ mod tests {
             area_rim_px2: std::f64::consts::PI * 1500.0,
             irregularity_pct: 0.0,
             rim_evidence: 1.0,
+            uncertainty: Default::default(),
             flags: vec![],
             polarity: Polarity::Dark,
             rim: vec![

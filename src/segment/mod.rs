@@ -159,6 +159,20 @@ pub struct HoleFit {
     /// Edge evidence of the rim: the sum over accepted points of edge strength times the
     /// perimeter each stands for (grey levels); compares hypotheses of the same frame.
     pub rim_evidence: f64,
+    /// Standard errors of the ellipse's size from the rim evidence.
+    pub uncertainty: Uncertainty,
+}
+
+/// Standard errors (1σ) of a fitted ellipse's semi-axes and area, in px, from the rim evidence
+/// alone (the scale's uncertainty is added where the millimetre columns are filled).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Uncertainty {
+    /// Of r1 (px).
+    pub r1_se_px: f64,
+    /// Of r2 (px).
+    pub r2_se_px: f64,
+    /// Of the area π·r1·r2 (px²).
+    pub area_se_px2: f64,
 }
 
 /// The outcome of looking for a hole.
@@ -605,6 +619,7 @@ fn refine<P: GreyPixel>(
         area_rim_px2,
         irregularity_pct: 100.0 * model.rms_px / (ellipse.r1_px * ellipse.r2_px).sqrt(),
         rim_evidence,
+        uncertainty: Uncertainty::default(),
     })
 }
 
