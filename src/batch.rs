@@ -491,6 +491,11 @@ pub fn measure_image(
                 px_per_mm,
                 scale.map_or(0.0, |s| s.px_per_mm_se),
             );
+            let reasons = segment::review_reasons(&fit, cfg.max_area_se_pct);
+            if !reasons.is_empty() {
+                row.status = Status::Review;
+                row.message = reasons.join("; ");
+            }
             (row, Some(fit))
         }
         Ok(Detection::NoHole(reason)) => {
@@ -509,7 +514,7 @@ pub fn measure_image(
 fn overlay_text(row: &Measurement) -> Vec<String> {
     let mut lines = vec![row.file.clone()];
     match (row.status, row.r1_px, row.r2_px) {
-        (Status::Ok, Some(r1), Some(r2)) => {
+        (Status::Ok | Status::Review, Some(r1), Some(r2)) => {
             lines.push(match (row.area_mm2, row.r1_mm, row.r2_mm) {
                 (Some(a), Some(m1), Some(m2)) => {
                     format!("A = {a:.4} mm²  r1 = {m1:.4} mm  r2 = {m2:.4} mm")
@@ -522,6 +527,12 @@ fn overlay_text(row: &Measurement) -> Vec<String> {
                 100.0 * row.rim_coverage.unwrap_or(0.0),
                 row.flags
             ));
+            if let Some(se) = row.area_se_pct() {
+                lines.push(format!("area SE {se:.2} %"));
+            }
+            if row.status == Status::Review {
+                lines.push(format!("review: {}", row.message));
+            }
         }
         _ => lines.push(format!("{}: {}", row.status, row.message)),
     }

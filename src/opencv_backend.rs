@@ -431,7 +431,32 @@ fn measure(best: &Candidate, cands: &[Candidate], roi: Roi, opts: &SegmentOption
         area_rim_px2: polygon_area_px2(&best.points),
         irregularity_pct: 100.0 * fit_rms_px / (e.r1_px * e.r2_px).sqrt(),
         rim_evidence: 0.0,
-        uncertainty: Default::default(),
+        uncertainty: contour_uncertainty(&e, &best.points),
+        rival: None,
+    })
+}
+
+/// The standard deviation (px) of where a pixel-centre contour at Otsu's level lies from the
+/// true boundary: up to half a pixel inside it, and Otsu's level is not the edge's midpoint.
+const CONTOUR_EDGE_POSITION_SE_PX: f64 = 0.5;
+
+/// Standard errors of the fitted ellipse from its contour, by the Rust backend's model (see
+/// [`crate::segment::uncertainty`]): every contour pixel is a rim point, about 1 px apart, so
+/// three of them stand for one of the rim stage's 3 px normals.
+fn contour_uncertainty(e: &Ellipse, contour: &[(f64, f64)]) -> crate::segment::Uncertainty {
+    use crate::segment::{rim, rim_model::Lobes, uncertainty};
+    let points: Vec<(usize, f64, f64)> = contour
+        .iter()
+        .enumerate()
+        .map(|(i, &(x, y))| (i / 3, x, y))
+        .collect();
+    let normals = (contour.len() / 3).max(64);
+    uncertainty::uncertainty(&uncertainty::RimEvidence {
+        ellipse: e,
+        lobes: &Lobes::default(),
+        points: &points,
+        normal_params: &rim::arc_length_parameters(e, normals),
+        edge_position_se_px: CONTOUR_EDGE_POSITION_SE_PX,
     })
 }
 

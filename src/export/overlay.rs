@@ -16,9 +16,14 @@ const ACCEPTED: Rgb<u8> = Rgb([0, 230, 64]);
 const REJECTED: Rgb<u8> = Rgb([255, 40, 40]);
 const MAJOR: Rgb<u8> = Rgb([255, 120, 0]);
 const MINOR: Rgb<u8> = Rgb([0, 200, 255]);
+/// Arcs of the ellipse where no rim point was found: extrapolated, not seen.
+const MISSING: Rgb<u8> = Rgb([255, 0, 255]);
+/// A rival hole's ellipse.
+const RIVAL: Rgb<u8> = Rgb([0, 255, 255]);
 
-/// Draw the fitted ellipse (yellow), accepted (green) and rejected (red) rim points, the centre,
-/// the major (orange) and minor (blue) semi-axes, and the text lines top left.
+/// Draw the fitted ellipse (yellow, magenta where no rim point supports it: extrapolated), accepted
+/// (green) and rejected (red) rim points, the centre, the major (orange) and minor (blue)
+/// semi-axes, a rival hole's ellipse (cyan), and the text lines top left.
 pub fn render(base: &RgbImage, fit: Option<&HoleFit>, lines: &[String]) -> RgbImage {
     let mut img = base.clone();
     let (w, h) = img.dimensions();
@@ -30,11 +35,19 @@ pub fn render(base: &RgbImage, fit: Option<&HoleFit>, lines: &[String]) -> RgbIm
         }
         let e = &fit.ellipse;
         let n = (e.perimeter_px() / 3.0).clamp(64.0, 2000.0) as usize;
+        let seen = supported_arcs(fit, n);
         let pts: Vec<(f64, f64)> = (0..=n)
             .map(|i| e.point_at(i as f64 / n as f64 * std::f64::consts::TAU))
             .collect();
-        for seg in pts.windows(2) {
-            thick_line(&mut img, seg[0], seg[1], thick, ELLIPSE);
+        for (i, seg) in pts.windows(2).enumerate() {
+            if seen[i] {
+                thick_line(&mut img, seg[0], seg[1], thick, ELLIPSE);
+            } else {
+                thick_line(&mut img, seg[0], seg[1], 2 * thick + 1, MISSING);
+            }
+        }
+        if let Some(r) = &fit.rival {
+            draw_ellipse(&mut img, &r.ellipse, thick, RIVAL);
         }
         let centre = (e.center_x_px, e.center_y_px);
         let (s, c) = e.angle_rad.sin_cos();
@@ -60,6 +73,34 @@ pub fn render(base: &RgbImage, fit: Option<&HoleFit>, lines: &[String]) -> RgbIm
     }
     draw_label(&mut img, lines);
     img
+}
+
+/// Which of `n` equal steps of the ellipse's parameter have an accepted rim point within a
+/// step of them.
+fn supported_arcs(fit: &HoleFit, n: usize) -> Vec<bool> {
+    let e = &fit.ellipse;
+    let mut hit = vec![false; n];
+    for p in fit.rim.iter().filter(|p| p.accepted) {
+        let (u, v) = e.world_to_local(p.point.x, p.point.y);
+        let t = (v / e.r2_px)
+            .atan2(u / e.r1_px)
+            .rem_euclid(std::f64::consts::TAU);
+        let bin = ((t / std::f64::consts::TAU * n as f64) as usize).min(n - 1);
+        hit[bin] = true;
+    }
+    (0..n)
+        .map(|i| hit[(i + n - 1) % n] || hit[i] || hit[(i + 1) % n])
+        .collect()
+}
+
+fn draw_ellipse(img: &mut RgbImage, e: &crate::ellipse::Ellipse, thick: i32, c: Rgb<u8>) {
+    let n = (e.perimeter_px() / 3.0).clamp(64.0, 2000.0) as usize;
+    let pts: Vec<(f64, f64)> = (0..=n)
+        .map(|i| e.point_at(i as f64 / n as f64 * std::f64::consts::TAU))
+        .collect();
+    for seg in pts.windows(2) {
+        thick_line(img, seg[0], seg[1], thick, c);
+    }
 }
 
 /// The text lines in a black box, top left.
@@ -178,6 +219,7 @@ mod tests {
             irregularity_pct: 0.0,
             rim_evidence: 1.0,
             uncertainty: Default::default(),
+            rival: None,
             flags: vec![],
             polarity: Polarity::Dark,
             rim: vec![

@@ -16,6 +16,7 @@ pub mod labelling;
 pub mod morphology;
 pub mod rim;
 pub mod rim_model;
+pub mod uncertainty;
 
 use crate::ellipse::{fit_robust, Ellipse, RobustOptions};
 #[cfg(test)]
@@ -80,7 +81,8 @@ pub enum Flag {
     LowContrast,
     /// Accepted rim points cover less than [`PARTIAL_RIM_COVERAGE`] of the perimeter.
     PartialRim,
-    /// Another, distinct region was nearly as convincing a hole.
+    /// Another, distinct region was nearly as convincing a hole (by its blob's score; a
+    /// rival whose rim is confirmed too makes the measurement `review`).
     MultipleCandidates,
     /// The rim points scatter more than [`HIGH_RESIDUAL_PX`] about the smooth rim (the
     /// ellipse with its lobes; see [`rim_model`]).
@@ -161,6 +163,58 @@ pub struct HoleFit {
     pub rim_evidence: f64,
     /// Standard errors of the ellipse's size from the rim evidence.
     pub uncertainty: Uncertainty,
+    /// A distinct hole, elsewhere in the frame, whose rim is nearly as convincing.
+    pub rival: Option<Rival>,
+}
+
+/// A second hole whose rim was confirmed as well: which of the two is the insertion is for a
+/// person to say.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rival {
+    /// Its fitted ellipse (full-frame pixels).
+    pub ellipse: Ellipse,
+    /// Its rim evidence as a fraction of the measured hole's.
+    pub evidence_ratio: f64,
+}
+
+/// A confirmed rival whose rim evidence is at least this fraction of the measured hole's makes
+/// the measurement `review`.
+pub const RIVAL_EVIDENCE_RATIO: f64 = 0.7;
+
+/// Below this rim coverage a measurement is `review`: more than 30 % of the rim is
+/// extrapolated, and the uncertainty's model of the hidden rim (lobes like the visible ones) is
+/// not to be trusted that far.
+pub const REVIEW_RIM_COVERAGE: f64 = 0.7;
+
+/// Why a measured hole should be looked at by a person before it enters Table 3; empty when the
+/// evidence pins it down. `max_area_se_pct` is the largest relative standard error of the area
+/// (from the rim evidence alone, %) that is trusted.
+pub fn review_reasons(fit: &HoleFit, max_area_se_pct: f64) -> Vec<String> {
+    let mut reasons = Vec::new();
+    if fit.rim_coverage < REVIEW_RIM_COVERAGE {
+        reasons.push(format!(
+            "rim found on only {:.0} % of the perimeter; the rest is extrapolated",
+            100.0 * fit.rim_coverage
+        ));
+    }
+    let area_se_pct = 100.0 * fit.uncertainty.area_se_px2 / fit.ellipse.area_px2();
+    if !(area_se_pct <= max_area_se_pct) {
+        reasons.push(format!(
+            "area standard error {area_se_pct:.2} % is above {max_area_se_pct} %"
+        ));
+    }
+    if let Some(r) = &fit.rival {
+        reasons.push(format!(
+            "another hole at ({:.0}, {:.0}) has {:.0} % of this rim's evidence",
+            r.ellipse.center_x_px,
+            r.ellipse.center_y_px,
+            100.0 * r.evidence_ratio
+        ));
+    }
+    if fit.flags.contains(&Flag::ImplausibleSize) {
+        reasons.push("the hole's size is implausible for the needle".to_string());
+    }
+    reasons
 }
 
 /// Standard errors (1σ) of a fitted ellipse's semi-axes and area, in px, from the rim evidence
@@ -284,12 +338,9 @@ pub fn find_hole<P: GreyPixel>(
     for (i, cand) in viable.iter().take(MAX_REFINE_ATTEMPTS).enumerate() {
         match refine(&frame, cand, &cands) {
             Detection::Found(fit) => {
-                return Ok(Detection::Found(widest_confirmed(
-                    &frame,
-                    fit,
-                    &viable[i + 1..],
-                    &cands,
-                )));
+                let mut fit = widest_confirmed(&frame, fit, &viable[i + 1..], &cands);
+                fit.rival = rival(&frame, &fit, &viable, &cands);
+                return Ok(Detection::Found(fit));
             }
             Detection::NoHole(reason) => {
                 first_reason.get_or_insert(reason);
@@ -375,6 +426,47 @@ fn widest_confirmed<P: GreyPixel>(
     }
     best
 }
+
+/// The best distinct candidate that scored nearly as well as the measured hole's and whose
+/// rim is confirmed with nearly as much evidence: a second hole, or a pore or a fold that
+/// looks like one. Only candidates flagged `multiple_candidates` are measured, so a frame with
+/// one clear hole pays nothing.
+fn rival<P: GreyPixel>(
+    frame: &Frame<P>,
+    found: &HoleFit,
+    viable: &[&candidates::Candidate],
+    all: &[candidates::Candidate],
+) -> Option<Rival> {
+    if !found.flags.contains(&Flag::MultipleCandidates) || found.rim_evidence <= 0.0 {
+        return None;
+    }
+    let e = &found.ellipse;
+    let best_score = viable.first()?.score;
+    viable
+        .iter()
+        .filter(|c| c.score > RIVAL_SCORE_RATIO * best_score)
+        .filter(|c| {
+            let r = frame.full_resolution(&c.ellipse);
+            let d = (r.center_x_px - e.center_x_px).hypot(r.center_y_px - e.center_y_px);
+            d > e.r1_px.max(r.r1_px)
+        })
+        .take(MAX_RIVALS)
+        .filter_map(|c| match refine(frame, c, all) {
+            Detection::Found(fit) => Some(Rival {
+                ellipse: fit.ellipse,
+                evidence_ratio: fit.rim_evidence / found.rim_evidence,
+            }),
+            Detection::NoHole(_) => None,
+        })
+        .filter(|r| r.evidence_ratio >= RIVAL_EVIDENCE_RATIO)
+        .max_by(|a, b| a.evidence_ratio.total_cmp(&b.evidence_ratio))
+}
+
+/// A candidate is a rival when it scores above this fraction of the best (the
+/// `multiple_candidates` flag's own test).
+const RIVAL_SCORE_RATIO: f64 = 0.6;
+/// Rival candidates measured at most.
+const MAX_RIVALS: usize = 2;
 
 /// How many of the candidates after the first confirmed hole are looked at; every one of them
 /// that encloses the hole is measured.
@@ -604,6 +696,25 @@ fn refine<P: GreyPixel>(
         })
         .collect();
     let area_rim_px2 = rim_model::enclosed_area_px2(&model, &rim_params, &offsets);
+    let rim_points: Vec<(usize, f64, f64)> = points
+        .iter()
+        .zip(&model.accepted)
+        .filter(|(_, &ok)| ok)
+        .map(|((i, p), _)| (*i, p.x, p.y))
+        .collect();
+    let uncertainty = uncertainty::uncertainty(&uncertainty::RimEvidence {
+        ellipse: &ellipse,
+        lobes: &model.lobes,
+        points: &rim_points,
+        normal_params: &rim::arc_length_parameters(&ellipse, n),
+        edge_position_se_px: uncertainty::edge_position_se_px(blur_px(
+            points
+                .iter()
+                .zip(&model.accepted)
+                .filter(|(_, &ok)| ok)
+                .map(|((_, p), _)| p),
+        )),
+    });
     let rim = points
         .into_iter()
         .zip(&model.accepted)
@@ -619,8 +730,31 @@ fn refine<P: GreyPixel>(
         area_rim_px2,
         irregularity_pct: 100.0 * model.rms_px / (ellipse.r1_px * ellipse.r2_px).sqrt(),
         rim_evidence,
-        uncertainty: Uncertainty::default(),
+        uncertainty,
+        rival: None,
     })
+}
+
+/// The optical blur (Gaussian σ, px) of the edge the rim points were located on. A step of
+/// contrast C blurred to a Gaussian of standard deviation σ has a steepest slope of
+/// C/(σ√(2π)), so σ = C/(√(2π)·slope), with C the difference of the levels either side; the
+/// median over the points. The rim search's own smoothing, interpolation and difference
+/// stencil ([`rim::SEARCH_BLUR_VARIANCE_PX2`]) are taken out in quadrature.
+fn blur_px<'a>(points: impl Iterator<Item = &'a rim::RimPoint>) -> f64 {
+    let widths: Vec<f64> = points
+        .filter(|p| p.strength > 0.0)
+        .map(|p| {
+            f64::from((p.outer - p.inner).abs())
+                / (std::f64::consts::TAU.sqrt() * f64::from(p.strength))
+        })
+        .collect();
+    if widths.is_empty() {
+        return 0.0;
+    }
+    let width = crate::stats::median(&widths);
+    (width * width - rim::SEARCH_BLUR_VARIANCE_PX2)
+        .max(0.0)
+        .sqrt()
 }
 
 /// Beyond the lobes, the wide pass's band also covers the guide's own error (px).
@@ -641,7 +775,7 @@ fn candidate_flags(best: &candidates::Candidate, cands: &[candidates::Candidate]
     let distinct_rival = cands.iter().filter(|c| !std::ptr::eq(*c, best)).any(|c| {
         let d = (c.ellipse.center_x_px - best.ellipse.center_x_px)
             .hypot(c.ellipse.center_y_px - best.ellipse.center_y_px);
-        c.score > 0.6 * best.score && d > best.ellipse.r1_px.max(c.ellipse.r1_px)
+        c.score > RIVAL_SCORE_RATIO * best.score && d > best.ellipse.r1_px.max(c.ellipse.r1_px)
     });
     if distinct_rival {
         flags.push(Flag::MultipleCandidates);

@@ -49,6 +49,12 @@ pub const LEVEL_OFFSETS_PX: [f64; 3] = [3.0, 4.0, 5.0];
 const STEP_PX: f64 = 0.5;
 const COARSE_STEP_PX: f64 = 1.0;
 const SMOOTH_SIGMA_PX: f64 = 1.0;
+
+/// The variance (px²) the search adds to an edge's own blur before it measures the slope: its
+/// Gaussian smoothing (σ = 1 px), the bilinear interpolation (a triangle of variance 1/6), the
+/// pixel's box (1/12) and the central difference over 1 px (1/12).
+pub const SEARCH_BLUR_VARIANCE_PX2: f64 =
+    SMOOTH_SIGMA_PX * SMOOTH_SIGMA_PX + 1.0 / 6.0 + 1.0 / 12.0 + 1.0 / 12.0;
 /// Offsets along the tangent whose samples are averaged, to smooth texture along the rim: two
 /// profiles 1.5 px apart cost two-thirds of three and measured as accurately.
 const TANGENTIAL_PX: [f64; 2] = [-0.75, 0.75];
