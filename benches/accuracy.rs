@@ -7,7 +7,9 @@
 //! Frames come from `orifice synth` at its default sizes (4:3, 1280×960 to 2048×1536; the hole
 //! spans a third to three quarters of the frame height), are decoded from their JPEG bytes and
 //! measured with their true scale, exactly as `orifice measure` would. Prints the accuracy table
-//! per kind and the time per frame (decode + measure, one thread). The kinds: standard, hard,
+//! per kind (with the median standard error of the area, how often the truth lies within ±1.96
+//! of them, and the `ok` rows off by more than 2 %) and the time per frame (decode + measure,
+//! one thread). The kinds: standard, hard,
 //! dark-field, and irregular rims (`--irregular`: lobes, tags and notches, offset rings, rim
 //! wrinkles) alone, hard, in tight crops and as small frames. Irregular rims are judged against
 //! their least-squares ellipse (π·r1·r2 of the truth row), as every frame is.
@@ -17,7 +19,7 @@
 //! `orifice::validation`) and prints the same table, or for annotated crops the ratio of
 //! measured to annotated area.
 
-use orifice::accuracy::{evaluate, measure_synthetic_frame};
+use orifice::accuracy::{coverage, evaluate, measure_synthetic_frame, FrameError};
 use orifice::batch::MeasureConfig;
 use orifice::synth::SynthOptions;
 use std::time::Instant;
@@ -36,6 +38,8 @@ fn main() {
     let per_frame = args.iter().any(|a| a == "--frames");
     let cfg = MeasureConfig::default();
     println!("orifice accuracy benchmark: {count} frames per kind, seed {seed}\n");
+    // The standard and hard frames together, for the standard errors' coverage.
+    let mut pooled: Vec<FrameError> = Vec::new();
     for (name, synth) in [
         ("standard", SynthOptions::default()),
         (
@@ -103,6 +107,9 @@ fn main() {
         }
         let report = evaluate(&truth, &measured);
         print!("{}", report.summary.to_text(name));
+        if matches!(name, "standard" | "hard") {
+            pooled.extend(report.frames.iter().cloned());
+        }
         println!(
             "time per frame (decode + measure, 1 thread): {:.1} ms\n",
             1000.0 * seconds / count as f64
@@ -110,10 +117,11 @@ fn main() {
         if per_frame {
             for (f, t) in report.frames.iter().zip(&truth) {
                 println!(
-                    "  {:24} {:>8} area {:>+8.3} %  centre {:>6.3} px  r1 {:>6.1} px  {}",
+                    "  {:24} {:>8} area {:>+8.3} % ± {:>6.3} %  centre {:>6.3} px  r1 {:>6.1} px  {}",
                     f.file,
                     f.status.to_string(),
                     f.area_error_pct.unwrap_or(f64::NAN),
+                    f.area_se_pct.unwrap_or(f64::NAN),
                     f.center_error_px.unwrap_or(f64::NAN),
                     t.r1_px.unwrap_or(f64::NAN),
                     t.flags
@@ -122,6 +130,11 @@ fn main() {
             println!();
         }
     }
+    println!(
+        "standard and hard together: truth within ±1.96 SE in {:.0} % of {} frames\n",
+        100.0 * coverage(&pooled),
+        pooled.len()
+    );
     if let Some(i) = args.iter().position(|a| a == "--validation") {
         let Some(dir) = args.get(i + 1) else {
             eprintln!("--validation needs a folder");
@@ -139,6 +152,7 @@ fn validation(dir: &std::path::Path, cfg: &MeasureConfig, per_frame: bool) {
         std::process::exit(2);
     }
     println!("validation sets under {}\n", dir.display());
+    let mut pooled: Vec<orifice::accuracy::FrameError> = Vec::new();
     for set in sets {
         let name = set.strip_prefix(dir).unwrap_or(&set).display().to_string();
         let clock = Instant::now();
@@ -151,7 +165,12 @@ fn validation(dir: &std::path::Path, cfg: &MeasureConfig, per_frame: bool) {
         };
         let ms = 1000.0 * clock.elapsed().as_secs_f64() / rows.len().max(1) as f64;
         match &report {
-            SetReport::Frames(r) => print!("{}", r.summary.to_text(&name)),
+            SetReport::Frames(r) => {
+                print!("{}", r.summary.to_text(&name));
+                if name.ends_with("standard") || name.ends_with("hard") {
+                    pooled.extend(r.frames.iter().cloned());
+                }
+            }
             SetReport::Masks(m) => print!("{}", m.to_text(&name)),
         }
         println!("time per frame (read + decode + measure, 1 thread): {ms:.1} ms\n");
@@ -182,5 +201,12 @@ fn validation(dir: &std::path::Path, cfg: &MeasureConfig, per_frame: bool) {
             }
             println!();
         }
+    }
+    if !pooled.is_empty() {
+        println!(
+            "validation standard and hard together: truth within ±1.96 SE in {:.0} % of {} frames",
+            100.0 * coverage(&pooled),
+            pooled.len()
+        );
     }
 }

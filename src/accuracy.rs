@@ -11,8 +11,11 @@ pub struct FrameError {
     pub file: String,
     /// The measurement's status.
     pub status: Status,
-    /// (measured − true) / true area, in per cent (px² areas, so no scale is needed).
+    /// (measured − true) / true area, in per cent (px² areas, so no scale is needed), for
+    /// every measured row (`ok` or `review`).
     pub area_error_pct: Option<f64>,
+    /// The row's relative standard error of the area, in per cent.
+    pub area_se_pct: Option<f64>,
     /// Distance between measured and true centres (px).
     pub center_error_px: Option<f64>,
     /// Whether the measurement carries quality flags.
@@ -26,11 +29,13 @@ pub struct AccuracySummary {
     pub frames: usize,
     /// Frames measured `ok`.
     pub measured: usize,
+    /// Frames measured but put to `review`.
+    pub review: usize,
     /// Frames reported `no_hole`.
     pub no_hole: usize,
     /// Frames with an `error` row, or missing from the measurements.
     pub errors: usize,
-    /// Median |area error| over measured frames (%).
+    /// Median |area error| over measured frames, `ok` and `review` (%).
     pub median_abs_area_error_pct: f64,
     /// 90th percentile of |area error| (%).
     pub p90_abs_area_error_pct: f64,
@@ -46,8 +51,14 @@ pub struct AccuracySummary {
     pub within_5pct: f64,
     /// Measured frames whose centre is more than 2 px off: the wrong object.
     pub wrong_object: usize,
-    /// Measured frames off by more than 2 % in area that carry no flag: silently wrong.
-    pub silently_wrong: usize,
+    /// Frames off by more than 2 % in area that are `ok`: wrong numbers that would enter
+    /// Table 3.
+    pub ok_beyond_2pct: usize,
+    /// Fraction of measured frames whose true area lies within ±1.96 standard errors of the
+    /// measured one: about 0.95 when the standard errors are honest.
+    pub coverage_1_96: f64,
+    /// Median relative standard error of the area over measured frames (%).
+    pub median_area_se_pct: f64,
 }
 
 /// Per-frame errors and their summary.
@@ -70,6 +81,16 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
 }
 
+/// The fraction of measured frames whose true area lies within ±1.96 standard errors of the
+/// measured one (NaN when none was measured).
+pub fn coverage(frames: &[FrameError]) -> f64 {
+    let judged: Vec<bool> = frames
+        .iter()
+        .filter_map(|f| Some(f.area_error_pct?.abs() <= 1.96 * f.area_se_pct?))
+        .collect();
+    judged.iter().filter(|&&c| c).count() as f64 / judged.len() as f64
+}
+
 /// Compare measurements with truth rows, matched by `file`.
 pub fn evaluate(truth: &[Measurement], measured: &[Measurement]) -> AccuracyReport {
     let by_file: HashMap<&str, &Measurement> =
@@ -82,26 +103,27 @@ pub fn evaluate(truth: &[Measurement], measured: &[Measurement]) -> AccuracyRepo
                     file: t.file.clone(),
                     status: Status::Error,
                     area_error_pct: None,
+                    area_se_pct: None,
                     center_error_px: None,
                     flagged: false,
                 };
             };
             let area = |r: &Measurement| Some(r.r1_px? * r.r2_px?);
-            let area_error_pct = match (area(m), area(t), m.status) {
-                (Some(a), Some(b), Status::Ok) => Some(100.0 * (a - b) / b),
+            let measured = matches!(m.status, Status::Ok | Status::Review);
+            let area_error_pct = match (area(m), area(t)) {
+                (Some(a), Some(b)) if measured => Some(100.0 * (a - b) / b),
                 _ => None,
             };
             let center_error_px = match (m.center_x_px, m.center_y_px, t.center_x_px, t.center_y_px)
             {
-                (Some(a), Some(b), Some(c), Some(d)) if m.status == Status::Ok => {
-                    Some((a - c).hypot(b - d))
-                }
+                (Some(a), Some(b), Some(c), Some(d)) if measured => Some((a - c).hypot(b - d)),
                 _ => None,
             };
             FrameError {
                 file: t.file.clone(),
                 status: m.status,
                 area_error_pct,
+                area_se_pct: m.area_se_pct().filter(|_| measured),
                 center_error_px,
                 flagged: !m.flags.is_empty(),
             }
@@ -124,6 +146,7 @@ pub fn evaluate(truth: &[Measurement], measured: &[Measurement]) -> AccuracyRepo
     let summary = AccuracySummary {
         frames: n,
         measured: count(Status::Ok),
+        review: count(Status::Review),
         no_hole: count(Status::NoHole),
         errors: count(Status::Error),
         median_abs_area_error_pct: percentile(&abs, 0.5),
@@ -140,10 +163,16 @@ pub fn evaluate(truth: &[Measurement], measured: &[Measurement]) -> AccuracyRepo
             .iter()
             .filter(|f| f.center_error_px.is_some_and(|c| c > 2.0))
             .count(),
-        silently_wrong: frames
+        ok_beyond_2pct: frames
             .iter()
-            .filter(|f| !f.flagged && f.area_error_pct.is_some_and(|e| e.abs() > 2.0))
+            .filter(|f| f.status == Status::Ok && f.area_error_pct.is_some_and(|e| e.abs() > 2.0))
             .count(),
+        coverage_1_96: coverage(&frames),
+        median_area_se_pct: {
+            let mut se: Vec<f64> = frames.iter().filter_map(|f| f.area_se_pct).collect();
+            se.sort_by(f64::total_cmp);
+            percentile(&se, 0.5)
+        },
     };
     AccuracyReport { frames, summary }
 }
@@ -152,12 +181,14 @@ impl AccuracySummary {
     /// A short table for people.
     pub fn to_text(&self, title: &str) -> String {
         format!(
-            "{title}: {} frames, {} measured, {} no_hole, {} error\n\
+            "{title}: {} frames, {} ok, {} review, {} no_hole, {} error\n\
              |area error| median {:.3} %  p90 {:.3} %  max {:.3} %\n\
              within 1 %: {:.0} %  within 2 %: {:.0} %  within 5 %: {:.0} %\n\
-             max centre error {:.3} px  wrong object {}  silently wrong {}\n",
+             area SE median {:.3} %  truth within ±1.96 SE: {:.0} %  ok but off by > 2 %: {}\n\
+             max centre error {:.3} px  wrong object {}\n",
             self.frames,
             self.measured,
+            self.review,
             self.no_hole,
             self.errors,
             self.median_abs_area_error_pct,
@@ -166,9 +197,11 @@ impl AccuracySummary {
             100.0 * self.within_1pct,
             100.0 * self.within_2pct,
             100.0 * self.within_5pct,
+            self.median_area_se_pct,
+            100.0 * self.coverage_1_96,
+            self.ok_beyond_2pct,
             self.max_center_error_px,
             self.wrong_object,
-            self.silently_wrong,
         )
     }
 }

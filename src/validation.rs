@@ -58,8 +58,10 @@ pub enum SetReport {
 pub struct MaskReport {
     /// Crops in the set.
     pub crops: usize,
-    /// Crops measured `ok`.
+    /// Crops measured, `ok` or `review`.
     pub measured: usize,
+    /// Of those, crops put to `review`.
+    pub review: usize,
     /// Measured crops whose ellipse covers less than half the mask: a region inside the opening.
     pub inside_region: usize,
     /// (file, measured ellipse area / mask area) per measured crop.
@@ -85,10 +87,11 @@ impl MaskReport {
     /// A short table for people.
     pub fn to_text(&self, title: &str) -> String {
         format!(
-            "{title}: {} crops, {} measured, {} a region inside the opening\n\
+            "{title}: {} crops, {} measured ({} of them review), {} a region inside the opening\n\
              area / annotated area: median {:.3}, scatter (SD / median) {:.1} %\n",
             self.crops,
             self.measured,
+            self.review,
             self.inside_region,
             self.median_ratio(),
             100.0 * self.scatter()
@@ -162,14 +165,18 @@ fn mask_report(rows: &[TruthRow], measured: &[Measurement]) -> MaskReport {
     let mut report = MaskReport {
         crops: rows.len(),
         measured: 0,
+        review: 0,
         inside_region: 0,
         ratios: Vec::new(),
     };
     for (t, m) in rows.iter().zip(measured) {
-        let (Status::Ok, Some(e), Some(mask)) = (m.status, m.ellipse(), t.mask_area_px) else {
+        let (Status::Ok | Status::Review, Some(e), Some(mask)) =
+            (m.status, m.ellipse(), t.mask_area_px)
+        else {
             continue;
         };
         report.measured += 1;
+        report.review += usize::from(m.status == Status::Review);
         let ratio = e.area_px2() / mask;
         if ratio < 0.5 {
             report.inside_region += 1;

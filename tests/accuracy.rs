@@ -31,7 +31,7 @@ fn small(hard: bool, bright_hole: bool) -> SynthOptions {
 fn standard_frames_meet_the_accuracy_targets() {
     let r = run(101, 8, &small(false, false), &MeasureConfig::default());
     let s = &r.summary;
-    assert_eq!(s.measured, 8, "{:#?}", r.frames);
+    assert_eq!(s.measured, 8, "clean frames stay ok: {:#?}", r.frames);
     assert!(s.median_abs_area_error_pct <= 0.07, "{s:?}");
     assert!(s.p90_abs_area_error_pct <= 0.25, "{s:?}");
     assert!(s.max_abs_area_error_pct <= 1.0, "{s:?}");
@@ -51,7 +51,13 @@ fn hard_frames_are_measured_or_flagged_never_silently_wrong() {
     assert!(s.within_2pct >= 0.9, "{s:?}");
     assert!(s.within_1pct >= 0.9, "{s:?}");
     assert_eq!(s.wrong_object, 0, "{:#?}", r.frames);
-    assert_eq!(s.silently_wrong, 0, "{:#?}", r.frames);
+    assert_eq!(s.ok_beyond_2pct, 0, "{:#?}", r.frames);
+    assert_eq!(s.review, 0, "{:#?}", r.frames);
+    // The standard errors are honest: the truth lies within ±1.96 SE of nearly every frame
+    // (the benchmark's 80 standard and hard frames: 96 %), and they are not inflated to get
+    // there (its median: 0.09 %).
+    assert!(s.coverage_1_96 >= 0.85, "{:#?}", r.frames);
+    assert!(s.median_area_se_pct <= 0.2, "{s:?}");
 }
 
 #[test]
@@ -160,13 +166,92 @@ fn a_real_dark_field_photo_gives_a_flagged_bright_object() {
     let img = orifice::image_io::decode_grey(&std::fs::read(path).unwrap(), u64::MAX).unwrap();
     let (row, fit) =
         orifice::batch::measure_image(&img, "coral", None, None, &MeasureConfig::default());
-    assert_eq!(row.status, Status::Ok, "{row:?}");
+    // Which embryo is "the hole" is for a person to say: a second one's rim is confirmed with
+    // nearly as much evidence, so the row is `review`, and says where the rival is.
+    assert_eq!(row.status, Status::Review, "{row:?}");
+    assert!(row.message.contains("another hole at"), "{row:?}");
     let flags = row.flag_list();
     assert!(flags.contains(&"multiple_candidates"), "{flags:?}");
     assert!(flags.contains(&"high_residual"), "{flags:?}");
-    let e = fit.unwrap().ellipse;
+    let fit = fit.unwrap();
+    let rival = fit.rival.expect("the rival is kept for the overlay");
+    let d = (rival.ellipse.center_x_px - fit.ellipse.center_x_px)
+        .hypot(rival.ellipse.center_y_px - fit.ellipse.center_y_px);
+    assert!(
+        d > fit.ellipse.r1_px,
+        "the rival is another embryo: {rival:?}"
+    );
+    let e = fit.ellipse;
     assert!(
         (120.0..260.0).contains(&e.r1_px) && (120.0..260.0).contains(&e.r2_px),
         "{e:?}"
+    );
+}
+
+/// Smears the rim of `e` where its polar angle about the centre is in [0, `span_rad`): within
+/// ±`half_px` of it the frame becomes a ramp between the levels either side, so no edge is left
+/// there, as under an out-of-focus flap.
+fn smear_rim(img: &mut image::GrayImage, e: &orifice::Ellipse, span_rad: f64, half_px: f64) {
+    let in_arc = |x: f64, y: f64| {
+        let a = (y - e.center_y_px).atan2(x - e.center_x_px);
+        a.rem_euclid(std::f64::consts::TAU) < span_rad
+    };
+    let level = |lo: f64, hi: f64| {
+        let mut v: Vec<u8> = img
+            .enumerate_pixels()
+            .filter(|(x, y, _)| {
+                let (x, y) = (*x as f64, *y as f64);
+                let d = e.signed_distance(x, y);
+                in_arc(x, y) && (lo..hi).contains(&d)
+            })
+            .map(|(_, _, p)| p[0])
+            .collect();
+        v.sort_unstable();
+        f64::from(v[v.len() / 2])
+    };
+    let inner = level(-half_px - 6.0, -half_px);
+    let outer = level(half_px, half_px + 6.0);
+    for (x, y, p) in img.enumerate_pixels_mut() {
+        let (x, y) = (x as f64, y as f64);
+        let d = e.signed_distance(x, y);
+        if in_arc(x, y) && d.abs() < half_px {
+            let f = (d + half_px) / (2.0 * half_px);
+            p[0] = (inner + f * (outer - inner)).round() as u8;
+        }
+    }
+}
+
+#[test]
+fn a_hidden_rim_is_less_certain_and_goes_to_review() {
+    let (jpeg, truth) = orifice::synth::render_jpeg(101, 1, &small(false, false));
+    let orifice::image_io::Grey::U8(mut img) =
+        orifice::image_io::decode_grey(&jpeg, u64::MAX).unwrap()
+    else {
+        panic!("synth frames are 8-bit");
+    };
+    let scale = Some(orifice::calibrate::Scale::exact(truth.px_per_mm));
+    let cfg = MeasureConfig::default();
+    let measure = |img: &image::GrayImage| {
+        let grey = orifice::image_io::Grey::U8(img.clone());
+        orifice::batch::measure_image(&grey, "f", None, scale, &cfg).0
+    };
+    let whole = measure(&img);
+    assert_eq!(whole.status, Status::Ok, "{whole:?}");
+    // Nearly half the rim (160° of 360°) without an edge.
+    smear_rim(&mut img, &truth.ellipse, 160f64.to_radians(), 25.0);
+    let hidden = measure(&img);
+    assert_eq!(hidden.status, Status::Review, "{hidden:?}");
+    assert!(hidden.message.contains("extrapolated"), "{hidden:?}");
+    assert!(hidden.rim_coverage.unwrap() < 0.7, "{hidden:?}");
+    let (se_whole, se_hidden) = (whole.area_se_mm2.unwrap(), hidden.area_se_mm2.unwrap());
+    assert!(
+        se_hidden > 1.5 * se_whole,
+        "SE {se_hidden} mm² hidden against {se_whole} mm² whole"
+    );
+    // The extrapolated ellipse is still the hole, within its larger uncertainty.
+    let err_mm2 = hidden.area_mm2.unwrap() - truth.to_measurement().area_mm2.unwrap();
+    assert!(
+        err_mm2.abs() < 4.0 * se_hidden,
+        "error {err_mm2} mm², SE {se_hidden} mm²"
     );
 }

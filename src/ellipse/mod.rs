@@ -322,6 +322,16 @@ impl Ellipse {
         self.local_to_world(p.foot_local)
     }
 
+    /// The parameter angle t ∈ [0, 2π) of (x, y): the t of [`Ellipse::point_at`] in the
+    /// direction of (x, y) once the axes are scaled to a circle. Exact for points on the curve;
+    /// near it, close to the parameter of the nearest point.
+    pub fn parameter_of(&self, x: f64, y: f64) -> f64 {
+        let (u, v) = self.world_to_local(x, y);
+        (v / self.r2_px)
+            .atan2(u / self.r1_px)
+            .rem_euclid(std::f64::consts::TAU)
+    }
+
     /// Maps world coordinates to the local frame (centre at the origin, major axis along +x).
     pub(crate) fn world_to_local(&self, x: f64, y: f64) -> (f64, f64) {
         let (s, c) = self.angle_rad.sin_cos();

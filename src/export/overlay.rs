@@ -81,10 +81,7 @@ fn supported_arcs(fit: &HoleFit, n: usize) -> Vec<bool> {
     let e = &fit.ellipse;
     let mut hit = vec![false; n];
     for p in fit.rim.iter().filter(|p| p.accepted) {
-        let (u, v) = e.world_to_local(p.point.x, p.point.y);
-        let t = (v / e.r2_px)
-            .atan2(u / e.r1_px)
-            .rem_euclid(std::f64::consts::TAU);
+        let t = e.parameter_of(p.point.x, p.point.y);
         let bin = ((t / std::f64::consts::TAU * n as f64) as usize).min(n - 1);
         hit[bin] = true;
     }
@@ -249,8 +246,12 @@ mod tests {
         assert_eq!(out.dimensions(), base.dimensions());
         assert_eq!(*out.get_pixel(150, 100), REJECTED);
         assert_eq!(*out.get_pixel(60, 120), ACCEPTED);
-        let (x, y) = fit.ellipse.point_at(1.0);
+        // The ellipse is yellow beside the accepted point and magenta (extrapolated) opposite it.
+        let t = fit.ellipse.parameter_of(60.0, 120.0);
+        let (x, y) = fit.ellipse.point_at(t + 0.1);
         assert_eq!(*out.get_pixel(x.round() as u32, y.round() as u32), ELLIPSE);
+        let (x, y) = fit.ellipse.point_at(t + std::f64::consts::PI);
+        assert_eq!(*out.get_pixel(x.round() as u32, y.round() as u32), MISSING);
         let text_pixels = (0..40)
             .flat_map(|x| (0..20).map(move |y| (x, y)))
             .filter(|&(x, y)| out.get_pixel(x, y)[0] > 200)

@@ -20,7 +20,6 @@
 //! Tukey's biweight for h: Beaton & Tukey, Technometrics 16(2), 1974).
 
 use crate::ellipse::{fit_geometric, Ellipse, FitError};
-use std::f64::consts::TAU;
 
 /// Tolerances of [`fit_rim`], each relative to the hole or to the measured scatter.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -124,7 +123,7 @@ pub struct RimModel {
 impl RimModel {
     /// Parameter angle of a point relative to the model's ellipse (exact on the curve).
     pub fn parameter_of(&self, x: f64, y: f64) -> f64 {
-        parameter_of(&self.ellipse, x, y)
+        self.ellipse.parameter_of(x, y)
     }
 
     /// The smooth rim's point at parameter t: E(t) moved along its normal by the lobes.
@@ -134,13 +133,6 @@ impl RimModel {
         let h = self.lobes.at(t);
         (px + h * nx, py + h * ny)
     }
-}
-
-/// Parameter angle t of (x, y) in the ellipse's own frame: the t with E(t) in its direction
-/// after scaling the axes to a circle.
-fn parameter_of(e: &Ellipse, x: f64, y: f64) -> f64 {
-    let (u, v) = e.world_to_local(x, y);
-    (v / e.r2_px).atan2(u / e.r1_px).rem_euclid(TAU)
 }
 
 /// Fits the rim model to located edge points, starting from an approximate ellipse.
@@ -245,7 +237,7 @@ impl Geometry {
             basis: Vec::with_capacity(points.len()),
         };
         for &(x, y) in points {
-            let t = parameter_of(e, x, y);
+            let t = e.parameter_of(x, y);
             let mut b = [0.0; 2 * MAX_HARMONICS];
             harmonics(t, &mut b);
             g.t.push(t);
@@ -502,7 +494,7 @@ mod tests {
         // A hair: 12 consecutive normals find its edge 9 px outside the rim.
         for p in &mut pts[50..62] {
             let (nx, ny) = {
-                let t = parameter_of(&truth, p.0, p.1);
+                let t = truth.parameter_of(p.0, p.1);
                 truth.outward_normal_at(t)
             };
             *p = (p.0 + 9.0 * nx, p.1 + 9.0 * ny);
@@ -510,7 +502,7 @@ mod tests {
         // A flap: a fifth of the rim replaced by an edge up to 30 px inside.
         for (j, p) in pts[200..280].iter_mut().enumerate() {
             let depth = 30.0 * (std::f64::consts::PI * j as f64 / 80.0).sin();
-            let t = parameter_of(&truth, p.0, p.1);
+            let t = truth.parameter_of(p.0, p.1);
             let (nx, ny) = truth.outward_normal_at(t);
             *p = (p.0 - depth * nx, p.1 - depth * ny);
         }

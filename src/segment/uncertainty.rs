@@ -114,17 +114,17 @@ pub fn uncertainty(evidence: &RimEvidence) -> Uncertainty {
 /// variance is infinite.
 pub fn covariance(evidence: &RimEvidence) -> Matrix5<f64> {
     let e = evidence.ellipse;
-    // (normal index, parameter, Jacobian row, residual about the smooth rim).
-    let visible: Vec<(usize, f64, Vector5<f64>, f64)> = evidence
+    let visible: Vec<Visible> = evidence
         .points
         .iter()
-        .map(|&(i, x, y)| {
-            let (u, v) = e.world_to_local(x, y);
-            let t = (v / e.r2_px)
-                .atan2(u / e.r1_px)
-                .rem_euclid(std::f64::consts::TAU);
-            let residual = e.signed_distance(x, y) - evidence.lobes.at(t);
-            (i, t, jacobian_row(e, t), residual)
+        .map(|&(normal, x, y)| {
+            let t = e.parameter_of(x, y);
+            Visible {
+                normal,
+                t,
+                jacobian: jacobian_row(e, t),
+                residual_px: e.signed_distance(x, y) - evidence.lobes.at(t),
+            }
         })
         .collect();
     let all: Vec<(f64, Vector5<f64>)> = evidence
@@ -132,11 +132,8 @@ pub fn covariance(evidence: &RimEvidence) -> Matrix5<f64> {
         .iter()
         .map(|&t| (t, jacobian_row(e, t)))
         .collect();
-    let normal_matrix = |rows: &mut dyn Iterator<Item = Vector5<f64>>| {
-        rows.fold(Matrix5::zeros(), |m, j| m + j * j.transpose())
-    };
-    let m_visible = normal_matrix(&mut visible.iter().map(|(_, _, j, _)| *j));
-    let m_all = normal_matrix(&mut all.iter().map(|(_, j)| *j));
+    let m_visible = normal_matrix(visible.iter().map(|p| p.jacobian));
+    let m_all = normal_matrix(all.iter().map(|(_, j)| *j));
     let (Some(inv_visible), Some(inv_all)) = (
         m_visible
             .try_inverse()
@@ -145,24 +142,40 @@ pub fn covariance(evidence: &RimEvidence) -> Matrix5<f64> {
     ) else {
         return Matrix5::from_element(f64::INFINITY);
     };
-    // 1. Edge noise, by arcs.
+    let gap_response = |f: &dyn Fn(f64) -> f64| -> Vector5<f64> {
+        let seen: Vector5<f64> = visible.iter().map(|p| p.jacobian * f(p.t)).sum();
+        let whole: Vector5<f64> = all.iter().map(|(t, j)| j * f(*t)).sum();
+        inv_visible * seen - inv_all * whole
+    };
+    edge_noise(&visible, &inv_visible)
+        + lobes_through_gaps(evidence.lobes, &gap_response)
+        + edge_offset(&visible, &inv_visible, evidence.edge_position_se_px)
+}
+
+/// A located rim point, for the covariance.
+struct Visible {
+    /// The index of its normal (consecutive normals are neighbours on the rim).
+    normal: usize,
+    /// Its parameter on the ellipse.
+    t: f64,
+    /// Its derivatives of the distance (see [`jacobian_row`]).
+    jacobian: Vector5<f64>,
+    /// Its distance from the smooth rim (px).
+    residual_px: f64,
+}
+
+fn normal_matrix(rows: impl Iterator<Item = Vector5<f64>>) -> Matrix5<f64> {
+    rows.fold(Matrix5::zeros(), |m, j| m + j * j.transpose())
+}
+
+/// Part 1: the cluster-robust covariance of the fit from the scatter about the smooth rim,
+/// with the residuals of each arc of [`ARC_NORMALS`] normals summed before squaring, and the
+/// usual small-sample factor C/(C − 1) for C arcs.
+fn edge_noise(visible: &[Visible], inv_visible: &Matrix5<f64>) -> Matrix5<f64> {
     let mut meat = Matrix5::zeros();
     let mut arcs = 0usize;
-    let mut current: Option<(usize, Vector5<f64>)> = None;
-    for &(i, _, j, r) in &visible {
-        let arc = i / ARC_NORMALS;
-        match &mut current {
-            Some((a, g)) if *a == arc => *g += j * r,
-            _ => {
-                if let Some((_, g)) = current.take() {
-                    meat += g * g.transpose();
-                    arcs += 1;
-                }
-                current = Some((arc, j * r));
-            }
-        }
-    }
-    if let Some((_, g)) = current {
+    for arc in visible.chunk_by(|a, b| a.normal / ARC_NORMALS == b.normal / ARC_NORMALS) {
+        let g: Vector5<f64> = arc.iter().map(|p| p.jacobian * p.residual_px).sum();
         meat += g * g.transpose();
         arcs += 1;
     }
@@ -171,34 +184,34 @@ pub fn covariance(evidence: &RimEvidence) -> Matrix5<f64> {
     } else {
         1.0
     };
-    let noise = inv_visible * meat * inv_visible * small_sample;
-    // 2. Lobes through the gaps.
-    let respond = |f: &dyn Fn(f64) -> f64| -> Vector5<f64> {
-        let v: Vector5<f64> = visible
-            .iter()
-            .fold(Vector5::zeros(), |s, (_, t, j, _)| s + j * f(*t));
-        let a: Vector5<f64> = all.iter().fold(Vector5::zeros(), |s, (t, j)| s + j * f(*t));
-        inv_visible * v - inv_all * a
-    };
-    let mut gaps = Matrix5::zeros();
-    for (k, &(a, b)) in evidence.lobes.coefficients.iter().enumerate() {
+    inv_visible * meat * inv_visible * small_sample
+}
+
+/// Part 2: the covariance of the visible arcs' fit about the whole rim's, for lobes of the
+/// measured power in random phase. `gap_response(f)` is L f for an offset f(t) of the rim.
+fn lobes_through_gaps(
+    lobes: &Lobes,
+    gap_response: &dyn Fn(&dyn Fn(f64) -> f64) -> Vector5<f64>,
+) -> Matrix5<f64> {
+    let mut cov = Matrix5::zeros();
+    for (k, &(a, b)) in lobes.coefficients.iter().enumerate() {
         let power = a * a + b * b;
         if power == 0.0 {
             continue;
         }
-        let kf = k as f64;
-        let c = respond(&|t| (kf * t).cos());
-        let s = respond(&|t| (kf * t).sin());
-        gaps += 0.5 * power * (c * c.transpose() + s * s.transpose());
+        let k = k as f64;
+        let c = gap_response(&|t| (k * t).cos());
+        let s = gap_response(&|t| (k * t).sin());
+        cov += 0.5 * power * (c * c.transpose() + s * s.transpose());
     }
-    // 3. Where the edge is.
-    let sigma_offset = evidence.edge_position_se_px;
-    let offset = inv_visible
-        * visible
-            .iter()
-            .fold(Vector5::zeros(), |s: Vector5<f64>, (_, _, j, _)| s + j);
-    let edge = sigma_offset * sigma_offset * offset * offset.transpose();
-    noise + gaps + edge
+    cov
+}
+
+/// Part 3: the covariance from a common offset of every point, of standard deviation
+/// `sigma_px`.
+fn edge_offset(visible: &[Visible], inv_visible: &Matrix5<f64>, sigma_px: f64) -> Matrix5<f64> {
+    let response = inv_visible * visible.iter().map(|p| p.jacobian).sum::<Vector5<f64>>();
+    sigma_px * sigma_px * response * response.transpose()
 }
 
 /// A rim point's derivatives of its signed distance from E with respect to
