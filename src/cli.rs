@@ -250,6 +250,9 @@ pub struct TableArgs {
     /// Significance level of the trend test ("decreasing" when p < alpha).
     #[arg(long, default_value_t = 0.05)]
     pub alpha: f64,
+    /// Count `review` rows in the statistics too (by default they are left out and listed).
+    #[arg(long)]
+    pub include_review: bool,
 }
 
 /// Table format.
@@ -287,6 +290,7 @@ impl TableArgs {
             alpha: self.alpha,
             out: self.out,
             plot: self.plot,
+            review: review_rows(self.include_review),
         })
     }
 }
@@ -378,6 +382,18 @@ pub struct MeasureArgs {
         allow_negative_numbers = true
     )]
     pub max_area_se_pct: f64,
+    /// Count `review` rows in the run's Table 3 too (by default they are left out and listed).
+    #[arg(long)]
+    pub include_review: bool,
+}
+
+/// `--include-review` as the library's choice.
+fn review_rows(include_review: bool) -> orifice::stats::ReviewRows {
+    if include_review {
+        orifice::stats::ReviewRows::Include
+    } else {
+        orifice::stats::ReviewRows::Exclude
+    }
 }
 
 /// `orifice fit`.
@@ -566,6 +582,7 @@ impl MeasureArgs {
             },
             command_line,
             checkpoint_interval: orifice::commands::measure::DEFAULT_CHECKPOINT_INTERVAL,
+            review: review_rows(self.include_review),
         })
     }
 }

@@ -65,6 +65,38 @@ pub struct GroupStats {
     pub r1_mean_mm: f64,
     /// Mean semi-minor axis (mm).
     pub r2_mean_mm: f64,
+    /// Mean over the counted holes of their own measurement standard error of the area (the
+    /// rows' `area_se_mm2`; holes without one are left out of the mean); `None` when no hole
+    /// has one. Set beside `area_sd_mm2`, it shows how much of the spread is the tissue's and
+    /// how much the measurement's.
+    #[serde(default)]
+    pub frame_area_se_mm2: Option<f64>,
+    /// `review` rows at this velocity, counted in `n` or not (see [`ReviewRows`]).
+    #[serde(default)]
+    pub n_review: usize,
+}
+
+/// Whether Table 3 counts `review` rows (measured, but the evidence does not pin the ellipse
+/// down) beside the `ok` ones. Excluded by default: a person should look at them first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ReviewRows {
+    /// Leave them out and list them with the excluded rows.
+    #[default]
+    Exclude,
+    /// Count them like `ok` rows (`--include-review`).
+    Include,
+}
+
+impl ReviewRows {
+    /// Whether Table 3 counts a row of this status: `ok` always, `review` when included,
+    /// nothing else.
+    pub fn counts(self, status: Status) -> bool {
+        match status {
+            Status::Ok => true,
+            Status::Review => self == ReviewRows::Include,
+            Status::NoHole | Status::Rejected | Status::Error => false,
+        }
+    }
 }
 
 /// The test of "area decreases as velocity increases".
@@ -102,8 +134,8 @@ pub struct Excluded {
     pub file: String,
     /// The row's velocity.
     pub velocity_mm_s: Option<f64>,
-    /// `status no_hole`, `status error`, `no area (no scale)`, `non-finite area` or
-    /// `duplicate of <file> in <source>`.
+    /// `status review`, `status no_hole`, `status rejected`, `status error`,
+    /// `no area (no scale)`, `non-finite area` or `duplicate of <file> in <source>`.
     pub reason: String,
 }
 
@@ -127,20 +159,28 @@ pub struct TableResult {
 pub const JT_EXACT_MAX_N: usize = 50;
 
 /// [`table_from_sources`] for rows from a single input, labelled `input`.
-pub fn table(rows: &[Measurement], alpha: f64) -> TableResult {
-    build(rows.iter().map(|r| ("input", r)), alpha)
+pub fn table(rows: &[Measurement], alpha: f64, review: ReviewRows) -> TableResult {
+    build(rows.iter().map(|r| ("input", r)), alpha, review)
 }
 
 /// The table of several inputs (`(source label, rows)`, e.g. one per `measurements.csv`).
 ///
 /// A file measured in more than one input (same `file`) is counted once: the first row wins,
 /// the others are excluded as `duplicate of <file> in <source>` and a note warns about them.
-pub fn table_from_sources(sources: &[(String, Vec<Measurement>)], alpha: f64) -> TableResult {
+///
+/// Only `ok` rows are counted, and `review` rows too with [`ReviewRows::Include`]; every other
+/// row is excluded as `status <status>`.
+pub fn table_from_sources(
+    sources: &[(String, Vec<Measurement>)],
+    alpha: f64,
+    review: ReviewRows,
+) -> TableResult {
     build(
         sources
             .iter()
             .flat_map(|(s, rows)| rows.iter().map(move |r| (s.as_str(), r))),
         alpha,
+        review,
     )
 }
 
@@ -148,14 +188,26 @@ struct Hole {
     area: f64,
     r1: f64,
     r2: f64,
+    area_se: Option<f64>,
 }
 
-fn build<'a>(rows: impl Iterator<Item = (&'a str, &'a Measurement)>, alpha: f64) -> TableResult {
+/// A group's key: the velocity's bits, with −0 folded into +0; `None` = unknown velocity.
+fn velocity_key(v: Option<f64>) -> (Option<u64>, Option<f64>) {
+    let v = v.filter(|v| v.is_finite()).map(|v| v + 0.0);
+    (v.map(f64::to_bits), v)
+}
+
+fn build<'a>(
+    rows: impl Iterator<Item = (&'a str, &'a Measurement)>,
+    alpha: f64,
+    review: ReviewRows,
+) -> TableResult {
     let mut excluded = Vec::new();
     let mut notes = Vec::new();
     let mut seen: HashMap<&str, &str> = HashMap::new();
-    // Groups keyed by the velocity's bits (with −0 folded into +0); None = unknown velocity.
     let mut groups: HashMap<Option<u64>, (Option<f64>, Vec<Hole>)> = HashMap::new();
+    let mut reviews: HashMap<Option<u64>, usize> = HashMap::new();
+    let mut reviews_counted = 0usize;
     let mut duplicates = 0usize;
     for (source, row) in rows {
         let exclude = |reason: String| Excluded {
@@ -170,12 +222,13 @@ fn build<'a>(rows: impl Iterator<Item = (&'a str, &'a Measurement)>, alpha: f64)
             continue;
         }
         seen.insert(row.file.as_str(), source);
-        match row.status {
-            Status::Ok => {}
-            s => {
-                excluded.push(exclude(format!("status {s}")));
-                continue;
-            }
+        let (key, v) = velocity_key(row.velocity_mm_s);
+        if row.status == Status::Review {
+            *reviews.entry(key).or_default() += 1;
+        }
+        if !review.counts(row.status) {
+            excluded.push(exclude(format!("status {}", row.status)));
+            continue;
         }
         let (Some(area), Some(r1), Some(r2)) = (row.area_mm2, row.r1_mm, row.r2_mm) else {
             let reason = if row.area_mm2.is_some() {
@@ -190,16 +243,28 @@ fn build<'a>(rows: impl Iterator<Item = (&'a str, &'a Measurement)>, alpha: f64)
             excluded.push(exclude("non-finite area".into()));
             continue;
         }
-        let v = row.velocity_mm_s.filter(|v| v.is_finite()).map(|v| v + 0.0);
+        if row.status == Status::Review {
+            reviews_counted += 1;
+        }
         groups
-            .entry(v.map(f64::to_bits))
+            .entry(key)
             .or_insert_with(|| (v, Vec::new()))
             .1
-            .push(Hole { area, r1, r2 });
+            .push(Hole {
+                area,
+                r1,
+                r2,
+                area_se: row.area_se_mm2.filter(|se| se.is_finite()),
+            });
     }
     if duplicates > 0 {
         notes.push(format!(
             "warning: {duplicates} duplicate row(s) of files already read were ignored (first kept)"
+        ));
+    }
+    if reviews_counted > 0 {
+        notes.push(format!(
+            "{reviews_counted} hole(s) with status review are counted in n"
         ));
     }
     let mut groups: Vec<(Option<f64>, Vec<Hole>)> = groups.into_values().collect();
@@ -209,7 +274,13 @@ fn build<'a>(rows: impl Iterator<Item = (&'a str, &'a Measurement)>, alpha: f64)
         (None, Some(_)) => std::cmp::Ordering::Greater,
         (None, None) => std::cmp::Ordering::Equal,
     });
-    let stats: Vec<GroupStats> = groups.iter().map(|(v, h)| group_stats(*v, h)).collect();
+    let stats: Vec<GroupStats> = groups
+        .iter()
+        .map(|(v, h)| {
+            let n_review = reviews.get(&velocity_key(*v).0).copied().unwrap_or(0);
+            group_stats(*v, h, n_review)
+        })
+        .collect();
     let areas_by_group: Vec<Vec<f64>> = groups
         .iter()
         .map(|(_, h)| h.iter().map(|h| h.area).collect())
@@ -270,7 +341,7 @@ fn build<'a>(rows: impl Iterator<Item = (&'a str, &'a Measurement)>, alpha: f64)
     }
 }
 
-fn group_stats(velocity_mm_s: Option<f64>, holes: &[Hole]) -> GroupStats {
+fn group_stats(velocity_mm_s: Option<f64>, holes: &[Hole], n_review: usize) -> GroupStats {
     let areas: Vec<f64> = holes.iter().map(|h| h.area).collect();
     let n = areas.len();
     let m = mean(&areas);
@@ -295,6 +366,11 @@ fn group_stats(velocity_mm_s: Option<f64>, holes: &[Hole]) -> GroupStats {
         ci95_high_mm2: hi,
         r1_mean_mm: mean(&holes.iter().map(|h| h.r1).collect::<Vec<_>>()),
         r2_mean_mm: mean(&holes.iter().map(|h| h.r2).collect::<Vec<_>>()),
+        frame_area_se_mm2: {
+            let se: Vec<f64> = holes.iter().filter_map(|h| h.area_se).collect();
+            (!se.is_empty()).then(|| mean(&se))
+        },
+        n_review,
     }
 }
 
@@ -889,8 +965,24 @@ pub(crate) mod fixtures {
         rows
     }
 
-    /// Two inputs: a group of one (10 mm/s), a normal group, a no-hole row, an error row, a row
-    /// without scale, and a file measured in both inputs.
+    /// [`hole`] with a measurement standard error of its area.
+    pub fn hole_se(file: &str, v: Option<f64>, area: f64, area_se_mm2: f64) -> Measurement {
+        let mut m = hole(file, v, area);
+        m.area_se_mm2 = Some(area_se_mm2);
+        m
+    }
+
+    /// A `review` hole (measured, with an area).
+    pub fn review(file: &str, v: Option<f64>, area: f64) -> Measurement {
+        let mut m = hole(file, v, area);
+        m.status = Status::Review;
+        m.message = "low rim coverage".into();
+        m
+    }
+
+    /// Two inputs: a group of one (10 mm/s), a normal group (two of its holes with a
+    /// measurement SE), a review row, a rejected row, a no-hole row, an error row, a row without
+    /// scale, and a file measured in both inputs.
     pub fn edge_sources() -> Vec<(String, Vec<Measurement>)> {
         let mut no_hole = Measurement::empty("20/c.jpg", Some(20.0), Status::NoHole);
         no_hole.message = "no hole found".into();
@@ -898,10 +990,12 @@ pub(crate) mod fixtures {
         let mut no_scale = Measurement::empty("20/e.jpg", Some(20.0), Status::Ok);
         no_scale.r1_px = Some(120.0);
         no_scale.r2_px = Some(100.0);
+        let mut rejected = hole("20/h.jpg", Some(20.0), 0.5);
+        rejected.status = Status::Rejected;
         let first = vec![
             hole("10/a.jpg", Some(10.0), 2.5),
-            hole("20/a.jpg", Some(20.0), 2.25),
-            hole("20/b.jpg", Some(20.0), 2.0),
+            hole_se("20/a.jpg", Some(20.0), 2.25, 0.02),
+            hole_se("20/b.jpg", Some(20.0), 2.0, 0.04),
             no_hole,
             err,
         ];
@@ -909,6 +1003,8 @@ pub(crate) mod fixtures {
             hole("20/a.jpg", Some(20.0), 9.0),
             hole("20/f.jpg", Some(20.0), 1.5),
             no_scale,
+            review("20/g.jpg", Some(20.0), 1.0),
+            rejected,
         ];
         vec![
             ("run1/measurements.csv".to_string(), first),
@@ -1087,7 +1183,7 @@ mod tests {
     #[test]
     fn paper_table_matches_reference_and_is_decreasing() {
         let r = reference();
-        let t = table(&paper_rows(), 0.05);
+        let t = table(&paper_rows(), 0.05, ReviewRows::Exclude);
         assert_eq!(t.groups.len(), 4);
         for (g, want) in t.groups.iter().zip(r["paper_groups"].as_array().unwrap()) {
             assert_eq!(g.velocity_mm_s, Some(f(&want["velocity"])));
@@ -1123,7 +1219,7 @@ mod tests {
 
     #[test]
     fn group_of_one_has_no_spread() {
-        let t = table(&[hole("a.jpg", Some(4.0), 2.0)], 0.05);
+        let t = table(&[hole("a.jpg", Some(4.0), 2.0)], 0.05, ReviewRows::Exclude);
         let g = &t.groups[0];
         assert_eq!((g.n, g.area_mean_mm2, g.area_median_mm2), (1, 2.0, 2.0));
         assert!(g.area_sd_mm2.is_none() && g.area_se_mm2.is_none());
@@ -1137,7 +1233,7 @@ mod tests {
         let rows: Vec<_> = (0..4)
             .map(|i| hole(&format!("{i}.jpg"), None, 1.0 + i as f64))
             .collect();
-        let t = table(&rows, 0.05);
+        let t = table(&rows, 0.05, ReviewRows::Exclude);
         assert_eq!(t.groups.len(), 1);
         assert_eq!(t.groups[0].velocity_mm_s, None);
         assert_eq!(t.groups[0].n, 4);
@@ -1146,7 +1242,7 @@ mod tests {
         // Mixed: the unknown group comes last and still blocks the test.
         let mut mixed = paper_rows();
         mixed.push(hole("x.jpg", None, 2.0));
-        let t = table(&mixed, 0.05);
+        let t = table(&mixed, 0.05, ReviewRows::Exclude);
         assert_eq!(t.groups.last().unwrap().velocity_mm_s, None);
         assert!(t.trend.is_none());
     }
@@ -1159,7 +1255,7 @@ mod tests {
                 rows.push(hole(&format!("{v}/{i}.jpg"), Some(v), 2.0));
             }
         }
-        let t = table(&rows, 0.05);
+        let t = table(&rows, 0.05, ReviewRows::Exclude);
         let tr = t.trend.unwrap();
         assert_eq!(tr.jonckheere_statistic, 13.5);
         assert_eq!((tr.jonckheere_z, tr.jonckheere_p), (0.0, 1.0));
@@ -1172,7 +1268,7 @@ mod tests {
 
     #[test]
     fn exclusions_and_duplicates() {
-        let t = table_from_sources(&edge_sources(), 0.05);
+        let t = table_from_sources(&edge_sources(), 0.05, ReviewRows::Exclude);
         let reasons: Vec<(&str, &str)> = t
             .excluded
             .iter()
@@ -1185,6 +1281,8 @@ mod tests {
                 ("20/d.jpg", "status error"),
                 ("20/a.jpg", "duplicate of 20/a.jpg in run1/measurements.csv"),
                 ("20/e.jpg", "no area (no scale)"),
+                ("20/g.jpg", "status review"),
+                ("20/h.jpg", "status rejected"),
             ]
         );
         assert_eq!(t.excluded[2].source, "run2/measurements.csv");
@@ -1192,12 +1290,86 @@ mod tests {
         assert_eq!(t.groups[0].n, 1);
         assert_eq!(t.groups[1].n, 3);
         close(t.groups[1].area_mean_mm2, (2.25 + 2.0 + 1.5) / 3.0, 1e-15);
+        assert_eq!((t.groups[0].n_review, t.groups[1].n_review), (0, 1));
         assert!(t.notes[0].starts_with("warning: 1 duplicate"));
+        assert_eq!(t.notes.len(), 1, "{:?}", t.notes);
         let tr = t.trend.unwrap();
         // 10 mm/s: 2.5 is above all three at 20 mm/s: J = 0, the most decreasing arrangement.
         assert_eq!(tr.jonckheere_statistic, 0.0);
         close(tr.jonckheere_p, 0.25, 1e-12);
         assert!(!tr.decreasing);
+    }
+
+    #[test]
+    fn review_rows_are_left_out_unless_included() {
+        let rows = vec![
+            hole("4/a.jpg", Some(4.0), 2.0),
+            hole("4/b.jpg", Some(4.0), 3.0),
+            review("4/c.jpg", Some(4.0), 1.0),
+            review("40/a.jpg", Some(40.0), 1.5),
+        ];
+        let out = table(&rows, 0.05, ReviewRows::Exclude);
+        assert_eq!(out.groups.len(), 1, "40 mm/s has only a review row");
+        let g = &out.groups[0];
+        assert_eq!((g.n, g.n_review, g.area_min_mm2), (2, 1, 2.0));
+        let listed: Vec<(&str, &str)> = out
+            .excluded
+            .iter()
+            .map(|e| (e.file.as_str(), e.reason.as_str()))
+            .collect();
+        assert_eq!(
+            listed,
+            [("4/c.jpg", "status review"), ("40/a.jpg", "status review")]
+        );
+        assert!(out.notes.iter().all(|n| !n.contains("review")));
+
+        let with = table(&rows, 0.05, ReviewRows::Include);
+        assert_eq!(with.groups.len(), 2);
+        let (g4, g40) = (&with.groups[0], &with.groups[1]);
+        assert_eq!((g4.n, g4.n_review, g4.area_min_mm2), (3, 1, 1.0));
+        assert_eq!((g40.n, g40.n_review), (1, 1));
+        assert!(with.excluded.is_empty());
+        assert!(
+            with.notes
+                .iter()
+                .any(|n| n.starts_with("2 hole(s) with status review")),
+            "{:?}",
+            with.notes
+        );
+    }
+
+    #[test]
+    fn rejected_rows_are_always_left_out() {
+        let mut r = hole("4/r.jpg", Some(4.0), 9.0);
+        r.status = Status::Rejected;
+        let rows = vec![hole("4/a.jpg", Some(4.0), 2.0), r];
+        for review in [ReviewRows::Exclude, ReviewRows::Include] {
+            let t = table(&rows, 0.05, review);
+            assert_eq!((t.groups[0].n, t.groups[0].area_max_mm2), (1, 2.0));
+            assert_eq!(t.excluded[0].reason, "status rejected");
+        }
+    }
+
+    #[test]
+    fn the_frame_se_is_the_mean_over_the_holes_that_have_one() {
+        let rows = vec![
+            hole_se("a", Some(4.0), 2.0, 0.01),
+            hole_se("b", Some(4.0), 2.2, 0.03),
+            hole("c", Some(4.0), 2.4),
+            hole("d", Some(40.0), 2.4),
+        ];
+        let t = table(&rows, 0.05, ReviewRows::Exclude);
+        close(t.groups[0].frame_area_se_mm2.unwrap(), 0.02, 1e-12);
+        assert_eq!(t.groups[1].frame_area_se_mm2, None);
+        // Only counted holes: an excluded review row's SE does not enter the mean.
+        let mut rows = rows;
+        let mut big = review("e", Some(4.0), 2.0);
+        big.area_se_mm2 = Some(1.0);
+        rows.push(big);
+        let t = table(&rows, 0.05, ReviewRows::Exclude);
+        close(t.groups[0].frame_area_se_mm2.unwrap(), 0.02, 1e-12);
+        let t = table(&rows, 0.05, ReviewRows::Include);
+        close(t.groups[0].frame_area_se_mm2.unwrap(), 1.04 / 3.0, 1e-12);
     }
 
     #[test]
@@ -1219,7 +1391,7 @@ mod tests {
                 rows.push(hole(&format!("{v}/{i}"), Some(v), *x));
             }
         }
-        let t = table(&rows, 0.05);
+        let t = table(&rows, 0.05, ReviewRows::Exclude);
         assert_eq!(t.trend.unwrap().wrong_order, vec![(1.0, 2.0)]);
     }
 

@@ -210,3 +210,114 @@ fn the_plot_svg_is_pinned_by_a_snapshot() {
     assert_eq!(o.code, 0, "{}", o.stderr);
     insta::assert_snapshot!("paper_plot_svg", std::fs::read_to_string(&svg).unwrap());
 }
+
+/// A measurements file with every status and the per-frame SE: at 4 mm/s two `ok` holes (SE
+/// 0.01 and 0.03 mm²) and a small `review` hole (SE 0.5); at 40 mm/s one `ok` hole, a `no_hole`
+/// row and a large `rejected` hole.
+const STATUSES_CSV: &str = "\
+file,velocity_mm_s,status,r1_mm,r2_mm,area_mm2,message,area_se_mm2
+v4/a.jpg,4,ok,0.9,0.7,2.0,,0.01
+v4/b.jpg,4,ok,1.1,0.9,3.0,,0.03
+v4/c.jpg,4,review,0.6,0.5,1.0,low rim coverage,0.5
+v40/d.jpg,40,ok,0.8,0.6,1.5,,
+v40/e.jpg,40,no_hole,,,,no hole found,
+v40/f.jpg,40,rejected,1.9,1.6,9.9,rejected by decision,
+";
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+fn json_of(o: &Out) -> serde_json::Value {
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    serde_json::from_str(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", o.stdout))
+}
+
+fn excluded(json: &serde_json::Value) -> Vec<(String, String)> {
+    json["excluded"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            (
+                e["file"].as_str().unwrap().into(),
+                e["reason"].as_str().unwrap().into(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn review_rows_are_left_out_and_listed_unless_included() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = write(dir.path(), "m.csv", STATUSES_CSV);
+    let md = table(&[&m]);
+    assert_eq!(md.code, 0, "{}", md.stderr);
+    let row4 = md.stdout.lines().nth(2).unwrap();
+    let cells: Vec<&str> = row4.split('|').map(str::trim).collect();
+    assert_eq!(
+        (cells[1], cells[3], cells[9], cells[12]),
+        ("4", "2.000", "0.020", "2"),
+        "A_m without the review hole, the mean frame SE, n: {row4}"
+    );
+    assert!(
+        md.stdout.contains("v4/c.jpg: status review")
+            && md.stdout.contains("v40/e.jpg: status no_hole")
+            && md.stdout.contains("v40/f.jpg: status rejected"),
+        "{}",
+        md.stdout
+    );
+
+    let json = json_of(&table(&[&m, "--format", "json"]));
+    let g = &json["groups"];
+    assert_eq!(
+        (g[0]["n"].as_u64(), g[0]["n_review"].as_u64()),
+        (Some(2), Some(1))
+    );
+    assert!((g[0]["frame_area_se_mm2"].as_f64().unwrap() - 0.02).abs() < 1e-12);
+    assert!(g[1]["frame_area_se_mm2"].is_null(), "no row has one");
+    assert_eq!(
+        (g[1]["n"].as_u64(), g[1]["n_review"].as_u64()),
+        (Some(1), Some(0))
+    );
+    assert_eq!(
+        excluded(&json),
+        [
+            ("v4/c.jpg".into(), "status review".into()),
+            ("v40/e.jpg".into(), "status no_hole".into()),
+            ("v40/f.jpg".into(), "status rejected".into()),
+        ]
+    );
+
+    let o = table(&[&m, "--format", "json", "--include-review"]);
+    assert!(
+        o.stderr
+            .contains("1 hole(s) with status review are counted"),
+        "{}",
+        o.stderr
+    );
+    let json = json_of(&o);
+    let g = &json["groups"][0];
+    assert_eq!(
+        (g["n"].as_u64(), g["n_review"].as_u64()),
+        (Some(3), Some(1))
+    );
+    assert_eq!(g["area_min_mm2"], 1.0);
+    assert!((g["frame_area_se_mm2"].as_f64().unwrap() - 0.54 / 3.0).abs() < 1e-12);
+    assert_eq!(excluded(&json).len(), 2, "rejected stays out");
+
+    let csv = table(&[&m, "--format", "csv"]).stdout;
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    assert_eq!(
+        header[header.len() - 2..],
+        ["frame_area_se_mm2", "n_review"]
+    );
+    assert!(csv.lines().nth(1).unwrap().ends_with(",0.02,1"), "{csv}");
+    let latex = table(&[&m, "--format", "latex"]).stdout;
+    assert!(
+        latex.contains("frame SE (mm$^2$)") && latex.contains(" & 0.020 & "),
+        "{latex}"
+    );
+}

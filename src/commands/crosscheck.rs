@@ -98,7 +98,7 @@ pub fn read_groups(path: &Path) -> Result<Vec<GroupStats>, String> {
             .groups
     } else {
         let rows = super::table::read_for_table(path).map_err(|e| e.to_string())?;
-        stats::table(&rows, 0.05).groups
+        stats::table(&rows, 0.05, stats::ReviewRows::Exclude).groups
     };
     let groups: Vec<GroupStats> = groups
         .into_iter()

@@ -3,6 +3,7 @@
 use crate::batch::{self, InputFile, Manifest, MeasureConfig, Outcome, RunRow};
 use crate::export::{self, WriteError};
 use crate::measurement::{Measurement, Status};
+use crate::stats::ReviewRows;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -26,6 +27,8 @@ pub struct MeasureOptions {
     pub command_line: Vec<String>,
     /// How often a running batch saves its finished rows (see [`DEFAULT_CHECKPOINT_INTERVAL`]).
     pub checkpoint_interval: Duration,
+    /// Whether the Table 3 of the run counts `review` rows (`--include-review`).
+    pub review: ReviewRows,
 }
 
 /// A long batch saves what it has this often (with `complete: false` in run.json), so an
@@ -284,14 +287,16 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
             "{no_scale} image(s) have no scale: the mm columns are empty (give --scale or a manifest px_per_mm column)"
         ));
     }
+    // A table also when only review rows have velocities: it lists them as left out.
     let with_velocity = rows
         .iter()
-        .any(|r| r.status == Status::Ok && r.velocity_mm_s.is_some());
+        .any(|r| matches!(r.status, Status::Ok | Status::Review) && r.velocity_mm_s.is_some());
     let table_markdown = if with_velocity {
         Some(super::table::write_tables(
             &opts.out_dir,
             &rows,
             TABLE_ALPHA,
+            opts.review,
         )?)
     } else {
         None
@@ -522,6 +527,7 @@ mod tests {
             config: MeasureConfig::default(),
             command_line: vec![],
             checkpoint_interval: Duration::ZERO,
+            review: ReviewRows::Exclude,
         };
         let watcher = Watcher {
             csv: out.join("measurements.csv"),

@@ -4,7 +4,8 @@
 use crate::export::plot::{self, PlotFormat, PlotOptions};
 use crate::export::{self, table as fmt, WriteError};
 use crate::measurement::{Measurement, Status};
-use crate::stats::{self, TableResult};
+use crate::stats::{self, ReviewRows, TableResult};
+use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 /// Output format of the table.
@@ -35,6 +36,8 @@ pub struct TableOptions {
     pub out: Option<PathBuf>,
     /// Draw the plot here (SVG or PNG by extension).
     pub plot: Option<PathBuf>,
+    /// Whether `review` rows are counted (`--include-review`).
+    pub review: ReviewRows,
 }
 
 /// A failure of `orifice table`, naming the file.
@@ -62,8 +65,9 @@ pub enum TableError {
 }
 
 /// Read a measurements file for the table: it needs the columns `file`, `status` and
-/// `area_mm2`; `velocity_mm_s`, `r1_mm` and `r2_mm` are read when present (a hole counts only
-/// with all three of area, r1 and r2), other columns are ignored, so hand-made tables work too.
+/// `area_mm2`; `velocity_mm_s`, `r1_mm`, `r2_mm` and `area_se_mm2` are read when present (a hole
+/// counts only with all three of area, r1 and r2), other columns are ignored, so hand-made
+/// tables and files from before a column existed work too.
 pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
     let bad = |message: String| TableError::Input {
         path: path.display().to_string(),
@@ -88,6 +92,7 @@ pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
     }
     let (file_c, status_c, area_c) = (col("file"), col("status"), col("area_mm2"));
     let (vel_c, r1_c, r2_c) = (col("velocity_mm_s"), col("r1_mm"), col("r2_mm"));
+    let area_se_c = col("area_se_mm2");
     let mut rows = Vec::new();
     for (i, rec) in r.records().enumerate() {
         let line = i + 2;
@@ -102,20 +107,16 @@ pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
                 .map(Some)
                 .map_err(|_| bad(format!("line {line}: {name} is not a number: `{s}`")))
         };
-        let status = match cell(status_c) {
-            "ok" => Status::Ok,
-            "no_hole" => Status::NoHole,
-            "error" => Status::Error,
-            other => {
-                return Err(bad(format!(
-                    "line {line}: status must be ok, no_hole or error, got `{other}`"
-                )))
-            }
-        };
+        // The status names are serde's, as measurements.csv writes them.
+        let status = Status::deserialize(serde::de::value::StrDeserializer::<
+            serde::de::value::Error,
+        >::new(cell(status_c)))
+        .map_err(|e| bad(format!("line {line}: status: {e}")))?;
         let mut m = Measurement::empty(cell(file_c), number(vel_c, "velocity_mm_s")?, status);
         m.area_mm2 = number(area_c, "area_mm2")?;
         m.r1_mm = number(r1_c, "r1_mm")?;
         m.r2_mm = number(r2_c, "r2_mm")?;
+        m.area_se_mm2 = number(area_se_c, "area_se_mm2")?;
         rows.push(m);
     }
     Ok(rows)
@@ -157,7 +158,7 @@ pub fn run(opts: &TableOptions) -> Result<(TableResult, String), TableError> {
     for p in &opts.inputs {
         sources.push((p.display().to_string(), read_for_table(p)?));
     }
-    let t = stats::table_from_sources(&sources, opts.alpha);
+    let t = stats::table_from_sources(&sources, opts.alpha, opts.review);
     let text = render(&t, opts.format, opts.decimals);
     if let Some(out) = &opts.out {
         export::write_atomic(out, |w| w.write_all(text.as_bytes()))?;
@@ -170,8 +171,13 @@ pub fn run(opts: &TableOptions) -> Result<(TableResult, String), TableError> {
 
 /// Write `table.md`, `table.csv` and `table.json` into a folder (what `measure` does at the end
 /// of a run with velocities); returns the Markdown.
-pub fn write_tables(dir: &Path, rows: &[Measurement], alpha: f64) -> Result<String, WriteError> {
-    let t = stats::table(rows, alpha);
+pub fn write_tables(
+    dir: &Path,
+    rows: &[Measurement],
+    alpha: f64,
+    review: ReviewRows,
+) -> Result<String, WriteError> {
+    let t = stats::table(rows, alpha, review);
     let md = fmt::markdown(&t, 3);
     for (name, text) in [
         ("table.md", md.clone()),
@@ -208,5 +214,38 @@ mod tests {
         std::fs::write(&p, "file,status,area_mm2\na,ok,big\n").unwrap();
         let err = read_for_table(&p).unwrap_err().to_string();
         assert!(err.contains("line 2") && err.contains("`big`"), "{err}");
+    }
+
+    #[test]
+    fn every_status_and_the_area_se_are_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.csv");
+        std::fs::write(
+            &p,
+            "file,status,area_mm2,area_se_mm2\na,ok,2.5,0.01\nb,review,2.0,0.3\nc,no_hole,,\n\
+             d,rejected,1.0,\ne,error,,\n",
+        )
+        .unwrap();
+        let rows = read_for_table(&p).unwrap();
+        let got: Vec<(Status, Option<f64>)> =
+            rows.iter().map(|r| (r.status, r.area_se_mm2)).collect();
+        assert_eq!(
+            got,
+            [
+                (Status::Ok, Some(0.01)),
+                (Status::Review, Some(0.3)),
+                (Status::NoHole, None),
+                (Status::Rejected, None),
+                (Status::Error, None),
+            ]
+        );
+        std::fs::write(&p, "file,status,area_mm2\na,fine,2.5\n").unwrap();
+        let err = read_for_table(&p).unwrap_err().to_string();
+        assert!(
+            err.contains("m.csv: line 2: status")
+                && err.contains("`fine`")
+                && err.contains("review"),
+            "{err}"
+        );
     }
 }

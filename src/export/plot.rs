@@ -697,7 +697,7 @@ fn base64(data: &[u8]) -> String {
 mod tests {
     use super::*;
     use crate::stats::fixtures::*;
-    use crate::stats::{table, table_from_sources};
+    use crate::stats::{table, table_from_sources, ReviewRows};
 
     fn svg_of(t: &TableResult, opts: PlotOptions) -> String {
         String::from_utf8(plot(t, &t.areas_by_group, &opts).unwrap()).unwrap()
@@ -705,7 +705,7 @@ mod tests {
 
     #[test]
     fn svg_has_labels_and_one_circle_per_hole() {
-        let t = table(&paper_rows(), 0.05);
+        let t = table(&paper_rows(), 0.05, ReviewRows::Exclude);
         let svg = svg_of(
             &t,
             PlotOptions {
@@ -733,7 +733,7 @@ mod tests {
 
     #[test]
     fn png_decodes_with_the_requested_size() {
-        let t = table(&paper_rows(), 0.05);
+        let t = table(&paper_rows(), 0.05, ReviewRows::Exclude);
         let opts = PlotOptions {
             format: PlotFormat::Png,
             size: (900, 600),
@@ -744,7 +744,7 @@ mod tests {
         assert_eq!((img.width(), img.height()), (900, 600));
         if let Ok(dir) = std::env::var("ORIFICE_PLOT_OUT") {
             std::fs::write(format!("{dir}/paper.png"), &png).unwrap();
-            let e = table_from_sources(&edge_sources(), 0.05);
+            let e = table_from_sources(&edge_sources(), 0.05, ReviewRows::Exclude);
             let png = plot(&e, &e.areas_by_group, &opts).unwrap();
             std::fs::write(format!("{dir}/edge.png"), &png).unwrap();
             let titled = PlotOptions {
@@ -761,10 +761,10 @@ mod tests {
 
     #[test]
     fn edge_cases() {
-        let t = table_from_sources(&edge_sources(), 0.05);
+        let t = table_from_sources(&edge_sources(), 0.05, ReviewRows::Exclude);
         let svg = svg_of(&t, PlotOptions::default());
         assert_eq!(svg.matches("<circle").count(), 4);
-        let none = table(&[hole("a", None, 1.0)], 0.05);
+        let none = table(&[hole("a", None, 1.0)], 0.05, ReviewRows::Exclude);
         assert!(matches!(
             plot(&none, &none.areas_by_group, &PlotOptions::default()),
             Err(PlotError::NoVelocity)

@@ -131,6 +131,7 @@ pub fn markdown(t: &TableResult, decimals: usize) -> String {
         "SD (mm²)",
         "SE (mm²)",
         "95 % CI (mm²)",
+        "frame SE (mm²)",
         "r1 (mm)",
         "r2 (mm)",
         "n",
@@ -148,6 +149,7 @@ pub fn markdown(t: &TableResult, decimals: usize) -> String {
                 opt(g.area_sd_mm2, decimals),
                 opt(g.area_se_mm2, decimals),
                 ci(g, decimals, " – "),
+                opt(g.frame_area_se_mm2, decimals),
                 fixed(g.r1_mean_mm, decimals),
                 fixed(g.r2_mean_mm, decimals),
                 g.n.to_string(),
@@ -213,9 +215,10 @@ fn latex_escape(s: &str) -> String {
 /// the verdict as a LaTeX comment.
 pub fn latex(t: &TableResult, decimals: usize) -> String {
     let mut out = String::new();
-    out += "\\begin{tabular}{rrrrrrrrrrr}\n\\toprule\n";
+    out += "\\begin{tabular}{rrrrrrrrrrrr}\n\\toprule\n";
     out += "$v$ (mm/s) & $A_M$ (mm$^2$) & $A_m$ (mm$^2$) & $A_a$ (mm$^2$) & median (mm$^2$) \
-            & SD (mm$^2$) & SE (mm$^2$) & 95\\,\\% CI (mm$^2$) & $r_1$ (mm) & $r_2$ (mm) & $n$ \\\\\n";
+            & SD (mm$^2$) & SE (mm$^2$) & 95\\,\\% CI (mm$^2$) & frame SE (mm$^2$) & $r_1$ (mm) \
+            & $r_2$ (mm) & $n$ \\\\\n";
     out += "\\midrule\n";
     for g in &t.groups {
         let cells = [
@@ -227,6 +230,7 @@ pub fn latex(t: &TableResult, decimals: usize) -> String {
             opt(g.area_sd_mm2, decimals),
             opt(g.area_se_mm2, decimals),
             ci(g, decimals, "--"),
+            opt(g.frame_area_se_mm2, decimals),
             fixed(g.r1_mean_mm, decimals),
             fixed(g.r2_mean_mm, decimals),
             g.n.to_string(),
@@ -241,7 +245,7 @@ pub fn latex(t: &TableResult, decimals: usize) -> String {
 
 /// One line per group, full precision; undefined values are empty cells. Columns:
 /// `velocity_mm_s,n,area_max_mm2,area_min_mm2,area_mean_mm2,area_median_mm2,area_sd_mm2,`
-/// `area_se_mm2,ci95_low_mm2,ci95_high_mm2,r1_mean_mm,r2_mean_mm`.
+/// `area_se_mm2,ci95_low_mm2,ci95_high_mm2,r1_mean_mm,r2_mean_mm,frame_area_se_mm2,n_review`.
 pub fn csv(t: &TableResult) -> String {
     let mut w = csv::Writer::from_writer(Vec::new());
     if t.groups.is_empty() {
@@ -254,7 +258,7 @@ pub fn csv(t: &TableResult) -> String {
 }
 
 /// The CSV columns, in order (the field order of [`GroupStats`]).
-pub const COLUMNS: [&str; 12] = [
+pub const COLUMNS: [&str; 14] = [
     "velocity_mm_s",
     "n",
     "area_max_mm2",
@@ -267,6 +271,8 @@ pub const COLUMNS: [&str; 12] = [
     "ci95_high_mm2",
     "r1_mean_mm",
     "r2_mean_mm",
+    "frame_area_se_mm2",
+    "n_review",
 ];
 
 /// Pretty-printed JSON `{"groups": [...], "trend": {...} | null, "excluded": [...],
@@ -281,14 +287,14 @@ pub fn json(t: &TableResult) -> String {
 mod tests {
     use super::*;
     use crate::stats::fixtures::*;
-    use crate::stats::{table, table_from_sources};
+    use crate::stats::{table, table_from_sources, ReviewRows};
 
     fn paper() -> TableResult {
-        table(&paper_rows(), 0.05)
+        table(&paper_rows(), 0.05, ReviewRows::Exclude)
     }
 
     fn edge() -> TableResult {
-        table_from_sources(&edge_sources(), 0.05)
+        table_from_sources(&edge_sources(), 0.05, ReviewRows::Exclude)
     }
 
     #[test]
@@ -338,7 +344,7 @@ mod tests {
 
     #[test]
     fn csv_header_without_groups() {
-        let t = table(&[], 0.05);
+        let t = table(&[], 0.05, ReviewRows::Exclude);
         assert_eq!(csv(&t), format!("{}\n", COLUMNS.join(",")));
         assert_eq!(
             markdown(&t, 3).lines().last().unwrap(),
@@ -353,7 +359,7 @@ mod tests {
         assert_eq!(keys, ["excluded", "groups", "notes", "trend"]);
         assert_eq!(v["groups"].as_array().unwrap().len(), 4);
         assert_eq!(v["trend"]["decreasing"], true);
-        let t = table(&[hole("a", None, 1.0)], 0.05);
+        let t = table(&[hole("a", None, 1.0)], 0.05, ReviewRows::Exclude);
         let v: serde_json::Value = serde_json::from_str(&json(&t)).unwrap();
         assert!(v["trend"].is_null());
     }
@@ -384,7 +390,11 @@ mod tests {
         insta::assert_snapshot!("edge_latex", latex(&t, 3));
         insta::assert_snapshot!("edge_csv", csv(&t));
         insta::assert_snapshot!("edge_json", json(&t));
-        let none = table(&[hole("a.jpg", None, 1.5), hole("b.jpg", None, 2.5)], 0.05);
+        let none = table(
+            &[hole("a.jpg", None, 1.5), hole("b.jpg", None, 2.5)],
+            0.05,
+            ReviewRows::Exclude,
+        );
         insta::assert_snapshot!("no_velocity_markdown", markdown(&none, 2));
         let mut flat = Vec::new();
         for v in [4.0, 40.0] {
@@ -392,6 +402,9 @@ mod tests {
                 flat.push(hole(&format!("{v}/{i}.jpg"), Some(v), 2.0));
             }
         }
-        insta::assert_snapshot!("all_equal_markdown", markdown(&table(&flat, 0.05), 3));
+        insta::assert_snapshot!(
+            "all_equal_markdown",
+            markdown(&table(&flat, 0.05, ReviewRows::Exclude), 3)
+        );
     }
 }
