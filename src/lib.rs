@@ -16,6 +16,7 @@ pub mod batch;
 pub mod build_info;
 pub mod calibrate;
 pub mod commands;
+pub mod decisions;
 pub mod ellipse;
 pub mod export;
 pub mod image_io;
