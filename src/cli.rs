@@ -9,9 +9,9 @@ use std::path::PathBuf;
 
 const EXIT_STATUS: &str = "\
 Exit status:
-  0  every input produced an `ok` or `no_hole` row
+  0  no row is `error` (`ok`, `review`, `no_hole` and `rejected` rows only)
   1  at least one row is `error` (the others are still written), or an output could not be written
-  2  usage error: bad flags, a bad manifest, a missing input argument";
+  2  usage error: bad flags, a bad manifest or decisions file, a missing input argument";
 
 const GENERAL_EXIT: &str = "\
 Exit status: 0 success; 1 a failure of the work itself (error rows, a FAIL calibration check, no
@@ -253,6 +253,10 @@ pub struct TableArgs {
     /// Count `review` rows in the statistics too (by default they are left out and listed).
     #[arg(long)]
     pub include_review: bool,
+    /// Apply a person's decisions first: a CSV with columns file, decision (accept | reject)
+    /// and an optional note.
+    #[arg(long, value_name = "FILE.csv")]
+    pub decisions: Option<PathBuf>,
 }
 
 /// Table format.
@@ -291,6 +295,7 @@ impl TableArgs {
             out: self.out,
             plot: self.plot,
             review: review_rows(self.include_review),
+            decisions: self.decisions,
         })
     }
 }
@@ -385,6 +390,10 @@ pub struct MeasureArgs {
     /// Count `review` rows in the run's Table 3 too (by default they are left out and listed).
     #[arg(long)]
     pub include_review: bool,
+    /// Apply a person's decisions to the rows before measurements.csv and Table 3 are written:
+    /// a CSV with columns file, decision (accept | reject) and an optional note.
+    #[arg(long, value_name = "FILE.csv")]
+    pub decisions: Option<PathBuf>,
 }
 
 /// `--include-review` as the library's choice.
@@ -583,6 +592,7 @@ impl MeasureArgs {
             command_line,
             checkpoint_interval: orifice::commands::measure::DEFAULT_CHECKPOINT_INTERVAL,
             review: review_rows(self.include_review),
+            decisions: self.decisions,
         })
     }
 }

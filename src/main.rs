@@ -52,7 +52,10 @@ fn run_measure(args: cli::MeasureArgs, command_line: Vec<String>) -> u8 {
             }
         }
         Err(
-            e @ (measure::MeasureError::Config(_) | measure::MeasureError::NothingToMeasure(_)),
+            e @ (measure::MeasureError::Config(_)
+            | measure::MeasureError::NothingToMeasure(_)
+            | measure::MeasureError::Decisions(_)
+            | measure::MeasureError::DecisionsDoNotFit { .. }),
         ) => fail(USAGE, e),
         Err(e) => fail(FAILED, e),
     }
@@ -176,7 +179,10 @@ fn run_table(args: cli::TableArgs) -> u8 {
             }
             OK
         }
-        Err(e @ orifice::commands::table::TableError::Input { .. }) => fail(USAGE, e),
+        Err(
+            e @ (orifice::commands::table::TableError::Input { .. }
+            | orifice::commands::table::TableError::Decisions(_)),
+        ) => fail(USAGE, e),
         Err(e) => fail(FAILED, e),
     }
 }

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 const HEADER: &str = "file,velocity_mm_s,status,center_x_px,center_y_px,r1_px,r2_px,angle_deg,\
 px_per_mm,r1_mm,r2_mm,area_mm2,fit_rms_px,rim_coverage,flags,message,area_rim_px2,area_rim_mm2,\
-irregularity_pct";
+irregularity_pct,r1_se_px,r2_se_px,area_se_px2,r1_se_mm,r2_se_mm,area_se_mm2";
 
 type Row = BTreeMap<String, String>;
 
@@ -286,7 +286,9 @@ fn measures_the_samples_with_their_manifest() {
     let mut lines = o.stdout.lines();
     let first = lines.next().unwrap();
     assert!(
-        first.starts_with("12 image(s): 12 measured, 0 without a hole, 0 error(s)"),
+        first.starts_with(
+            "12 image(s): 12 measured, 0 to review, 0 without a hole, 0 rejected, 0 error(s)"
+        ),
         "{}",
         o.stdout
     );
@@ -326,7 +328,11 @@ fn measures_the_samples_with_their_manifest() {
     assert_eq!(params["overlays"], false);
     let manifest_bytes = std::fs::read(repo().join("samples/manifest.csv")).unwrap();
     assert_eq!(json["manifest"]["sha256"], sha256_hex(&manifest_bytes));
-    assert_eq!(json["counts"]["ok"], 12);
+    assert_eq!(
+        json["counts"],
+        serde_json::json!({"ok": 12, "review": 0, "no_hole": 0, "rejected": 0, "error": 0})
+    );
+    assert!(json["decisions"].is_null());
     let inputs = json["inputs"].as_array().expect("inputs array");
     assert_eq!(inputs.len(), 12);
     for (rec, row) in inputs.iter().zip(&rows) {
@@ -537,7 +543,7 @@ fn bad_files_become_error_rows_and_the_batch_goes_on() {
     );
     assert!(
         o.stdout
-            .contains("1 measured, 0 without a hole, 4 error(s)"),
+            .contains("1 measured, 0 to review, 0 without a hole, 0 rejected, 4 error(s)"),
         "{}",
         o.stdout
     );
@@ -846,6 +852,173 @@ fn without_a_scale_only_the_pixel_columns_are_filled() {
         o.stderr
     );
     assert!(o.stdout.contains("(no scale)"), "{}", o.stdout);
+}
+
+// 6b. Manual decisions.
+
+/// Two sample frames (4 and 40 mm/s, with their lines of the standard set's manifest) and a
+/// non-image, in a temporary folder.
+fn decisions_folder(tmp: &Path) -> PathBuf {
+    let dir = tmp.join("in");
+    for f in ["v004/hole_0000.jpg", "v040/hole_0001.jpg"] {
+        std::fs::create_dir_all(dir.join(f).parent().unwrap()).unwrap();
+        std::fs::copy(repo().join("samples/standard").join(f), dir.join(f)).unwrap();
+    }
+    std::fs::write(dir.join("notes.png"), b"not a picture").unwrap();
+    let manifest = std::fs::read_to_string(repo().join("samples/standard/manifest.csv")).unwrap();
+    let kept: Vec<&str> = manifest
+        .lines()
+        .filter(|l| {
+            l.starts_with("file,")
+                || l.starts_with("v004/hole_0000.jpg,")
+                || l.starts_with("v040/hole_0001.jpg,")
+        })
+        .collect();
+    assert_eq!(kept.len(), 3);
+    std::fs::write(dir.join("manifest.csv"), kept.join("\n") + "\n").unwrap();
+    dir
+}
+
+/// Measure [`decisions_folder`] with its manifest and these decisions into `tmp/out`.
+fn measure_with_decisions(tmp: &Path, decisions_text: &str) -> (Out, PathBuf, PathBuf) {
+    let dir = decisions_folder(tmp);
+    let decisions = tmp.join("decisions.csv");
+    std::fs::write(&decisions, decisions_text).unwrap();
+    let out = tmp.join("out");
+    let o = measure(&[
+        s(&dir),
+        "--manifest",
+        s(&dir.join("manifest.csv")),
+        "--decisions",
+        s(&decisions),
+        "--out",
+        s(&out),
+    ]);
+    (o, out, decisions)
+}
+
+#[test]
+fn measure_applies_decisions_before_writing_and_records_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = "file,decision,note\nv040/hole_0001.jpg,Reject , hair across the rim\n\
+                v004/hole_0000.jpg,accept,\nnotes.png,reject,\n";
+    let (o, out, decisions) = measure_with_decisions(tmp.path(), text);
+    assert_eq!(
+        o.code, 0,
+        "rejected rows exit 0\n{}\n{}",
+        o.stdout, o.stderr
+    );
+    let rows = rows_of(&out);
+    let rejected = find(&rows, "v040/hole_0001.jpg");
+    assert_eq!(rejected["status"], "rejected");
+    assert_eq!(
+        rejected["message"],
+        "rejected by decision: hair across the rim"
+    );
+    assert!(
+        opt(rejected, "area_mm2").is_some(),
+        "the measurement is kept"
+    );
+    let accepted = find(&rows, "v004/hole_0000.jpg");
+    assert_eq!(
+        (accepted["status"].as_str(), accepted["message"].as_str()),
+        ("ok", "")
+    );
+    let error = find(&rows, "notes.png");
+    assert_eq!(error["status"], "rejected");
+    assert!(
+        error["message"].ends_with("; rejected by decision"),
+        "{error:?}"
+    );
+
+    let json = run_json(&out);
+    assert_eq!(json["decisions"]["path"], s(&decisions));
+    assert_eq!(json["decisions"]["sha256"], sha256_hex(text.as_bytes()));
+    assert_eq!(
+        json["counts"],
+        serde_json::json!({"ok": 1, "review": 0, "no_hole": 0, "rejected": 2, "error": 0})
+    );
+    let table: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("table.json")).unwrap()).unwrap();
+    assert_eq!(table["groups"].as_array().unwrap().len(), 1, "{table}");
+    assert_eq!(table["groups"][0]["velocity_mm_s"], 4.0);
+    let excluded: Vec<(&str, &str)> = table["excluded"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| (e["file"].as_str().unwrap(), e["reason"].as_str().unwrap()))
+        .collect();
+    assert_eq!(
+        excluded,
+        [
+            ("notes.png", "status rejected"),
+            ("v040/hole_0001.jpg", "status rejected")
+        ]
+    );
+    assert!(
+        o.stdout
+            .contains("1 measured, 0 to review, 0 without a hole, 2 rejected, 0 error(s)")
+            && o.stdout.contains("0 accepted, 2 rejected")
+            && o.stdout
+                .contains("rejected v040/hole_0001.jpg: rejected by decision"),
+        "{}",
+        o.stdout
+    );
+}
+
+#[test]
+fn a_bad_decisions_file_stops_measure_before_anything_is_written() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = decisions_folder(tmp.path());
+    let out = tmp.path().join("out");
+    for (text, says) in [
+        (
+            "file,decision\nv040/hole_0001.jpg,reject\nv040/hole_9.jpg,reject\n",
+            "line 3: `v040/hole_9.jpg` is not in the batch",
+        ),
+        (
+            "file,decision\nv040/hole_0001.jpg,skip\n",
+            "line 2: decision must be accept or reject",
+        ),
+        ("file\nv040/hole_0001.jpg\n", "no column `decision`"),
+    ] {
+        let decisions = tmp.path().join("d.csv");
+        std::fs::write(&decisions, text).unwrap();
+        let o = measure(&[s(&dir), "--decisions", s(&decisions), "--out", s(&out)]);
+        assert_eq!(o.code, 2, "{text:?}\n{}", o.stderr);
+        assert!(
+            o.stderr.contains(s(&decisions)) && o.stderr.contains(says),
+            "{text:?}: `{says}` missing from\n{}",
+            o.stderr
+        );
+        assert!(!out.exists(), "{text:?} wrote output");
+    }
+}
+
+#[test]
+fn accepting_a_row_that_came_out_without_a_hole_keeps_the_measurements_and_writes_no_table() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (o, out, _) = measure_with_decisions(
+        tmp.path(),
+        "file,decision\nv040/hole_0001.jpg,reject\nnotes.png,accept\n",
+    );
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    assert!(
+        o.stderr
+            .contains("line 3: cannot accept `notes.png`: its status is error")
+            && o.stderr.contains("without the decisions"),
+        "{}",
+        o.stderr
+    );
+    let rows = rows_of(&out);
+    assert_eq!(rows.len(), 3);
+    assert_eq!(
+        find(&rows, "v040/hole_0001.jpg")["status"],
+        "ok",
+        "no decision applied"
+    );
+    assert!(run_json(&out)["decisions"].is_null());
+    assert!(!out.join("table.md").exists());
 }
 
 // 7. Usage errors.

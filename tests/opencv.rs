@@ -249,6 +249,7 @@ fn the_rust_backend_is_at_least_as_accurate_as_opencv() {
                 command_line: vec![],
                 checkpoint_interval: orifice::commands::measure::DEFAULT_CHECKPOINT_INTERVAL,
                 review: orifice::stats::ReviewRows::Exclude,
+                decisions: None,
             };
             let report =
                 orifice::commands::measure::run(&opts, &orifice::commands::measure::NoProgress)

@@ -321,3 +321,101 @@ fn review_rows_are_left_out_and_listed_unless_included() {
         "{latex}"
     );
 }
+
+#[test]
+fn decisions_accept_and_reject_rows_before_the_statistics() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = write(dir.path(), "m.csv", STATUSES_CSV);
+    let other = write(
+        dir.path(),
+        "other.csv",
+        "file,velocity_mm_s,status,r1_mm,r2_mm,area_mm2\nv40/g.jpg,40,ok,0.7,0.6,1.3\n",
+    );
+    let d = write(
+        dir.path(),
+        "d.csv",
+        "file,decision,note\nv4/c.jpg,ACCEPT,checked on the overlay\nv4/b.jpg,reject,debris\n\
+         v40/g.jpg,reject,\nv40/f.jpg,reject,\nv4/a.jpg,accept,\n",
+    );
+    let json = json_of(&table(&[&m, &other, "--format", "json", "--decisions", &d]));
+    let g = &json["groups"];
+    // 4 mm/s: a (ok, accepted: no change) and c (review, accepted); b rejected.
+    assert_eq!(
+        (g[0]["n"].as_u64(), g[0]["n_review"].as_u64()),
+        (Some(2), Some(0))
+    );
+    assert_eq!(
+        (g[0]["area_min_mm2"].as_f64(), g[0]["area_max_mm2"].as_f64()),
+        (Some(1.0), Some(2.0))
+    );
+    // 40 mm/s: g, from the second file, rejected; f was rejected already.
+    assert_eq!(g[1]["n"], 1);
+    assert_eq!(
+        excluded(&json),
+        [
+            ("v4/b.jpg".into(), "status rejected".into()),
+            ("v40/e.jpg".into(), "status no_hole".into()),
+            ("v40/f.jpg".into(), "status rejected".into()),
+            ("v40/g.jpg".into(), "status rejected".into()),
+        ]
+    );
+    // Without the decisions the same files give the default table.
+    let json = json_of(&table(&[&m, &other, "--format", "json"]));
+    assert_eq!(json["groups"][0]["n"], 2);
+    assert_eq!(json["groups"][0]["area_min_mm2"], 2.0);
+}
+
+#[test]
+fn bad_decisions_files_give_clear_errors_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = write(dir.path(), "m.csv", STATUSES_CSV);
+    let out = dir.path().join("t.md");
+    let cases: [(&str, &str); 7] = [
+        (
+            "file,note\nv4/c.jpg,x\n",
+            "not a decisions file: no column `decision`",
+        ),
+        ("v4/c.jpg,accept\n", "no column `file`"),
+        (
+            "file,decision,comment\nv4/c.jpg,accept,x\n",
+            "unexpected column `comment`",
+        ),
+        (
+            "file,decision\nv4/a.jpg,reject\nv4/c.jpg,keep\n",
+            "line 3: decision must be accept or reject, got `keep`",
+        ),
+        (
+            "file,decision\nv4/c.jpg,accept\nv4/c.jpg,reject\n",
+            "line 3: `v4/c.jpg` is decided twice (first on line 2)",
+        ),
+        (
+            "file,decision\nv4/zzz.jpg,reject\n",
+            "line 2: `v4/zzz.jpg` is not in the batch",
+        ),
+        (
+            "file,decision\nv40/e.jpg,accept\n",
+            "line 2: cannot accept `v40/e.jpg`: its status is no_hole",
+        ),
+    ];
+    for (i, (text, says)) in cases.into_iter().enumerate() {
+        let d = write(dir.path(), &format!("decisions{i}.csv"), text);
+        let o = table(&[&m, "--decisions", &d, "--out", out.to_str().unwrap()]);
+        assert_eq!(o.code, 2, "{text:?}: {}", o.stderr);
+        assert!(
+            o.stderr.contains(&format!("decisions{i}.csv")) && o.stderr.contains(says),
+            "{text:?}: `{says}` missing from {}",
+            o.stderr
+        );
+        assert!(
+            o.stdout.is_empty() && !out.exists(),
+            "{text:?}: nothing is written"
+        );
+    }
+    let o = table(&[
+        &m,
+        "--decisions",
+        dir.path().join("none.csv").to_str().unwrap(),
+    ]);
+    assert_eq!(o.code, 2);
+    assert!(o.stderr.contains("none.csv"), "{}", o.stderr);
+}

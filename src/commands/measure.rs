@@ -1,6 +1,7 @@
 //! `orifice measure`: a folder of photos in, `measurements.csv`, `run.json` and overlays out.
 
 use crate::batch::{self, InputFile, Manifest, MeasureConfig, Outcome, RunRow};
+use crate::decisions::{Applied, Decisions, DecisionsError};
 use crate::export::{self, WriteError};
 use crate::measurement::{Measurement, Status};
 use crate::stats::ReviewRows;
@@ -29,6 +30,9 @@ pub struct MeasureOptions {
     pub checkpoint_interval: Duration,
     /// Whether the Table 3 of the run counts `review` rows (`--include-review`).
     pub review: ReviewRows,
+    /// A decisions file applied to the measured rows before measurements.csv and Table 3 are
+    /// written (`--decisions`).
+    pub decisions: Option<PathBuf>,
 }
 
 /// A long batch saves what it has this often (with `complete: false` in run.json), so an
@@ -66,6 +70,25 @@ pub enum MeasureError {
     /// Nothing to measure.
     #[error("no images found in {0}")]
     NothingToMeasure(String),
+    /// The decisions file is malformed or names a file that is not in the batch (found before
+    /// anything is measured or written).
+    #[error(transparent)]
+    Decisions(#[from] DecisionsError),
+    /// A decision does not fit a row as it was measured (an `accept` of a row that came out
+    /// `no_hole` or `error`). The measuring is not thrown away: measurements.csv and run.json
+    /// hold the rows as measured, without any decision, and no table is written.
+    #[error(
+        "{source}; {} holds the rows as measured, without the decisions, and no table was \
+         written (correct the decisions file and run `orifice table {} --decisions FILE`)",
+        csv_path.display(),
+        csv_path.display()
+    )]
+    DecisionsDoNotFit {
+        /// Why the decisions do not fit.
+        source: DecisionsError,
+        /// The measurements.csv written without them.
+        csv_path: PathBuf,
+    },
 }
 
 /// What a finished run produced.
@@ -83,6 +106,10 @@ pub struct MeasureReport {
     pub run_json_path: PathBuf,
     /// The Markdown Table 3, when rows had velocities (also written as table.md, .csv, .json).
     pub table_markdown: Option<String>,
+    /// Whether Table 3 counted `review` rows.
+    pub review: ReviewRows,
+    /// The decisions file applied, and what it changed.
+    pub decisions: Option<(PathBuf, Applied)>,
 }
 
 impl MeasureReport {
@@ -105,6 +132,8 @@ struct RunRecord<'a> {
     elapsed_s: f64,
     parameters: Parameters,
     manifest: Option<FileRecord>,
+    /// The decisions applied to the rows (null while running, and when none were).
+    decisions: Option<FileRecord>,
     calibration: Option<CalibrationRecord>,
     counts: BTreeMap<String, usize>,
     inputs: Vec<InputRecord<'a>>,
@@ -147,6 +176,13 @@ struct FileRecord {
     sha256: Option<String>,
 }
 
+/// The CSV files beside the images that shaped a run's rows, as run.json records them.
+#[derive(Clone)]
+struct SideFiles {
+    manifest: Option<FileRecord>,
+    decisions: Option<FileRecord>,
+}
+
 #[derive(Serialize)]
 struct InputRecord<'a> {
     file: &'a str,
@@ -161,6 +197,18 @@ struct InputRecord<'a> {
 
 /// Significance level of the trend test in the tables a measure run writes.
 pub const TABLE_ALPHA: f64 = 0.05;
+
+/// Every status, in the order the summary lists them.
+const STATUSES: [Status; 5] = [
+    Status::Ok,
+    Status::Review,
+    Status::NoHole,
+    Status::Rejected,
+    Status::Error,
+];
+
+/// Rows of each status other than `ok` that the summary names; the rest are counted.
+pub const SUMMARY_ROWS_PER_STATUS: usize = 8;
 
 /// The git commit this binary was built from (set by build.rs), or `unknown`.
 pub const GIT_COMMIT: &str = match option_env!("ORIFICE_GIT_COMMIT") {
@@ -180,6 +228,8 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
         .as_deref()
         .map(batch::read_manifest)
         .transpose()?;
+    let decisions: Option<Decisions> =
+        opts.decisions.as_deref().map(Decisions::read).transpose()?;
     let (mut inputs, mut warnings): (Vec<InputFile>, Vec<String>) =
         batch::discover(&opts.inputs, std::slice::from_ref(&opts.out_dir))?;
     if let Some(m) = &manifest {
@@ -197,6 +247,9 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
         };
         return Err(MeasureError::NothingToMeasure(what));
     }
+    if let Some(d) = &decisions {
+        d.check_files(inputs.iter().map(|i| i.file.as_str()))?;
+    }
     let csv_path = opts.out_dir.join("measurements.csv");
     let run_json_path = opts.out_dir.join("run.json");
     // Fail on an unwritable output folder before spending minutes measuring.
@@ -212,8 +265,13 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
             .ok()
             .map(|b| crate::image_io::sha256_hex(&b)),
     });
+    // Checkpoints and a run whose decisions do not fit hold the rows as measured.
+    let undecided = SideFiles {
+        manifest: manifest_record.clone(),
+        decisions: None,
+    };
     let clock = Instant::now();
-    let write_outputs = |results: &[Option<RunRow>], complete: bool| {
+    let write_outputs = |results: &[Option<RunRow>], complete: bool, files: &SideFiles| {
         let rows: Vec<Measurement> = results.iter().flatten().map(|r| r.row.clone()).collect();
         export::write_measurements(&csv_path, &rows)?;
         let record = run_record(
@@ -223,7 +281,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
             complete,
             started,
             clock.elapsed(),
-            manifest_record.clone(),
+            files.clone(),
         );
         let json = serde_json::to_vec_pretty(&record).expect("the run record serialises");
         export::write_atomic(&run_json_path, |w| {
@@ -251,7 +309,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
             calibration_zoom: out.calibration_zoom.clone(),
         });
         if cp.1.elapsed() >= opts.checkpoint_interval {
-            if let Err(e) = write_outputs(&cp.0, false) {
+            if let Err(e) = write_outputs(&cp.0, false, &undecided) {
                 checkpoint_errors
                     .lock()
                     .expect("not poisoned")
@@ -275,8 +333,25 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     }
     let elapsed = clock.elapsed();
     warnings.extend(overlay_errors.into_inner().expect("not poisoned"));
-    let results: Vec<Option<RunRow>> = results.into_iter().map(Some).collect();
-    write_outputs(&results, true)?;
+    let mut results: Vec<Option<RunRow>> = results.into_iter().map(Some).collect();
+    let mut applied = None;
+    let mut files = undecided.clone();
+    if let Some(d) = &decisions {
+        match d.apply(results.iter_mut().flatten().map(|r| &mut r.row)) {
+            Ok(a) => {
+                applied = Some((d.path.clone(), a));
+                files.decisions = Some(FileRecord {
+                    path: d.path.display().to_string(),
+                    sha256: Some(d.sha256.clone()),
+                });
+            }
+            Err(source) => {
+                write_outputs(&results, true, &undecided)?;
+                return Err(MeasureError::DecisionsDoNotFit { source, csv_path });
+            }
+        }
+    }
+    write_outputs(&results, true, &files)?;
     let rows: Vec<Measurement> = results.into_iter().flatten().map(|r| r.row).collect();
     let no_scale = rows
         .iter()
@@ -308,6 +383,8 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
         csv_path,
         run_json_path,
         table_markdown,
+        review: opts.review,
+        decisions: applied,
     })
 }
 
@@ -318,10 +395,10 @@ fn run_record<'a>(
     complete: bool,
     started: SystemTime,
     elapsed: Duration,
-    manifest: Option<FileRecord>,
+    files: SideFiles,
 ) -> RunRecord<'a> {
     let mut counts = BTreeMap::new();
-    for s in [Status::Ok, Status::NoHole, Status::Error] {
+    for s in STATUSES {
         let n = results
             .iter()
             .flatten()
@@ -358,7 +435,8 @@ fn run_record<'a>(
             backend: opts.config.backend,
             opencv_version: crate::build_info::backend_library_version(opts.config.backend),
         },
-        manifest,
+        manifest: files.manifest,
+        decisions: files.decisions,
         calibration: opts.config.calibration.as_ref().map(|c| CalibrationRecord {
             path: c.path.display().to_string(),
             sha256: c.sha256.clone(),
@@ -420,7 +498,8 @@ fn write_png(path: &Path, img: &image::RgbImage) -> Result<(), WriteError> {
     })
 }
 
-/// The one-screen summary printed at the end of a run.
+/// The one-screen summary printed at the end of a run: the counts, Table 3, and the rows that
+/// are not `ok` by name, `review` ones first (they wait for a person's look).
 pub fn summary(report: &MeasureReport) -> String {
     use std::fmt::Write;
     let mut s = String::new();
@@ -428,50 +507,66 @@ pub fn summary(report: &MeasureReport) -> String {
     let secs = report.elapsed.as_secs_f64();
     let _ = writeln!(
         s,
-        "{n} image(s): {} measured, {} without a hole, {} error(s) in {secs:.1} s ({:.1} frames/s)",
+        "{n} image(s): {} measured, {} to review, {} without a hole, {} rejected, {} error(s) \
+         in {secs:.1} s ({:.1} frames/s)",
         report.count(Status::Ok),
+        report.count(Status::Review),
         report.count(Status::NoHole),
+        report.count(Status::Rejected),
         report.count(Status::Error),
         n as f64 / secs.max(1e-9),
     );
+    if let Some((path, a)) = &report.decisions {
+        let _ = writeln!(
+            s,
+            "decisions from {}: {} accepted, {} rejected",
+            path.display(),
+            a.accepted,
+            a.rejected
+        );
+    }
     // With velocities the Markdown Table 3 says it all; without, every hole is in one group.
-    let ok: Vec<&Measurement> = report
+    let counted: Vec<&Measurement> = report
         .rows
         .iter()
-        .filter(|r| r.status == Status::Ok)
+        .filter(|r| report.review.counts(r.status))
         .collect();
     if let Some(md) = &report.table_markdown {
         let _ = writeln!(s, "\n{}", md.trim_end());
-    } else if !ok.is_empty() {
-        let areas: Vec<f64> = ok.iter().filter_map(|r| r.area_mm2).collect();
+    } else if !counted.is_empty() {
+        let areas: Vec<f64> = counted.iter().filter_map(|r| r.area_mm2).collect();
         let mean = if areas.is_empty() {
             "(no scale)".to_string()
         } else {
             format!("{:.3}", areas.iter().sum::<f64>() / areas.len() as f64)
         };
         let _ = writeln!(s, "\n  velocity (mm/s)    n   mean area (mm²)");
-        let _ = writeln!(s, "  {:>15} {:>4}   {mean}", "(none)", ok.len());
+        let _ = writeln!(s, "  {:>15} {:>4}   {mean}", "(none)", counted.len());
     }
-    let problems: Vec<&Measurement> = report
-        .rows
-        .iter()
-        .filter(|r| r.status != Status::Ok)
-        .take(8)
-        .collect();
-    if !problems.is_empty() {
+    if report.rows.iter().any(|r| r.status != Status::Ok) {
         let _ = writeln!(s);
-        for r in &problems {
+    }
+    for status in STATUSES.into_iter().filter(|&st| st != Status::Ok) {
+        let rows: Vec<&Measurement> = report.rows.iter().filter(|r| r.status == status).collect();
+        for r in rows.iter().take(SUMMARY_ROWS_PER_STATUS) {
             let _ = writeln!(s, "  {} {}: {}", r.status, r.file, r.message);
         }
-        let more = report
-            .rows
-            .iter()
-            .filter(|r| r.status != Status::Ok)
-            .count()
-            - problems.len();
+        let more = rows.len().saturating_sub(SUMMARY_ROWS_PER_STATUS);
         if more > 0 {
-            let _ = writeln!(s, "  … and {more} more (see measurements.csv)");
+            let _ = writeln!(s, "  … and {more} more {status} (see measurements.csv)");
         }
+    }
+    let review = report.count(Status::Review);
+    if review > 0 {
+        let fate = match report.review {
+            ReviewRows::Exclude => "are left out of Table 3",
+            ReviewRows::Include => "are counted in Table 3 (--include-review)",
+        };
+        let _ = writeln!(
+            s,
+            "\n{review} review row(s) {fate}: look at their overlays, then accept or reject them \
+             with --decisions FILE.csv"
+        );
     }
     let _ = writeln!(
         s,
@@ -528,6 +623,7 @@ mod tests {
             command_line: vec![],
             checkpoint_interval: Duration::ZERO,
             review: ReviewRows::Exclude,
+            decisions: None,
         };
         let watcher = Watcher {
             csv: out.join("measurements.csv"),
@@ -540,6 +636,76 @@ mod tests {
             serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
         assert_eq!(record["complete"], true);
         assert_eq!(record["inputs"].as_array().unwrap().len(), 4);
+    }
+
+    #[test]
+    fn the_summary_counts_every_status_and_names_the_review_rows() {
+        let mut rows = vec![Measurement::empty("ok.jpg", Some(4.0), Status::Ok)];
+        for i in 0..SUMMARY_ROWS_PER_STATUS + 2 {
+            let mut r = Measurement::empty(format!("r{i}.jpg"), Some(4.0), Status::Review);
+            r.message = "low rim coverage".into();
+            rows.push(r);
+        }
+        let mut gone = Measurement::empty("x.jpg", Some(4.0), Status::Rejected);
+        gone.message = "rejected by decision: debris".into();
+        rows.push(gone);
+        let mut report = MeasureReport {
+            rows,
+            warnings: vec![],
+            elapsed: Duration::from_secs(1),
+            csv_path: PathBuf::from("out/measurements.csv"),
+            run_json_path: PathBuf::from("out/run.json"),
+            table_markdown: None,
+            review: ReviewRows::Exclude,
+            decisions: Some((
+                PathBuf::from("d.csv"),
+                Applied {
+                    accepted: 0,
+                    rejected: 1,
+                },
+            )),
+        };
+        let text = summary(&report);
+        assert!(
+            text.starts_with(
+                "12 image(s): 1 measured, 10 to review, 0 without a hole, 1 rejected, 0 error(s)"
+            ),
+            "{text}"
+        );
+        assert!(
+            text.contains("decisions from d.csv: 0 accepted, 1 rejected"),
+            "{text}"
+        );
+        assert!(
+            text.contains("  review r0.jpg: low rim coverage\n"),
+            "{text}"
+        );
+        assert!(
+            text.contains("  review r7.jpg: low rim coverage\n"),
+            "{text}"
+        );
+        assert!(!text.contains("r8.jpg"), "{text}");
+        assert!(
+            text.contains("  … and 2 more review (see measurements.csv)"),
+            "{text}"
+        );
+        assert!(
+            text.contains("  rejected x.jpg: rejected by decision: debris"),
+            "{text}"
+        );
+        assert!(
+            text.contains("10 review row(s) are left out of Table 3"),
+            "{text}"
+        );
+        // The stand-in for Table 3 without velocities counts what Table 3 would.
+        assert!(text.contains("(none)    1"), "{text}");
+        report.review = ReviewRows::Include;
+        let text = summary(&report);
+        assert!(text.contains("(none)   11"), "{text}");
+        assert!(
+            text.contains("are counted in Table 3 (--include-review)"),
+            "{text}"
+        );
     }
 
     #[test]

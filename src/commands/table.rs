@@ -1,6 +1,7 @@
 //! `orifice table`: the paper's Table 3 (per-velocity A_M, A_m, A_a and more), the trend test,
 //! exports and the plot, from one or more `measurements.csv` files.
 
+use crate::decisions::{Decisions, DecisionsError};
 use crate::export::plot::{self, PlotFormat, PlotOptions};
 use crate::export::{self, table as fmt, WriteError};
 use crate::measurement::{Measurement, Status};
@@ -38,6 +39,8 @@ pub struct TableOptions {
     pub plot: Option<PathBuf>,
     /// Whether `review` rows are counted (`--include-review`).
     pub review: ReviewRows,
+    /// A decisions file applied to the rows before the statistics (`--decisions`).
+    pub decisions: Option<PathBuf>,
 }
 
 /// A failure of `orifice table`, naming the file.
@@ -59,6 +62,9 @@ pub enum TableError {
         /// Why.
         message: String,
     },
+    /// The decisions file is malformed or does not fit the rows.
+    #[error(transparent)]
+    Decisions(#[from] DecisionsError),
     /// An output could not be written.
     #[error(transparent)]
     Write(#[from] WriteError),
@@ -153,10 +159,16 @@ pub fn write_plot(t: &TableResult, path: &Path) -> Result<(), TableError> {
 }
 
 /// Run `orifice table`: returns the rendered table (also written to `--out` when given).
+///
+/// Every input and the decisions file are read, and the decisions applied, before anything is
+/// written.
 pub fn run(opts: &TableOptions) -> Result<(TableResult, String), TableError> {
     let mut sources = Vec::new();
     for p in &opts.inputs {
         sources.push((p.display().to_string(), read_for_table(p)?));
+    }
+    if let Some(path) = &opts.decisions {
+        Decisions::read(path)?.apply(sources.iter_mut().flat_map(|(_, rows)| rows.iter_mut()))?;
     }
     let t = stats::table_from_sources(&sources, opts.alpha, opts.review);
     let text = render(&t, opts.format, opts.decimals);
