@@ -9,9 +9,9 @@ use std::path::PathBuf;
 
 const EXIT_STATUS: &str = "\
 Exit status:
-  0  every input produced an `ok` or `no_hole` row
+  0  no row is `error` (`ok`, `review`, `no_hole` and `rejected` rows only)
   1  at least one row is `error` (the others are still written), or an output could not be written
-  2  usage error: bad flags, a bad manifest, a missing input argument";
+  2  usage error: bad flags, a bad manifest or decisions file, a missing input argument";
 
 const GENERAL_EXIT: &str = "\
 Exit status: 0 success; 1 a failure of the work itself (error rows, a FAIL calibration check, no
@@ -250,6 +250,13 @@ pub struct TableArgs {
     /// Significance level of the trend test ("decreasing" when p < alpha).
     #[arg(long, default_value_t = 0.05)]
     pub alpha: f64,
+    /// Count `review` rows in the statistics too (by default they are left out and listed).
+    #[arg(long)]
+    pub include_review: bool,
+    /// Apply a person's decisions first: a CSV with columns file, decision (accept | reject)
+    /// and an optional note.
+    #[arg(long, value_name = "FILE.csv")]
+    pub decisions: Option<PathBuf>,
 }
 
 /// Table format.
@@ -287,6 +294,8 @@ impl TableArgs {
             alpha: self.alpha,
             out: self.out,
             plot: self.plot,
+            review: review_rows(self.include_review),
+            decisions: self.decisions,
         })
     }
 }
@@ -378,6 +387,22 @@ pub struct MeasureArgs {
         allow_negative_numbers = true
     )]
     pub max_area_se_pct: f64,
+    /// Count `review` rows in the run's Table 3 too (by default they are left out and listed).
+    #[arg(long)]
+    pub include_review: bool,
+    /// Apply a person's decisions to the rows before measurements.csv and Table 3 are written:
+    /// a CSV with columns file, decision (accept | reject) and an optional note.
+    #[arg(long, value_name = "FILE.csv")]
+    pub decisions: Option<PathBuf>,
+}
+
+/// `--include-review` as the library's choice.
+fn review_rows(include_review: bool) -> orifice::stats::ReviewRows {
+    if include_review {
+        orifice::stats::ReviewRows::Include
+    } else {
+        orifice::stats::ReviewRows::Exclude
+    }
 }
 
 /// `orifice fit`.
@@ -566,6 +591,8 @@ impl MeasureArgs {
             },
             command_line,
             checkpoint_interval: orifice::commands::measure::DEFAULT_CHECKPOINT_INTERVAL,
+            review: review_rows(self.include_review),
+            decisions: self.decisions,
         })
     }
 }
