@@ -223,7 +223,13 @@ fn smear_rim(img: &mut image::GrayImage, e: &orifice::Ellipse, span_rad: f64, ha
 
 #[test]
 fn a_hidden_rim_is_less_certain_and_goes_to_review() {
-    let (jpeg, truth) = orifice::synth::render_jpeg(101, 1, &small(false, false));
+    // A torn (lobed) rim: where it is hidden its lobes are unknown, so the fit of the rest is
+    // less certain. (An exact ellipse's half determines the whole nearly as well.)
+    let synth = SynthOptions {
+        irregular: true,
+        ..small(false, false)
+    };
+    let (jpeg, truth) = orifice::synth::render_jpeg(101, 1, &synth);
     let orifice::image_io::Grey::U8(mut img) =
         orifice::image_io::decode_grey(&jpeg, u64::MAX).unwrap()
     else {
@@ -248,6 +254,7 @@ fn a_hidden_rim_is_less_certain_and_goes_to_review() {
         se_hidden > 1.5 * se_whole,
         "SE {se_hidden} mm² hidden against {se_whole} mm² whole"
     );
+    eprintln!("area SE whole {se_whole:.5} mm², hidden {se_hidden:.5} mm²");
     // The extrapolated ellipse is still the hole, within its larger uncertainty.
     let err_mm2 = hidden.area_mm2.unwrap() - truth.to_measurement().area_mm2.unwrap();
     assert!(

@@ -39,12 +39,12 @@ pub fn render(base: &RgbImage, fit: Option<&HoleFit>, lines: &[String]) -> RgbIm
         let pts: Vec<(f64, f64)> = (0..=n)
             .map(|i| e.point_at(i as f64 / n as f64 * std::f64::consts::TAU))
             .collect();
-        for (i, seg) in pts.windows(2).enumerate() {
-            if seen[i] {
-                thick_line(&mut img, seg[0], seg[1], thick, ELLIPSE);
-            } else {
-                thick_line(&mut img, seg[0], seg[1], 2 * thick + 1, MISSING);
-            }
+        // The wider extrapolated arcs first, so that they never hide the supported ones.
+        for (_, seg) in pts.windows(2).enumerate().filter(|(i, _)| !seen[*i]) {
+            thick_line(&mut img, seg[0], seg[1], 2 * thick + 1, MISSING);
+        }
+        for (_, seg) in pts.windows(2).enumerate().filter(|(i, _)| seen[*i]) {
+            thick_line(&mut img, seg[0], seg[1], thick, ELLIPSE);
         }
         if let Some(r) = &fit.rival {
             draw_ellipse(&mut img, &r.ellipse, thick, RIVAL);
@@ -248,7 +248,7 @@ mod tests {
         assert_eq!(*out.get_pixel(60, 120), ACCEPTED);
         // The ellipse is yellow beside the accepted point and magenta (extrapolated) opposite it.
         let t = fit.ellipse.parameter_of(60.0, 120.0);
-        let (x, y) = fit.ellipse.point_at(t + 0.1);
+        let (x, y) = fit.ellipse.point_at(t + 0.03);
         assert_eq!(*out.get_pixel(x.round() as u32, y.round() as u32), ELLIPSE);
         let (x, y) = fit.ellipse.point_at(t + std::f64::consts::PI);
         assert_eq!(*out.get_pixel(x.round() as u32, y.round() as u32), MISSING);

@@ -198,7 +198,8 @@ pub fn review_reasons(fit: &HoleFit, max_area_se_pct: f64) -> Vec<String> {
         ));
     }
     let area_se_pct = 100.0 * fit.uncertainty.area_se_px2 / fit.ellipse.area_px2();
-    if !(area_se_pct <= max_area_se_pct) {
+    // An undetermined SE (NaN) is no better than a large one.
+    if area_se_pct.is_nan() || area_se_pct > max_area_se_pct {
         reasons.push(format!(
             "area standard error {area_se_pct:.2} % is above {max_area_se_pct} %"
         ));

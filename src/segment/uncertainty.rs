@@ -142,13 +142,14 @@ pub fn covariance(evidence: &RimEvidence) -> Matrix5<f64> {
     ) else {
         return Matrix5::from_element(f64::INFINITY);
     };
-    let gap_response = |f: &dyn Fn(f64) -> f64| -> Vector5<f64> {
-        let seen: Vector5<f64> = visible.iter().map(|p| p.jacobian * f(p.t)).sum();
-        let whole: Vector5<f64> = all.iter().map(|(t, j)| j * f(*t)).sum();
-        inv_visible * seen - inv_all * whole
+    let gaps = GapResponse {
+        visible: &visible,
+        all: &all,
+        inv_visible: &inv_visible,
+        inv_all: &inv_all,
     };
     edge_noise(&visible, &inv_visible)
-        + lobes_through_gaps(evidence.lobes, &gap_response)
+        + lobes_through_gaps(evidence.lobes, &gaps)
         + edge_offset(&visible, &inv_visible, evidence.edge_position_se_px)
 }
 
@@ -187,12 +188,26 @@ fn edge_noise(visible: &[Visible], inv_visible: &Matrix5<f64>) -> Matrix5<f64> {
     inv_visible * meat * inv_visible * small_sample
 }
 
+/// How the visible arcs' fit moves against the whole rim's when the rim moves along its normal.
+struct GapResponse<'a> {
+    visible: &'a [Visible],
+    all: &'a [(f64, Vector5<f64>)],
+    inv_visible: &'a Matrix5<f64>,
+    inv_all: &'a Matrix5<f64>,
+}
+
+impl GapResponse<'_> {
+    /// L f = M_V⁻¹J_Vᵀf_V − M_A⁻¹J_Aᵀf_A for an offset f(t) of the rim.
+    fn of(&self, f: impl Fn(f64) -> f64) -> Vector5<f64> {
+        let seen: Vector5<f64> = self.visible.iter().map(|p| p.jacobian * f(p.t)).sum();
+        let whole: Vector5<f64> = self.all.iter().map(|(t, j)| j * f(*t)).sum();
+        self.inv_visible * seen - self.inv_all * whole
+    }
+}
+
 /// Part 2: the covariance of the visible arcs' fit about the whole rim's, for lobes of the
-/// measured power in random phase. `gap_response(f)` is L f for an offset f(t) of the rim.
-fn lobes_through_gaps(
-    lobes: &Lobes,
-    gap_response: &dyn Fn(&dyn Fn(f64) -> f64) -> Vector5<f64>,
-) -> Matrix5<f64> {
+/// measured power in random phase.
+fn lobes_through_gaps(lobes: &Lobes, gap_response: &GapResponse) -> Matrix5<f64> {
     let mut cov = Matrix5::zeros();
     for (k, &(a, b)) in lobes.coefficients.iter().enumerate() {
         let power = a * a + b * b;
@@ -200,8 +215,8 @@ fn lobes_through_gaps(
             continue;
         }
         let k = k as f64;
-        let c = gap_response(&|t| (k * t).cos());
-        let s = gap_response(&|t| (k * t).sin());
+        let c = gap_response.of(|t| (k * t).cos());
+        let s = gap_response.of(|t| (k * t).sin());
         cov += 0.5 * power * (c * c.transpose() + s * s.transpose());
     }
     cov
