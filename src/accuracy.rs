@@ -184,7 +184,7 @@ impl AccuracySummary {
             "{title}: {} frames, {} ok, {} review, {} no_hole, {} error\n\
              |area error| median {:.3} %  p90 {:.3} %  max {:.3} %\n\
              within 1 %: {:.0} %  within 2 %: {:.0} %  within 5 %: {:.0} %\n\
-             area SE median {:.3} %  truth within ±1.96 SE: {:.0} %  ok but off by > 2 %: {}\n\
+             {}  ok but off by > 2 %: {}\n\
              max centre error {:.3} px  wrong object {}\n",
             self.frames,
             self.measured,
@@ -197,8 +197,15 @@ impl AccuracySummary {
             100.0 * self.within_1pct,
             100.0 * self.within_2pct,
             100.0 * self.within_5pct,
-            self.median_area_se_pct,
-            100.0 * self.coverage_1_96,
+            if self.median_area_se_pct.is_nan() {
+                "no standard errors".to_string()
+            } else {
+                format!(
+                    "area SE median {:.3} %  truth within ±1.96 SE: {:.0} %",
+                    self.median_area_se_pct,
+                    100.0 * self.coverage_1_96
+                )
+            },
             self.ok_beyond_2pct,
             self.max_center_error_px,
             self.wrong_object,

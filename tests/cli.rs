@@ -1397,7 +1397,8 @@ fn evaluate_reports_zero_error_for_the_truth_itself_and_small_error_for_a_measur
 
     let o = run(orifice().arg("evaluate").arg(&truth).arg(&truth));
     assert_eq!(o.code, 0, "{}", o.stderr);
-    assert!(o.stdout.contains("2 frames, 2 measured"), "{}", o.stdout);
+    assert!(o.stdout.contains("2 frames, 2 ok"), "{}", o.stdout);
+    assert!(o.stdout.contains("no standard errors"), "{}", o.stdout);
     assert!(o.stdout.contains("median 0.000 %"), "{}", o.stdout);
     assert!(o.stdout.contains("max 0.000 %"), "{}", o.stdout);
     assert!(o.stdout.contains("within 1 %: 100 %"), "{}", o.stdout);
@@ -1420,6 +1421,8 @@ fn evaluate_reports_zero_error_for_the_truth_itself_and_small_error_for_a_measur
     let json: serde_json::Value = serde_json::from_str(&o.stdout).unwrap();
     let summary = &json["summary"];
     assert_eq!(summary["measured"], 2);
+    let coverage = summary["coverage_1_96"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&coverage), "coverage {coverage}");
     let median = summary["median_abs_area_error_pct"].as_f64().unwrap();
     assert!(median > 0.0 && median < 1.0, "median area error {median} %");
     assert_eq!(json["frames"].as_array().unwrap().len(), 2);
