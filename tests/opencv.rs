@@ -183,9 +183,10 @@ fn config(backend: BackendKind) -> MeasureConfig {
 
 fn table_row(set: &str, backend: &str, s: &AccuracySummary) -> String {
     format!(
-        "| {set:16} | {backend:6} | {:>2}/{:<2} | {:>8.3} % | {:>8.3} % | {:>8.3} % | {:>8.3} px |",
+        "| {set:16} | {backend:6} | {:>2}/{:<2} | {:>2} | {:>8.3} % | {:>8.3} % | {:>8.3} % | {:>8.3} px |",
         s.measured,
         s.frames,
+        s.review,
         s.median_abs_area_error_pct,
         s.p90_abs_area_error_pct,
         s.max_abs_area_error_pct,
@@ -193,7 +194,7 @@ fn table_row(set: &str, backend: &str, s: &AccuracySummary) -> String {
     )
 }
 
-const TABLE_HEAD: &str = "| frames           | backend | ok    | median \\|ΔA\\| | p90 \\|ΔA\\| | max \\|ΔA\\| | max centre error |\n| --- | --- | --- | --- | --- | --- | --- |";
+const TABLE_HEAD: &str = "| frames           | backend | ok    | review | median \\|ΔA\\| | p90 \\|ΔA\\| | max \\|ΔA\\| | max centre error |\n| --- | --- | --- | --- | --- | --- | --- | --- |";
 
 /// Median |area error| over every frame, a frame without a measurement counting as an
 /// infinite error (so a backend cannot look better by giving up on the hard frames).
@@ -216,8 +217,10 @@ fn median_over_all(r: &AccuracyReport) -> f64 {
 fn compare(set: &str, rust: &AccuracyReport, opencv: &AccuracyReport) {
     eprintln!("{}", table_row(set, "rust", &rust.summary));
     eprintln!("{}", table_row(set, "opencv", &opencv.summary));
+    // A `review` row is measured (its error counts in the medians), only not trusted.
     assert_eq!(
-        rust.summary.measured, rust.summary.frames,
+        rust.summary.measured + rust.summary.review,
+        rust.summary.frames,
         "{set}: the Rust backend missed frames"
     );
     let (r, o) = (median_over_all(rust), median_over_all(opencv));

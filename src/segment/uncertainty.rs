@@ -264,15 +264,7 @@ mod tests {
     }
 
     fn rim(e: &Ellipse, params: &[f64], keep: impl Fn(f64) -> bool) -> Vec<(usize, f64, f64)> {
-        params
-            .iter()
-            .enumerate()
-            .filter(|(_, &t)| keep(t))
-            .map(|(i, &t)| {
-                let (x, y) = e.point_at(t);
-                (i, x, y)
-            })
-            .collect()
+        moved(e, params, keep, |_| 0.0)
     }
 
     #[test]
@@ -335,9 +327,17 @@ mod tests {
             .area_px2()
     }
 
+    /// A predicted standard error within 10 % of the spread of hundreds of fits (whose own
+    /// sampling error is about 3 %).
+    fn assert_agrees(predicted: f64, empirical: f64) {
+        assert!(
+            (predicted / empirical - 1.0).abs() < 0.1,
+            "predicted {predicted} empirical {empirical}"
+        );
+    }
+
     fn standard_deviation(values: &[f64]) -> f64 {
-        let mean = values.iter().sum::<f64>() / values.len() as f64;
-        (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (values.len() - 1) as f64).sqrt()
+        crate::stats::sample_sd(values, crate::stats::mean(values))
     }
 
     /// The sandwich's noise part against the spread of repeated fits of noisy rims.
@@ -357,12 +357,7 @@ mod tests {
             evidence.edge_position_se_px = 0.0;
             predicted.push(uncertainty(&evidence).area_se_px2);
         }
-        let empirical = standard_deviation(&areas);
-        let predicted = crate::stats::median(&predicted);
-        assert!(
-            (predicted / empirical - 1.0).abs() < 0.1,
-            "predicted {predicted} empirical {empirical}"
-        );
+        assert_agrees(crate::stats::median(&predicted), standard_deviation(&areas));
     }
 
     /// The gap part against the spread of fits of rims with random-phase lobes, a third of
@@ -401,11 +396,9 @@ mod tests {
         let seen = moved(&e, &params, visible, |t| lobes.at(t));
         let mut evidence = evidence_of(&e, &lobes, &seen, &params);
         evidence.edge_position_se_px = 0.0;
-        let predicted = uncertainty(&evidence).area_se_px2;
-        let empirical = standard_deviation(&differences);
-        assert!(
-            (predicted / empirical - 1.0).abs() < 0.1,
-            "predicted {predicted} empirical {empirical}"
+        assert_agrees(
+            uncertainty(&evidence).area_se_px2,
+            standard_deviation(&differences),
         );
     }
 
