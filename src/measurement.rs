@@ -279,6 +279,33 @@ mod tests {
     }
 
     #[test]
+    fn the_scale_s_standard_error_adds_in_quadrature() {
+        let e = Ellipse::new(10.0, 20.0, 200.0, 100.0, 0.3);
+        let se = crate::segment::Uncertainty {
+            r1_se_px: 0.3,
+            r2_se_px: 0.4,
+            area_se_px2: 150.0,
+        };
+        let mut m = Measurement::empty("a.jpg", None, Status::Ok);
+        m.set_ellipse(&e, None);
+        m.set_uncertainty(&se, None, 0.0);
+        assert_eq!((m.r1_se_px, m.area_se_px2), (Some(0.3), Some(150.0)));
+        assert!(m.area_se_mm2.is_none(), "no scale, no millimetres");
+        // An exact scale only converts: 150 px² at 100 px/mm is 0.015 mm².
+        m.set_ellipse(&e, Some(100.0));
+        m.set_uncertainty(&se, Some(100.0), 0.0);
+        assert!((m.area_se_mm2.unwrap() - 0.015).abs() < 1e-12);
+        assert!((m.r2_se_mm.unwrap() - 0.004).abs() < 1e-12);
+        // A 1 % scale error: lengths gain 1 %, the area 2 %, in quadrature.
+        m.set_uncertainty(&se, Some(100.0), 1.0);
+        let area_mm2 = m.area_mm2.unwrap();
+        let want = area_mm2 * (150.0 / e.area_px2()).hypot(0.02);
+        assert!((m.area_se_mm2.unwrap() / want - 1.0).abs() < 1e-12);
+        let want = 2.0 * (0.3f64 / 200.0).hypot(0.01);
+        assert!((m.r1_se_mm.unwrap() / want - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
     fn millimetre_columns_follow_the_scale() {
         let e = Ellipse::new(10.0, 20.0, 200.0, 100.0, 0.3);
         let mut m = Measurement::empty("a.jpg", Some(40.0), Status::Ok);
