@@ -6,7 +6,7 @@ use crate::image_io;
 use crate::measurement::{Measurement, Status};
 use crate::segment::{self, Detection, HoleFit, SegmentOptions};
 use rayon::prelude::*;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 /// One file to measure.
@@ -133,7 +133,14 @@ pub type Warnings = Vec<String>;
 /// Expand the input arguments into files, in sorted path order. Folders are searched
 /// recursively for image extensions; other files there are skipped with a warning, and so are
 /// the folders in `exclude` (the output folder, so a second run does not measure the overlays
-/// of the first). A file argument is always measured (if it is not an image, its row says so).
+/// of the first) and every folder that holds an orifice run (its `run.json`, see
+/// [`holds_orifice_run`]), so results kept beside the photos are not measured as photos. A file
+/// argument is always measured (if it is not an image, its row says so).
+///
+/// Links to folders are followed, but each folder is searched once per input argument: a link
+/// to a folder already searched (a loop such as `self -> .`) is skipped with one warning, and
+/// real folders are searched before links beside them, so a folder keeps its own name where it
+/// can. A link whose target is missing becomes one error row naming the link.
 ///
 /// The `file` column is the path relative to the input folder, or the path as given for a file
 /// argument; where two input folders would give the same name, those rows use the path as
@@ -149,7 +156,14 @@ pub fn discover(
         let meta =
             std::fs::metadata(input).map_err(|_| ConfigError::MissingInput(input.clone()))?;
         if meta.is_dir() {
-            walk(input, input, &exclude, &mut found, &mut warnings);
+            let mut walker = Walker {
+                root: input,
+                exclude: &exclude,
+                searched: HashMap::new(),
+                out: &mut found,
+                warnings: &mut warnings,
+            };
+            walker.walk(input);
         } else {
             found.push(InputFile {
                 path: input.clone(),
@@ -163,7 +177,7 @@ pub fn discover(
     // The same file named twice (a folder and a file inside it) is measured once.
     let mut seen = std::collections::HashSet::new();
     found.retain(|f| seen.insert(resolve(&f.path)));
-    let mut uses: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
+    let mut uses: HashMap<String, usize> = HashMap::new();
     for f in &found {
         *uses.entry(f.file.clone()).or_default() += 1;
     }
@@ -175,43 +189,110 @@ pub fn discover(
     Ok((found, warnings))
 }
 
-fn walk(
-    root: &Path,
-    dir: &Path,
-    exclude: &[PathBuf],
-    out: &mut Vec<InputFile>,
-    warnings: &mut Warnings,
-) {
-    let entries = match std::fs::read_dir(dir) {
-        Ok(e) => e,
-        Err(e) => {
-            out.push(InputFile {
-                path: dir.to_path_buf(),
-                file: relative(root, dir),
-                problem: Some(format!("cannot read folder: {e}")),
-                velocity_hint: hint(root, dir),
-            });
+/// The name of a run record in an output folder.
+pub const RUN_RECORD_FILE: &str = "run.json";
+
+/// The `tool` field of every run record orifice writes.
+pub const RUN_RECORD_TOOL: &str = "orifice";
+
+/// Whether `dir` holds an orifice run: a `run.json` whose `tool` is `orifice`. Another
+/// program's `run.json` (or one that is not JSON) does not count, so it cannot hide photos.
+pub fn holds_orifice_run(dir: &Path) -> bool {
+    #[derive(serde::Deserialize)]
+    struct Tool {
+        tool: Option<String>,
+    }
+    std::fs::read(dir.join(RUN_RECORD_FILE))
+        .ok()
+        .and_then(|bytes| serde_json::from_slice::<Tool>(&bytes).ok())
+        .and_then(|t| t.tool)
+        .is_some_and(|t| t == RUN_RECORD_TOOL)
+}
+
+/// One input folder's search.
+struct Walker<'a> {
+    root: &'a Path,
+    exclude: &'a [PathBuf],
+    /// Each folder searched so far (canonical path) and the path it was searched at.
+    searched: HashMap<PathBuf, PathBuf>,
+    out: &'a mut Vec<InputFile>,
+    warnings: &'a mut Warnings,
+}
+
+impl Walker<'_> {
+    fn walk(&mut self, dir: &Path) {
+        let canonical = resolve(dir);
+        if let Some(first) = self.searched.get(&canonical) {
+            self.warnings.push(format!(
+                "skipping {}: it leads to folder {}, already searched",
+                dir.display(),
+                first.display()
+            ));
             return;
         }
-    };
-    let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
-    paths.sort();
-    for p in paths {
-        let is_dir = std::fs::metadata(&p).map(|m| m.is_dir()).unwrap_or(false);
-        if is_dir {
-            if !exclude.contains(&resolve(&p)) {
-                walk(root, &p, exclude, out, warnings);
-            }
-        } else if image_io::has_image_extension(&p) {
-            out.push(InputFile {
-                file: relative(root, &p),
-                velocity_hint: hint(root, &p),
-                path: p,
-                problem: None,
-            });
-        } else if !is_orifice_file(&p) {
-            warnings.push(format!("skipping {}: not an image file", p.display()));
+        self.searched.insert(canonical, dir.to_path_buf());
+        if holds_orifice_run(dir) {
+            self.warnings.push(format!(
+                "skipping {}: it holds an orifice run ({RUN_RECORD_FILE}), not photos",
+                dir.display()
+            ));
+            return;
         }
+        let entries = match std::fs::read_dir(dir) {
+            Ok(e) => e,
+            Err(e) => {
+                self.error_row(dir, format!("cannot read folder: {e}"));
+                return;
+            }
+        };
+        let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        // Real entries before links, each in name order: a folder reached both ways is searched
+        // under its own name.
+        paths.sort_by_key(|p| (p.is_symlink(), p.clone()));
+        for p in paths {
+            let is_dir = match std::fs::metadata(&p) {
+                Ok(m) => m.is_dir(),
+                Err(e) if p.is_symlink() => {
+                    let target = std::fs::read_link(&p)
+                        .map(|t| t.display().to_string())
+                        .unwrap_or_else(|_| "?".into());
+                    let why = if e.kind() == std::io::ErrorKind::NotFound {
+                        "is missing".to_string()
+                    } else {
+                        format!("cannot be reached: {e}")
+                    };
+                    let problem = format!("broken link {}: its target {target} {why}", p.display());
+                    self.error_row(&p, problem);
+                    continue;
+                }
+                // Measuring it says what is wrong.
+                Err(_) => false,
+            };
+            if is_dir {
+                if !self.exclude.contains(&resolve(&p)) {
+                    self.walk(&p);
+                }
+            } else if image_io::has_image_extension(&p) {
+                self.out.push(InputFile {
+                    file: relative(self.root, &p),
+                    velocity_hint: hint(self.root, &p),
+                    path: p,
+                    problem: None,
+                });
+            } else if !is_orifice_file(&p) {
+                self.warnings
+                    .push(format!("skipping {}: not an image file", p.display()));
+            }
+        }
+    }
+
+    fn error_row(&mut self, p: &Path, problem: String) {
+        self.out.push(InputFile {
+            path: p.to_path_buf(),
+            file: relative(self.root, p),
+            problem: Some(problem),
+            velocity_hint: hint(self.root, p),
+        });
     }
 }
 
@@ -663,6 +744,80 @@ mod tests {
             discover(&[root.join("missing")], &[]),
             Err(ConfigError::MissingInput(_))
         ));
+    }
+
+    #[test]
+    fn folders_holding_an_orifice_run_are_skipped_with_one_warning_each() {
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path();
+        for sub in ["v40", "res1/overlays/v40", "res2", "theirs"] {
+            std::fs::create_dir_all(root.join(sub)).unwrap();
+        }
+        for f in [
+            "v40/a.jpg",
+            "res1/overlays/v40/a.jpg.png",
+            "res2/b.png",
+            "theirs/c.jpg",
+        ] {
+            std::fs::write(root.join(f), b"x").unwrap();
+        }
+        let run = r#"{"tool": "orifice", "version": "0.1.0"}"#;
+        std::fs::write(root.join("res1/run.json"), run).unwrap();
+        std::fs::write(root.join("res2/run.json"), run).unwrap();
+        // Another program's run.json does not hide the photos beside it.
+        std::fs::write(root.join("theirs/run.json"), r#"{"tool": "other"}"#).unwrap();
+        let (found, warnings) = discover(&[root.to_path_buf()], &[]).unwrap();
+        let files: Vec<&str> = found.iter().map(|f| f.file.as_str()).collect();
+        assert_eq!(files, ["theirs/c.jpg", "v40/a.jpg"]);
+        assert_eq!(warnings.len(), 2, "{warnings:?}");
+        assert!(warnings[0].contains("res1") && warnings[0].contains("orifice run"));
+        assert!(warnings[1].contains("res2"));
+        assert!(holds_orifice_run(&root.join("res1")));
+        assert!(!holds_orifice_run(&root.join("theirs")));
+        assert!(!holds_orifice_run(&root.join("v40")));
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn folder_links_are_followed_once_and_a_loop_is_one_warning() {
+        use std::os::unix::fs::symlink;
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path();
+        let outside = tempfile::tempdir().unwrap();
+        std::fs::create_dir_all(root.join("v040")).unwrap();
+        std::fs::write(root.join("v040/a.jpg"), b"x").unwrap();
+        std::fs::write(outside.path().join("b.jpg"), b"x").unwrap();
+        symlink(".", root.join("self")).unwrap();
+        symlink("..", root.join("v040/up")).unwrap();
+        // A link sorted before the folder it leads to: the folder keeps its own name.
+        symlink("v040", root.join("latest")).unwrap();
+        symlink(outside.path(), root.join("v080")).unwrap();
+        let (found, warnings) = discover(&[root.to_path_buf()], &[]).unwrap();
+        let files: Vec<&str> = found.iter().map(|f| f.file.as_str()).collect();
+        assert_eq!(files, ["v040/a.jpg", "v080/b.jpg"]);
+        assert_eq!(warnings.len(), 3, "one per looping link: {warnings:?}");
+        assert!(warnings.iter().all(|w| w.contains("already searched")));
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_dangling_link_is_one_error_row_naming_it() {
+        use std::os::unix::fs::symlink;
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path();
+        std::fs::write(root.join("a.jpg"), b"x").unwrap();
+        symlink("gone.jpg", root.join("b.jpg")).unwrap();
+        symlink(".", root.join("self")).unwrap();
+        let (found, _) = discover(&[root.to_path_buf()], &[]).unwrap();
+        let files: Vec<&str> = found.iter().map(|f| f.file.as_str()).collect();
+        assert_eq!(files, ["a.jpg", "b.jpg"]);
+        let problem = found[1].problem.as_deref().unwrap();
+        assert!(
+            problem.contains("b.jpg")
+                && problem.contains("gone.jpg")
+                && problem.contains("missing"),
+            "{problem}"
+        );
     }
 
     #[test]

@@ -663,6 +663,62 @@ fn the_output_folder_is_not_measured_on_the_next_run() {
 }
 
 #[test]
+fn an_earlier_run_kept_among_the_photos_is_skipped_with_a_warning() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (frame, _) = synth_frame(tmp.path());
+    let dir = tmp.path().join("photos");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(&frame, dir.join("hole.jpg")).unwrap();
+    let first = measure(&[s(&dir), "--overlays", "--out", s(&dir.join("res1"))]);
+    assert_eq!(first.code, 0, "{}", first.stderr);
+    let second = measure(&[s(&dir), "--out", s(&dir.join("res3"))]);
+    assert_eq!(second.code, 0, "{}", second.stderr);
+    let files: Vec<String> = rows_of(&dir.join("res3"))
+        .iter()
+        .map(|r| r["file"].clone())
+        .collect();
+    assert_eq!(files, ["hole.jpg"], "res1's overlays are not photos");
+    let skipped: Vec<&str> = second
+        .stderr
+        .lines()
+        .filter(|l| l.contains("orifice run"))
+        .collect();
+    assert_eq!(skipped.len(), 1, "{}", second.stderr);
+    assert!(skipped[0].contains("res1"), "{}", skipped[0]);
+}
+
+#[cfg(unix)]
+#[test]
+fn a_link_loop_is_one_warning_and_a_dangling_link_one_error_row() {
+    use std::os::unix::fs::symlink;
+    let tmp = tempfile::tempdir().unwrap();
+    let (frame, _) = synth_frame(tmp.path());
+    let dir = tmp.path().join("in");
+    std::fs::create_dir_all(dir.join("v040")).unwrap();
+    std::fs::copy(&frame, dir.join("v040/hole.jpg")).unwrap();
+    symlink(".", dir.join("self")).unwrap();
+    symlink("..", dir.join("v040/up")).unwrap();
+    symlink("gone.jpg", dir.join("dangling.jpg")).unwrap();
+    let out = tmp.path().join("out");
+    let o = run(orifice()
+        .arg("measure")
+        .arg(&dir)
+        .args(["--out", s(&out)])
+        .timeout(std::time::Duration::from_secs(60)));
+    let rows = rows_of(&out);
+    let files: Vec<&str> = rows.iter().map(|r| r["file"].as_str()).collect();
+    assert_eq!(files, ["dangling.jpg", "v040/hole.jpg"], "{}", o.stderr);
+    assert_eq!(rows[0]["status"], "error");
+    assert!(
+        rows[0]["message"].contains("dangling.jpg") && rows[0]["message"].contains("missing"),
+        "{}",
+        rows[0]["message"]
+    );
+    let loops = o.stderr.matches("already searched").count();
+    assert_eq!(loops, 2, "one warning per looping link: {}", o.stderr);
+}
+
+#[test]
 fn every_image_of_several_input_folders_keeps_its_own_row_name_and_overlay() {
     let tmp = tempfile::tempdir().unwrap();
     let (frame, _) = synth_frame(tmp.path());
