@@ -419,3 +419,48 @@ fn bad_decisions_files_give_clear_errors_naming_the_file() {
     assert_eq!(o.code, 2);
     assert!(o.stderr.contains("none.csv"), "{}", o.stderr);
 }
+
+#[test]
+fn negative_or_non_finite_areas_and_velocities_are_errors_naming_file_line_and_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let head = "file,velocity_mm_s,status,r1_mm,r2_mm,area_mm2\nv4/a.jpg,4,ok,1,0.8,2.5\n";
+    let cases = [
+        ("v4/b.jpg,4,ok,1,0.8,-2\n", "area_mm2", "`-2`"),
+        ("v4/b.jpg,4,ok,1,0.8,inf\n", "area_mm2", "`inf`"),
+        ("v4/b.jpg,4,ok,1,0.8,NaN\n", "area_mm2", "`NaN`"),
+        ("v4/b.jpg,-40,ok,1,0.8,2.0\n", "velocity_mm_s", "`-40`"),
+        ("v4/b.jpg,NaN,ok,1,0.8,2.0\n", "velocity_mm_s", "`NaN`"),
+    ];
+    for (i, (row, column, value)) in cases.into_iter().enumerate() {
+        let name = format!("bad{i}.csv");
+        let m = write(dir.path(), &name, &format!("{head}{row}"));
+        let o = table(&[&m]);
+        assert_eq!(o.code, 2, "{row:?}: {}", o.stderr);
+        for says in [name.as_str(), "line 3", "v4/b.jpg", column, value] {
+            assert!(
+                o.stderr.contains(says),
+                "{row:?}: `{says}` missing from {}",
+                o.stderr
+            );
+        }
+        assert!(o.stdout.is_empty(), "{row:?}: no table");
+    }
+}
+
+#[test]
+fn a_file_without_r1_and_r2_names_the_missing_columns() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = write(
+        dir.path(),
+        "four.csv",
+        "file,status,area_mm2,velocity_mm_s\na,ok,2.5,4\nb,ok,2.0,40\n",
+    );
+    let o = table(&[&m]);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    assert!(
+        o.stderr.contains("four.csv") && o.stderr.contains("no column r1_mm, r2_mm"),
+        "{}",
+        o.stderr
+    );
+    assert!(!o.stderr.contains("no row has an area"), "{}", o.stderr);
+}

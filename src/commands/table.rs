@@ -70,10 +70,17 @@ pub enum TableError {
     Write(#[from] WriteError),
 }
 
-/// Read a measurements file for the table: it needs the columns `file`, `status` and
-/// `area_mm2`; `velocity_mm_s`, `r1_mm`, `r2_mm` and `area_se_mm2` are read when present (a hole
-/// counts only with all three of area, r1 and r2), other columns are ignored, so hand-made
-/// tables and files from before a column existed work too.
+/// The columns a measurements file must have for the table.
+pub const REQUIRED_COLUMNS: [&str; 5] = ["file", "status", "area_mm2", "r1_mm", "r2_mm"];
+
+/// Read a measurements file for the table: it needs the columns `file`, `status`, `area_mm2`,
+/// `r1_mm` and `r2_mm` (Table 3 gives the mean r1 and r2 beside the areas, so a hole counts only
+/// with all three); `velocity_mm_s` and `area_se_mm2` are read when present, other columns are
+/// ignored, so hand-made tables and files from before a column existed work too.
+///
+/// An area, radius or velocity that is negative or not finite is an error naming the line, the
+/// row's `file` and the value: such a row would otherwise become A_m, a group of its own or
+/// the `unknown` velocity without a word.
 pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
     let bad = |message: String| TableError::Input {
         path: path.display().to_string(),
@@ -85,15 +92,16 @@ pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
         .map_err(|e| bad(e.to_string()))?;
     let headers = r.headers().map_err(|e| bad(e.to_string()))?.clone();
     let col = |n: &str| headers.iter().position(|h| h == n);
-    let missing: Vec<&str> = ["file", "status", "area_mm2"]
+    let missing: Vec<&str> = REQUIRED_COLUMNS
         .into_iter()
         .filter(|c| col(c).is_none())
         .collect();
     if !missing.is_empty() {
         return Err(bad(format!(
-            "not a measurements file: no column {} (found: {})",
+            "not a measurements file: no column {} (found: {}; the table needs {})",
             missing.join(", "),
-            headers.iter().collect::<Vec<_>>().join(", ")
+            headers.iter().collect::<Vec<_>>().join(", "),
+            REQUIRED_COLUMNS.join(", ")
         )));
     }
     let (file_c, status_c, area_c) = (col("file"), col("status"), col("area_mm2"));
@@ -113,15 +121,26 @@ pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
                 .map(Some)
                 .map_err(|_| bad(format!("line {line}: {name} is not a number: `{s}`")))
         };
+        // Sizes and speeds: a finite number, zero or more.
+        let magnitude = |c: Option<usize>, name: &str| -> Result<Option<f64>, TableError> {
+            match number(c, name)? {
+                Some(v) if !(v.is_finite() && v >= 0.0) => Err(bad(format!(
+                    "line {line} ({}): {name} must be a finite number ≥ 0, got `{}`",
+                    cell(file_c),
+                    cell(c)
+                ))),
+                v => Ok(v),
+            }
+        };
         // The status names are serde's, as measurements.csv writes them.
         let status = Status::deserialize(serde::de::value::StrDeserializer::<
             serde::de::value::Error,
         >::new(cell(status_c)))
         .map_err(|e| bad(format!("line {line}: status: {e}")))?;
-        let mut m = Measurement::empty(cell(file_c), number(vel_c, "velocity_mm_s")?, status);
-        m.area_mm2 = number(area_c, "area_mm2")?;
-        m.r1_mm = number(r1_c, "r1_mm")?;
-        m.r2_mm = number(r2_c, "r2_mm")?;
+        let mut m = Measurement::empty(cell(file_c), magnitude(vel_c, "velocity_mm_s")?, status);
+        m.area_mm2 = magnitude(area_c, "area_mm2")?;
+        m.r1_mm = magnitude(r1_c, "r1_mm")?;
+        m.r2_mm = magnitude(r2_c, "r2_mm")?;
         m.area_se_mm2 = number(area_se_c, "area_se_mm2")?;
         rows.push(m);
     }
@@ -206,12 +225,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn hand_made_tables_need_only_three_columns() {
+    fn hand_made_tables_need_only_five_columns() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("m.csv");
         std::fs::write(
             &p,
-            "file,status,area_mm2,velocity_mm_s\na,ok,2.5,4\nb,no_hole,,4\n",
+            "file,status,area_mm2,r1_mm,r2_mm\na,ok,2.5,1,0.8\nb,no_hole,,,\n",
         )
         .unwrap();
         let rows = read_for_table(&p).unwrap();
@@ -223,7 +242,7 @@ mod tests {
             err.contains("m.csv") && err.contains("status, area_mm2"),
             "{err}"
         );
-        std::fs::write(&p, "file,status,area_mm2\na,ok,big\n").unwrap();
+        std::fs::write(&p, "file,status,area_mm2,r1_mm,r2_mm\na,ok,big,1,1\n").unwrap();
         let err = read_for_table(&p).unwrap_err().to_string();
         assert!(err.contains("line 2") && err.contains("`big`"), "{err}");
     }
@@ -234,8 +253,8 @@ mod tests {
         let p = dir.path().join("m.csv");
         std::fs::write(
             &p,
-            "file,status,area_mm2,area_se_mm2\na,ok,2.5,0.01\nb,review,2.0,0.3\nc,no_hole,,\n\
-             d,rejected,1.0,\ne,error,,\n",
+            "file,status,area_mm2,area_se_mm2,r1_mm,r2_mm\na,ok,2.5,0.01,1,1\nb,review,2.0,0.3,1,1\n\
+             c,no_hole,,,,\nd,rejected,1.0,,1,1\ne,error,,,,\n",
         )
         .unwrap();
         let rows = read_for_table(&p).unwrap();
@@ -251,7 +270,7 @@ mod tests {
                 (Status::Error, None),
             ]
         );
-        std::fs::write(&p, "file,status,area_mm2\na,fine,2.5\n").unwrap();
+        std::fs::write(&p, "file,status,area_mm2,r1_mm,r2_mm\na,fine,2.5,1,1\n").unwrap();
         let err = read_for_table(&p).unwrap_err().to_string();
         assert!(
             err.contains("m.csv: line 2: status")
