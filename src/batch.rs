@@ -209,6 +209,35 @@ pub fn holds_orifice_run(dir: &Path) -> bool {
         .is_some_and(|t| t == RUN_RECORD_TOOL)
 }
 
+/// The SHA-256 of each input of the orifice run in `dir`, by its `file` (as the rows of that
+/// run's `measurements.csv` name it); empty when `dir` holds no orifice run or the record gives
+/// no hashes.
+pub fn run_input_hashes(dir: &Path) -> HashMap<String, String> {
+    #[derive(serde::Deserialize)]
+    struct Input {
+        file: String,
+        sha256: Option<String>,
+    }
+    #[derive(serde::Deserialize)]
+    struct Record {
+        #[serde(default)]
+        inputs: Vec<Input>,
+    }
+    if !holds_orifice_run(dir) {
+        return HashMap::new();
+    }
+    std::fs::read(dir.join(RUN_RECORD_FILE))
+        .ok()
+        .and_then(|bytes| serde_json::from_slice::<Record>(&bytes).ok())
+        .map(|r| {
+            r.inputs
+                .into_iter()
+                .filter_map(|i| Some((i.file, i.sha256?)))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
 /// One input folder's search.
 struct Walker<'a> {
     root: &'a Path,

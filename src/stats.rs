@@ -135,7 +135,8 @@ pub struct Excluded {
     /// The row's velocity.
     pub velocity_mm_s: Option<f64>,
     /// `status review`, `status no_hole`, `status rejected`, `status error`,
-    /// `no area (no scale)`, `non-finite area` or `duplicate of <file> in <source>`.
+    /// `no area (no scale)`, `non-finite area`, `duplicate of <file> in <source>` or
+    /// `same photo (SHA-256) as <file> in <source>`.
     pub reason: String,
 }
 
@@ -153,6 +154,10 @@ pub struct TableResult {
     /// Every counted hole's area, per group, aligned with `groups` (for plots; not serialised).
     #[serde(skip)]
     pub areas_by_group: Vec<Vec<f64>>,
+    /// How many inputs the rows came from (where rows are listed, each names its input when
+    /// there are several; not serialised, each excluded row has its `source`).
+    #[serde(skip)]
+    pub source_count: usize,
 }
 
 /// Group size above which the Jonckheere–Terpstra p-value uses the normal approximation.
@@ -160,16 +165,23 @@ pub const JT_EXACT_MAX_N: usize = 50;
 
 /// [`table_from_sources`] for rows from a single input, labelled `input`.
 pub fn table(rows: &[Measurement], alpha: f64, review: ReviewRows) -> TableResult {
-    build(rows.iter().map(|r| ("input", r)), alpha, review)
+    build(rows.iter().map(|r| ("input", r, None)), alpha, review)
 }
 
-/// The table of several inputs (`(source label, rows)`, e.g. one per `measurements.csv`).
-///
-/// A file measured in more than one input (same `file`) is counted once: the first row wins,
-/// the others are excluded as `duplicate of <file> in <source>` and a note warns about them.
-///
-/// Only `ok` rows are counted, and `review` rows too with [`ReviewRows::Include`]; every other
-/// row is excluded as `status <status>`.
+/// One input of a table: a measurements file's rows and, where the run record beside it gives
+/// them, the SHA-256 of each row's photo.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TableSource {
+    /// How the outputs name the input (the measurements file's path).
+    pub name: String,
+    /// Its rows.
+    pub rows: Vec<Measurement>,
+    /// The photo's SHA-256 by the row's `file` (empty when unknown).
+    pub photo_sha256: HashMap<String, String>,
+}
+
+/// The table of several inputs (`(source label, rows)`, e.g. one per `measurements.csv`), with
+/// no photo hashes: see [`table_from_runs`].
 pub fn table_from_sources(
     sources: &[(String, Vec<Measurement>)],
     alpha: f64,
@@ -178,10 +190,46 @@ pub fn table_from_sources(
     build(
         sources
             .iter()
-            .flat_map(|(s, rows)| rows.iter().map(move |r| (s.as_str(), r))),
+            .flat_map(|(s, rows)| rows.iter().map(move |r| (s.as_str(), r, None))),
         alpha,
         review,
     )
+}
+
+/// The table of several inputs, each row identified by its photo (SHA-256) where that is
+/// known, else by its source and `file`.
+///
+/// The same photo read twice (the same hash, in one source or two), or the same `file` twice in
+/// one source, is counted once: the first row wins, the others are excluded as
+/// `duplicate of <file> in <source>` (or `same photo (SHA-256) as <file> in <source>`) and a
+/// note warns about them. Different photos of the same name in different sources (camera
+/// numbering restarts every session) are all counted.
+///
+/// Only `ok` rows are counted, and `review` rows too with [`ReviewRows::Include`]; every other
+/// row is excluded as `status <status>`.
+pub fn table_from_runs(sources: &[TableSource], alpha: f64, review: ReviewRows) -> TableResult {
+    build(
+        sources.iter().flat_map(|s| {
+            s.rows.iter().map(move |r| {
+                (
+                    s.name.as_str(),
+                    r,
+                    s.photo_sha256.get(&r.file).map(String::as_str),
+                )
+            })
+        }),
+        alpha,
+        review,
+    )
+}
+
+/// What makes two rows the same hole.
+#[derive(PartialEq, Eq, Hash)]
+enum RowId<'a> {
+    /// The photo's SHA-256.
+    Photo(&'a str),
+    /// The source and the row's `file`, where the photo's hash is unknown.
+    Named(&'a str, &'a str),
 }
 
 struct Hole {
@@ -198,30 +246,40 @@ fn velocity_key(v: Option<f64>) -> (Option<u64>, Option<f64>) {
 }
 
 fn build<'a>(
-    rows: impl Iterator<Item = (&'a str, &'a Measurement)>,
+    rows: impl Iterator<Item = (&'a str, &'a Measurement, Option<&'a str>)>,
     alpha: f64,
     review: ReviewRows,
 ) -> TableResult {
     let mut excluded = Vec::new();
     let mut notes = Vec::new();
-    let mut seen: HashMap<&str, &str> = HashMap::new();
+    let mut seen: HashMap<RowId, (&str, &str)> = HashMap::new();
     let mut groups: HashMap<Option<u64>, (Option<f64>, Vec<Hole>)> = HashMap::new();
     let mut reviews: HashMap<Option<u64>, usize> = HashMap::new();
     let mut reviews_counted = 0usize;
     let mut duplicates = 0usize;
-    for (source, row) in rows {
+    let mut sources = std::collections::HashSet::new();
+    for (source, row, photo_sha256) in rows {
+        sources.insert(source);
         let exclude = |reason: String| Excluded {
             source: source.to_string(),
             file: row.file.clone(),
             velocity_mm_s: row.velocity_mm_s,
             reason,
         };
-        if let Some(first) = seen.get(row.file.as_str()) {
-            excluded.push(exclude(format!("duplicate of {} in {}", row.file, first)));
+        let id = match photo_sha256 {
+            Some(h) => RowId::Photo(h),
+            None => RowId::Named(source, row.file.as_str()),
+        };
+        if let Some((file, first)) = seen.get(&id) {
+            let reason = match id {
+                RowId::Photo(_) => format!("same photo (SHA-256) as {file} in {first}"),
+                RowId::Named(..) => format!("duplicate of {file} in {first}"),
+            };
+            excluded.push(exclude(reason));
             duplicates += 1;
             continue;
         }
-        seen.insert(row.file.as_str(), source);
+        seen.insert(id, (row.file.as_str(), source));
         let (key, v) = velocity_key(row.velocity_mm_s);
         if row.status == Status::Review {
             *reviews.entry(key).or_default() += 1;
@@ -259,7 +317,7 @@ fn build<'a>(
     }
     if duplicates > 0 {
         notes.push(format!(
-            "warning: {duplicates} duplicate row(s) of files already read were ignored (first kept)"
+            "warning: {duplicates} duplicate row(s) of photos already read were ignored (first kept)"
         ));
     }
     if reviews_counted > 0 {
@@ -338,6 +396,7 @@ fn build<'a>(
         excluded,
         notes,
         areas_by_group,
+        source_count: sources.len(),
     }
 }
 
@@ -999,9 +1058,10 @@ pub(crate) mod fixtures {
             no_hole,
             err,
         ];
+        // 20/a.jpg in both runs is two photos; 20/f.jpg twice in one run is one.
         let second = vec![
-            hole("20/a.jpg", Some(20.0), 9.0),
             hole("20/f.jpg", Some(20.0), 1.5),
+            hole("20/f.jpg", Some(20.0), 9.0),
             no_scale,
             review("20/g.jpg", Some(20.0), 1.0),
             rejected,
@@ -1267,6 +1327,50 @@ mod tests {
     }
 
     #[test]
+    fn rows_are_told_apart_by_source_and_photo_not_by_name() {
+        let source = |name: &str, rows: Vec<Measurement>, hashes: &[(&str, &str)]| TableSource {
+            name: name.into(),
+            rows,
+            photo_sha256: hashes
+                .iter()
+                .map(|(f, h)| (f.to_string(), h.to_string()))
+                .collect(),
+        };
+        let day = |area: f64| vec![hole("v4/hole_0000.jpg", Some(4.0), area)];
+        // Two sessions, two photos of the same name: both counted.
+        let t = table_from_runs(
+            &[source("day1", day(2.0), &[]), source("day2", day(3.0), &[])],
+            0.05,
+            ReviewRows::Exclude,
+        );
+        assert_eq!(t.groups[0].n, 2);
+        assert!(t.excluded.is_empty() && t.notes.iter().all(|n| !n.contains("duplicate")));
+        // The same photo in two runs (same hash, whatever the name): counted once.
+        let mut renamed = day(2.0);
+        renamed[0].file = "v4/copy.jpg".into();
+        let t = table_from_runs(
+            &[
+                source("day1", day(2.0), &[("v4/hole_0000.jpg", "ab12")]),
+                source("again", renamed, &[("v4/copy.jpg", "ab12")]),
+            ],
+            0.05,
+            ReviewRows::Exclude,
+        );
+        assert_eq!(t.groups[0].n, 1);
+        assert_eq!(t.excluded.len(), 1);
+        assert_eq!(t.excluded[0].source, "again");
+        assert_eq!(
+            t.excluded[0].reason,
+            "same photo (SHA-256) as v4/hole_0000.jpg in day1"
+        );
+        assert!(
+            t.notes[0].starts_with("warning: 1 duplicate"),
+            "{:?}",
+            t.notes
+        );
+    }
+
+    #[test]
     fn exclusions_and_duplicates() {
         let t = table_from_sources(&edge_sources(), 0.05, ReviewRows::Exclude);
         let reasons: Vec<(&str, &str)> = t
@@ -1279,7 +1383,7 @@ mod tests {
             [
                 ("20/c.jpg", "status no_hole"),
                 ("20/d.jpg", "status error"),
-                ("20/a.jpg", "duplicate of 20/a.jpg in run1/measurements.csv"),
+                ("20/f.jpg", "duplicate of 20/f.jpg in run2/measurements.csv"),
                 ("20/e.jpg", "no area (no scale)"),
                 ("20/g.jpg", "status review"),
                 ("20/h.jpg", "status rejected"),

@@ -464,3 +464,117 @@ fn a_file_without_r1_and_r2_names_the_missing_columns() {
     );
     assert!(!o.stderr.contains("no row has an area"), "{}", o.stderr);
 }
+
+/// A session folder as `measure` leaves it: `measurements.csv` and a `run.json` giving each
+/// photo's SHA-256.
+fn session(dir: &Path, name: &str, rows: &[(&str, f64, &str)]) -> String {
+    let folder = dir.join(name);
+    std::fs::create_dir_all(&folder).unwrap();
+    let mut csv = String::from("file,velocity_mm_s,status,r1_mm,r2_mm,area_mm2\n");
+    let mut inputs = Vec::new();
+    for (file, area, sha) in rows {
+        let r1 = (area / (std::f64::consts::PI * 0.8)).sqrt();
+        csv.push_str(&format!("{file},4,ok,{r1},{},{area}\n", 0.8 * r1));
+        inputs.push(serde_json::json!({"file": file, "sha256": sha}));
+    }
+    let record = serde_json::json!({"tool": "orifice", "inputs": inputs});
+    std::fs::write(folder.join("run.json"), record.to_string()).unwrap();
+    write(&folder, "measurements.csv", &csv)
+}
+
+#[test]
+fn sessions_sharing_file_names_keep_every_photo_and_the_same_photo_counts_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let day1 = session(
+        dir.path(),
+        "day1",
+        &[
+            ("v004/hole_0000.jpg", 2.0, "aa"),
+            ("v004/hole_0001.jpg", 2.2, "bb"),
+        ],
+    );
+    let day2 = session(dir.path(), "day2", &[("v004/hole_0000.jpg", 3.0, "cc")]);
+    let json = json_of(&table(&[&day1, &day2, "--format", "json"]));
+    assert_eq!(json["groups"][0]["n"], 3, "different photos of one name");
+    assert_eq!(json["groups"][0]["area_max_mm2"], 3.0);
+    assert!(excluded(&json).is_empty());
+
+    // The same file twice, by another path: read once, with a warning.
+    let again = dir.path().join("day1/../day1/measurements.csv");
+    let o = table(&[&day1, again.to_str().unwrap(), "--format", "json"]);
+    assert!(
+        o.stderr.contains("duplicate") && o.stderr.contains("read once"),
+        "{}",
+        o.stderr
+    );
+    assert_eq!(json_of(&o)["groups"][0]["n"], 2);
+
+    // A copy of day 1's run elsewhere: the same photos by their hashes, each counted once.
+    let copy = session(
+        dir.path(),
+        "copy",
+        &[
+            ("v004/hole_0000.jpg", 2.0, "aa"),
+            ("v004/hole_0001.jpg", 2.2, "bb"),
+        ],
+    );
+    let o = table(&[&day1, &copy, &day2, "--format", "json"]);
+    assert!(o.stderr.contains("2 duplicate"), "{}", o.stderr);
+    let json = json_of(&o);
+    assert_eq!(json["groups"][0]["n"], 3);
+    let ex = json["excluded"].as_array().unwrap();
+    assert_eq!(ex.len(), 2);
+    assert!(ex.iter().all(|e| e["source"] == copy.as_str()), "{ex:?}");
+    assert!(
+        ex[0]["reason"]
+            .as_str()
+            .unwrap()
+            .starts_with("same photo (SHA-256) as v004/hole_0000.jpg in"),
+        "{ex:?}"
+    );
+
+    // Markdown names the source of each listed row when there are several.
+    let md = table(&[&day1, &copy]).stdout;
+    assert!(
+        md.contains(&format!("v004/hole_0000.jpg ({copy}): same photo")),
+        "{md}"
+    );
+}
+
+#[test]
+fn a_decision_applies_to_the_rows_of_that_file_in_every_session() {
+    let dir = tempfile::tempdir().unwrap();
+    let day1 = session(
+        dir.path(),
+        "day1",
+        &[
+            ("v004/hole_0000.jpg", 2.0, "aa"),
+            ("v004/hole_0001.jpg", 2.2, "bb"),
+        ],
+    );
+    let day2 = session(dir.path(), "day2", &[("v004/hole_0000.jpg", 3.0, "cc")]);
+    let d = write(
+        dir.path(),
+        "d.csv",
+        "file,decision,note\nv004/hole_0000.jpg,reject,smeared\n",
+    );
+    let json = json_of(&table(&[
+        &day1,
+        &day2,
+        "--format",
+        "json",
+        "--decisions",
+        &d,
+    ]));
+    assert_eq!(json["groups"][0]["n"], 1);
+    let sources: Vec<&str> = json["excluded"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["source"].as_str().unwrap())
+        .collect();
+    assert_eq!(sources, [day1.as_str(), day2.as_str()]);
+    assert!(excluded(&json)
+        .iter()
+        .all(|(f, r)| f == "v004/hole_0000.jpg" && r == "status rejected"));
+}

@@ -5,8 +5,9 @@ use crate::decisions::{Decisions, DecisionsError};
 use crate::export::plot::{self, PlotFormat, PlotOptions};
 use crate::export::{self, table as fmt, WriteError};
 use crate::measurement::{Measurement, Status};
-use crate::stats::{self, ReviewRows, TableResult};
+use crate::stats::{self, ReviewRows, TableResult, TableSource};
 use serde::Deserialize;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 /// Output format of the table.
@@ -147,6 +148,38 @@ pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
     Ok(rows)
 }
 
+/// Read every measurements file, each with its photos' hashes from the `run.json` beside it
+/// (when an orifice run wrote it). A file given twice (the same file by its canonical path) is
+/// read once; the warnings for those come back beside the sources.
+pub fn read_sources(inputs: &[PathBuf]) -> Result<(Vec<TableSource>, Vec<String>), TableError> {
+    let mut sources: Vec<TableSource> = Vec::new();
+    let mut warnings = Vec::new();
+    let mut read: HashMap<PathBuf, String> = HashMap::new();
+    for p in inputs {
+        let name = p.display().to_string();
+        let canonical = std::fs::canonicalize(p).unwrap_or_else(|_| p.clone());
+        if let Some(first) = read.get(&canonical) {
+            warnings.push(format!(
+                "warning: {name} is a duplicate of {first}, given before: read once"
+            ));
+            continue;
+        }
+        read.insert(canonical, name.clone());
+        let dir = p.parent().unwrap_or(Path::new(""));
+        let dir = if dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            dir
+        };
+        sources.push(TableSource {
+            rows: read_for_table(p)?,
+            photo_sha256: crate::batch::run_input_hashes(dir),
+            name,
+        });
+    }
+    Ok((sources, warnings))
+}
+
 /// Render a table result in a format.
 pub fn render(t: &TableResult, format: TableFormat, decimals: usize) -> String {
     match format {
@@ -182,14 +215,12 @@ pub fn write_plot(t: &TableResult, path: &Path) -> Result<(), TableError> {
 /// Every input and the decisions file are read, and the decisions applied, before anything is
 /// written.
 pub fn run(opts: &TableOptions) -> Result<(TableResult, String), TableError> {
-    let mut sources = Vec::new();
-    for p in &opts.inputs {
-        sources.push((p.display().to_string(), read_for_table(p)?));
-    }
+    let (mut sources, repeated) = read_sources(&opts.inputs)?;
     if let Some(path) = &opts.decisions {
-        Decisions::read(path)?.apply(sources.iter_mut().flat_map(|(_, rows)| rows.iter_mut()))?;
+        Decisions::read(path)?.apply(sources.iter_mut().flat_map(|s| s.rows.iter_mut()))?;
     }
-    let t = stats::table_from_sources(&sources, opts.alpha, opts.review);
+    let mut t = stats::table_from_runs(&sources, opts.alpha, opts.review);
+    t.notes.splice(0..0, repeated);
     let text = render(&t, opts.format, opts.decimals);
     if let Some(out) = &opts.out {
         export::write_atomic(out, |w| w.write_all(text.as_bytes()))?;

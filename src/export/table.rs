@@ -106,15 +106,23 @@ fn stats_clause(tr: &Trend) -> String {
     )
 }
 
-/// Rows left out, in one line (empty when none).
+/// Rows left out, in one line (empty when none). When the rows come from more than one input,
+/// each names its input, since the same `file` may be a different photo in each session.
 fn excluded_line(t: &TableResult) -> String {
     if t.excluded.is_empty() {
         return String::new();
     }
+    let several = t.source_count > 1;
     let items: Vec<String> = t
         .excluded
         .iter()
-        .map(|e| format!("{}: {}", e.file, e.reason))
+        .map(|e| {
+            if several {
+                format!("{} ({}): {}", e.file, e.source, e.reason)
+            } else {
+                format!("{}: {}", e.file, e.reason)
+            }
+        })
         .collect();
     format!("Excluded: {}.", items.join("; "))
 }
