@@ -482,18 +482,25 @@ fn session(dir: &Path, name: &str, rows: &[(&str, f64, &str)]) -> String {
     write(&folder, "measurements.csv", &csv)
 }
 
+/// Day 1's photos: two holes at 4 mm/s, with their hashes.
+const DAY1: [(&str, f64, &str); 2] = [
+    ("v004/hole_0000.jpg", 2.0, "aa"),
+    ("v004/hole_0001.jpg", 2.2, "bb"),
+];
+
+/// Two sessions whose cameras both named a photo `v004/hole_0000.jpg`: day 1 with [`DAY1`],
+/// day 2 with one other photo.
+fn two_days(dir: &Path) -> (String, String) {
+    (
+        session(dir, "day1", &DAY1),
+        session(dir, "day2", &[("v004/hole_0000.jpg", 3.0, "cc")]),
+    )
+}
+
 #[test]
 fn sessions_sharing_file_names_keep_every_photo_and_the_same_photo_counts_once() {
     let dir = tempfile::tempdir().unwrap();
-    let day1 = session(
-        dir.path(),
-        "day1",
-        &[
-            ("v004/hole_0000.jpg", 2.0, "aa"),
-            ("v004/hole_0001.jpg", 2.2, "bb"),
-        ],
-    );
-    let day2 = session(dir.path(), "day2", &[("v004/hole_0000.jpg", 3.0, "cc")]);
+    let (day1, day2) = two_days(dir.path());
     let json = json_of(&table(&[&day1, &day2, "--format", "json"]));
     assert_eq!(json["groups"][0]["n"], 3, "different photos of one name");
     assert_eq!(json["groups"][0]["area_max_mm2"], 3.0);
@@ -510,14 +517,7 @@ fn sessions_sharing_file_names_keep_every_photo_and_the_same_photo_counts_once()
     assert_eq!(json_of(&o)["groups"][0]["n"], 2);
 
     // A copy of day 1's run elsewhere: the same photos by their hashes, each counted once.
-    let copy = session(
-        dir.path(),
-        "copy",
-        &[
-            ("v004/hole_0000.jpg", 2.0, "aa"),
-            ("v004/hole_0001.jpg", 2.2, "bb"),
-        ],
-    );
+    let copy = session(dir.path(), "copy", &DAY1);
     let o = table(&[&day1, &copy, &day2, "--format", "json"]);
     assert!(o.stderr.contains("2 duplicate"), "{}", o.stderr);
     let json = json_of(&o);
@@ -544,15 +544,7 @@ fn sessions_sharing_file_names_keep_every_photo_and_the_same_photo_counts_once()
 #[test]
 fn a_decision_applies_to_the_rows_of_that_file_in_every_session() {
     let dir = tempfile::tempdir().unwrap();
-    let day1 = session(
-        dir.path(),
-        "day1",
-        &[
-            ("v004/hole_0000.jpg", 2.0, "aa"),
-            ("v004/hole_0001.jpg", 2.2, "bb"),
-        ],
-    );
-    let day2 = session(dir.path(), "day2", &[("v004/hole_0000.jpg", 3.0, "cc")]);
+    let (day1, day2) = two_days(dir.path());
     let d = write(
         dir.path(),
         "d.csv",
