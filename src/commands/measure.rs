@@ -251,7 +251,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
         d.check_files(inputs.iter().map(|i| i.file.as_str()))?;
     }
     let csv_path = opts.out_dir.join("measurements.csv");
-    let run_json_path = opts.out_dir.join("run.json");
+    let run_json_path = opts.out_dir.join(batch::RUN_RECORD_FILE);
     // Fail on an unwritable output folder before spending minutes measuring.
     std::fs::create_dir_all(&opts.out_dir).map_err(|source| WriteError {
         path: opts.out_dir.clone(),
@@ -407,7 +407,7 @@ fn run_record<'a>(
         counts.insert(s.to_string(), n);
     }
     RunRecord {
-        tool: "orifice",
+        tool: batch::RUN_RECORD_TOOL,
         version: env!("CARGO_PKG_VERSION"),
         git_commit: GIT_COMMIT,
         command_line: &opts.command_line,
