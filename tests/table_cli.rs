@@ -419,3 +419,154 @@ fn bad_decisions_files_give_clear_errors_naming_the_file() {
     assert_eq!(o.code, 2);
     assert!(o.stderr.contains("none.csv"), "{}", o.stderr);
 }
+
+#[test]
+fn negative_or_non_finite_areas_and_velocities_are_errors_naming_file_line_and_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let head = "file,velocity_mm_s,status,r1_mm,r2_mm,area_mm2\nv4/a.jpg,4,ok,1,0.8,2.5\n";
+    let cases = [
+        ("v4/b.jpg,4,ok,1,0.8,-2\n", "area_mm2", "`-2`"),
+        ("v4/b.jpg,4,ok,1,0.8,inf\n", "area_mm2", "`inf`"),
+        ("v4/b.jpg,4,ok,1,0.8,NaN\n", "area_mm2", "`NaN`"),
+        ("v4/b.jpg,-40,ok,1,0.8,2.0\n", "velocity_mm_s", "`-40`"),
+        ("v4/b.jpg,NaN,ok,1,0.8,2.0\n", "velocity_mm_s", "`NaN`"),
+    ];
+    for (i, (row, column, value)) in cases.into_iter().enumerate() {
+        let name = format!("bad{i}.csv");
+        let m = write(dir.path(), &name, &format!("{head}{row}"));
+        let o = table(&[&m]);
+        assert_eq!(o.code, 2, "{row:?}: {}", o.stderr);
+        for says in [name.as_str(), "line 3", "v4/b.jpg", column, value] {
+            assert!(
+                o.stderr.contains(says),
+                "{row:?}: `{says}` missing from {}",
+                o.stderr
+            );
+        }
+        assert!(o.stdout.is_empty(), "{row:?}: no table");
+    }
+}
+
+#[test]
+fn a_file_without_r1_and_r2_names_the_missing_columns() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = write(
+        dir.path(),
+        "four.csv",
+        "file,status,area_mm2,velocity_mm_s\na,ok,2.5,4\nb,ok,2.0,40\n",
+    );
+    let o = table(&[&m]);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    assert!(
+        o.stderr.contains("four.csv") && o.stderr.contains("no column r1_mm, r2_mm"),
+        "{}",
+        o.stderr
+    );
+    assert!(!o.stderr.contains("no row has an area"), "{}", o.stderr);
+}
+
+/// A session folder as `measure` leaves it: `measurements.csv` and a `run.json` giving each
+/// photo's SHA-256.
+fn session(dir: &Path, name: &str, rows: &[(&str, f64, &str)]) -> String {
+    let folder = dir.join(name);
+    std::fs::create_dir_all(&folder).unwrap();
+    let mut csv = String::from("file,velocity_mm_s,status,r1_mm,r2_mm,area_mm2\n");
+    let mut inputs = Vec::new();
+    for (file, area, sha) in rows {
+        let r1 = (area / (std::f64::consts::PI * 0.8)).sqrt();
+        csv.push_str(&format!("{file},4,ok,{r1},{},{area}\n", 0.8 * r1));
+        inputs.push(serde_json::json!({"file": file, "sha256": sha}));
+    }
+    let record = serde_json::json!({"tool": "orifice", "inputs": inputs});
+    std::fs::write(folder.join("run.json"), record.to_string()).unwrap();
+    write(&folder, "measurements.csv", &csv)
+}
+
+/// Day 1's photos: two holes at 4 mm/s, with their hashes.
+const DAY1: [(&str, f64, &str); 2] = [
+    ("v004/hole_0000.jpg", 2.0, "aa"),
+    ("v004/hole_0001.jpg", 2.2, "bb"),
+];
+
+/// Two sessions whose cameras both named a photo `v004/hole_0000.jpg`: day 1 with [`DAY1`],
+/// day 2 with one other photo.
+fn two_days(dir: &Path) -> (String, String) {
+    (
+        session(dir, "day1", &DAY1),
+        session(dir, "day2", &[("v004/hole_0000.jpg", 3.0, "cc")]),
+    )
+}
+
+#[test]
+fn sessions_sharing_file_names_keep_every_photo_and_the_same_photo_counts_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let (day1, day2) = two_days(dir.path());
+    let json = json_of(&table(&[&day1, &day2, "--format", "json"]));
+    assert_eq!(json["groups"][0]["n"], 3, "different photos of one name");
+    assert_eq!(json["groups"][0]["area_max_mm2"], 3.0);
+    assert!(excluded(&json).is_empty());
+
+    // The same file twice, by another path: read once, with a warning.
+    let again = dir.path().join("day1/../day1/measurements.csv");
+    let o = table(&[&day1, again.to_str().unwrap(), "--format", "json"]);
+    assert!(
+        o.stderr.contains("duplicate") && o.stderr.contains("read once"),
+        "{}",
+        o.stderr
+    );
+    assert_eq!(json_of(&o)["groups"][0]["n"], 2);
+
+    // A copy of day 1's run elsewhere: the same photos by their hashes, each counted once.
+    let copy = session(dir.path(), "copy", &DAY1);
+    let o = table(&[&day1, &copy, &day2, "--format", "json"]);
+    assert!(o.stderr.contains("2 duplicate"), "{}", o.stderr);
+    let json = json_of(&o);
+    assert_eq!(json["groups"][0]["n"], 3);
+    let ex = json["excluded"].as_array().unwrap();
+    assert_eq!(ex.len(), 2);
+    assert!(ex.iter().all(|e| e["source"] == copy.as_str()), "{ex:?}");
+    assert!(
+        ex[0]["reason"]
+            .as_str()
+            .unwrap()
+            .starts_with("same photo (SHA-256) as v004/hole_0000.jpg in"),
+        "{ex:?}"
+    );
+
+    // Markdown names the source of each listed row when there are several.
+    let md = table(&[&day1, &copy]).stdout;
+    assert!(
+        md.contains(&format!("v004/hole_0000.jpg ({copy}): same photo")),
+        "{md}"
+    );
+}
+
+#[test]
+fn a_decision_applies_to_the_rows_of_that_file_in_every_session() {
+    let dir = tempfile::tempdir().unwrap();
+    let (day1, day2) = two_days(dir.path());
+    let d = write(
+        dir.path(),
+        "d.csv",
+        "file,decision,note\nv004/hole_0000.jpg,reject,smeared\n",
+    );
+    let json = json_of(&table(&[
+        &day1,
+        &day2,
+        "--format",
+        "json",
+        "--decisions",
+        &d,
+    ]));
+    assert_eq!(json["groups"][0]["n"], 1);
+    let sources: Vec<&str> = json["excluded"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["source"].as_str().unwrap())
+        .collect();
+    assert_eq!(sources, [day1.as_str(), day2.as_str()]);
+    assert!(excluded(&json)
+        .iter()
+        .all(|(f, r)| f == "v004/hole_0000.jpg" && r == "status rejected"));
+}

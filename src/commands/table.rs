@@ -5,8 +5,9 @@ use crate::decisions::{Decisions, DecisionsError};
 use crate::export::plot::{self, PlotFormat, PlotOptions};
 use crate::export::{self, table as fmt, WriteError};
 use crate::measurement::{Measurement, Status};
-use crate::stats::{self, ReviewRows, TableResult};
+use crate::stats::{self, ReviewRows, TableResult, TableSource};
 use serde::Deserialize;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 /// Output format of the table.
@@ -70,10 +71,17 @@ pub enum TableError {
     Write(#[from] WriteError),
 }
 
-/// Read a measurements file for the table: it needs the columns `file`, `status` and
-/// `area_mm2`; `velocity_mm_s`, `r1_mm`, `r2_mm` and `area_se_mm2` are read when present (a hole
-/// counts only with all three of area, r1 and r2), other columns are ignored, so hand-made
-/// tables and files from before a column existed work too.
+/// The columns a measurements file must have for the table.
+pub const REQUIRED_COLUMNS: [&str; 5] = ["file", "status", "area_mm2", "r1_mm", "r2_mm"];
+
+/// Read a measurements file for the table: it needs the columns `file`, `status`, `area_mm2`,
+/// `r1_mm` and `r2_mm` (Table 3 gives the mean r1 and r2 beside the areas, so a hole counts only
+/// with all three); `velocity_mm_s` and `area_se_mm2` are read when present, other columns are
+/// ignored, so hand-made tables and files from before a column existed work too.
+///
+/// An area, radius or velocity that is negative or not finite is an error naming the line, the
+/// row's `file` and the value: such a row would otherwise become A_m, a group of its own or
+/// the `unknown` velocity without a word.
 pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
     let bad = |message: String| TableError::Input {
         path: path.display().to_string(),
@@ -85,15 +93,16 @@ pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
         .map_err(|e| bad(e.to_string()))?;
     let headers = r.headers().map_err(|e| bad(e.to_string()))?.clone();
     let col = |n: &str| headers.iter().position(|h| h == n);
-    let missing: Vec<&str> = ["file", "status", "area_mm2"]
+    let missing: Vec<&str> = REQUIRED_COLUMNS
         .into_iter()
         .filter(|c| col(c).is_none())
         .collect();
     if !missing.is_empty() {
         return Err(bad(format!(
-            "not a measurements file: no column {} (found: {})",
+            "not a measurements file: no column {} (found: {}; the table needs {})",
             missing.join(", "),
-            headers.iter().collect::<Vec<_>>().join(", ")
+            headers.iter().collect::<Vec<_>>().join(", "),
+            REQUIRED_COLUMNS.join(", ")
         )));
     }
     let (file_c, status_c, area_c) = (col("file"), col("status"), col("area_mm2"));
@@ -113,19 +122,62 @@ pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
                 .map(Some)
                 .map_err(|_| bad(format!("line {line}: {name} is not a number: `{s}`")))
         };
+        // Sizes and speeds: a finite number, zero or more.
+        let magnitude = |c: Option<usize>, name: &str| -> Result<Option<f64>, TableError> {
+            match number(c, name)? {
+                Some(v) if !(v.is_finite() && v >= 0.0) => Err(bad(format!(
+                    "line {line} ({}): {name} must be a finite number ≥ 0, got `{}`",
+                    cell(file_c),
+                    cell(c)
+                ))),
+                v => Ok(v),
+            }
+        };
         // The status names are serde's, as measurements.csv writes them.
         let status = Status::deserialize(serde::de::value::StrDeserializer::<
             serde::de::value::Error,
         >::new(cell(status_c)))
         .map_err(|e| bad(format!("line {line}: status: {e}")))?;
-        let mut m = Measurement::empty(cell(file_c), number(vel_c, "velocity_mm_s")?, status);
-        m.area_mm2 = number(area_c, "area_mm2")?;
-        m.r1_mm = number(r1_c, "r1_mm")?;
-        m.r2_mm = number(r2_c, "r2_mm")?;
+        let mut m = Measurement::empty(cell(file_c), magnitude(vel_c, "velocity_mm_s")?, status);
+        m.area_mm2 = magnitude(area_c, "area_mm2")?;
+        m.r1_mm = magnitude(r1_c, "r1_mm")?;
+        m.r2_mm = magnitude(r2_c, "r2_mm")?;
         m.area_se_mm2 = number(area_se_c, "area_se_mm2")?;
         rows.push(m);
     }
     Ok(rows)
+}
+
+/// Read every measurements file, each with its photos' hashes from the `run.json` beside it
+/// (when an orifice run wrote it). A file given twice (the same file by its canonical path) is
+/// read once; the warnings for those come back beside the sources.
+pub fn read_sources(inputs: &[PathBuf]) -> Result<(Vec<TableSource>, Vec<String>), TableError> {
+    let mut sources: Vec<TableSource> = Vec::new();
+    let mut warnings = Vec::new();
+    let mut read: HashMap<PathBuf, String> = HashMap::new();
+    for p in inputs {
+        let name = p.display().to_string();
+        let canonical = std::fs::canonicalize(p).unwrap_or_else(|_| p.clone());
+        if let Some(first) = read.get(&canonical) {
+            warnings.push(format!(
+                "warning: {name} is a duplicate of {first}, given before: read once"
+            ));
+            continue;
+        }
+        read.insert(canonical, name.clone());
+        let dir = p.parent().unwrap_or(Path::new(""));
+        let dir = if dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            dir
+        };
+        sources.push(TableSource {
+            rows: read_for_table(p)?,
+            photo_sha256: crate::batch::run_input_hashes(dir),
+            name,
+        });
+    }
+    Ok((sources, warnings))
 }
 
 /// Render a table result in a format.
@@ -163,14 +215,12 @@ pub fn write_plot(t: &TableResult, path: &Path) -> Result<(), TableError> {
 /// Every input and the decisions file are read, and the decisions applied, before anything is
 /// written.
 pub fn run(opts: &TableOptions) -> Result<(TableResult, String), TableError> {
-    let mut sources = Vec::new();
-    for p in &opts.inputs {
-        sources.push((p.display().to_string(), read_for_table(p)?));
-    }
+    let (mut sources, repeated) = read_sources(&opts.inputs)?;
     if let Some(path) = &opts.decisions {
-        Decisions::read(path)?.apply(sources.iter_mut().flat_map(|(_, rows)| rows.iter_mut()))?;
+        Decisions::read(path)?.apply(sources.iter_mut().flat_map(|s| s.rows.iter_mut()))?;
     }
-    let t = stats::table_from_sources(&sources, opts.alpha, opts.review);
+    let mut t = stats::table_from_runs(&sources, opts.alpha, opts.review);
+    t.notes.splice(0..0, repeated);
     let text = render(&t, opts.format, opts.decimals);
     if let Some(out) = &opts.out {
         export::write_atomic(out, |w| w.write_all(text.as_bytes()))?;
@@ -206,12 +256,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn hand_made_tables_need_only_three_columns() {
+    fn hand_made_tables_need_only_five_columns() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("m.csv");
         std::fs::write(
             &p,
-            "file,status,area_mm2,velocity_mm_s\na,ok,2.5,4\nb,no_hole,,4\n",
+            "file,status,area_mm2,r1_mm,r2_mm\na,ok,2.5,1,0.8\nb,no_hole,,,\n",
         )
         .unwrap();
         let rows = read_for_table(&p).unwrap();
@@ -223,7 +273,7 @@ mod tests {
             err.contains("m.csv") && err.contains("status, area_mm2"),
             "{err}"
         );
-        std::fs::write(&p, "file,status,area_mm2\na,ok,big\n").unwrap();
+        std::fs::write(&p, "file,status,area_mm2,r1_mm,r2_mm\na,ok,big,1,1\n").unwrap();
         let err = read_for_table(&p).unwrap_err().to_string();
         assert!(err.contains("line 2") && err.contains("`big`"), "{err}");
     }
@@ -234,8 +284,8 @@ mod tests {
         let p = dir.path().join("m.csv");
         std::fs::write(
             &p,
-            "file,status,area_mm2,area_se_mm2\na,ok,2.5,0.01\nb,review,2.0,0.3\nc,no_hole,,\n\
-             d,rejected,1.0,\ne,error,,\n",
+            "file,status,area_mm2,area_se_mm2,r1_mm,r2_mm\na,ok,2.5,0.01,1,1\nb,review,2.0,0.3,1,1\n\
+             c,no_hole,,,,\nd,rejected,1.0,,1,1\ne,error,,,,\n",
         )
         .unwrap();
         let rows = read_for_table(&p).unwrap();
@@ -251,7 +301,7 @@ mod tests {
                 (Status::Error, None),
             ]
         );
-        std::fs::write(&p, "file,status,area_mm2\na,fine,2.5\n").unwrap();
+        std::fs::write(&p, "file,status,area_mm2,r1_mm,r2_mm\na,fine,2.5,1,1\n").unwrap();
         let err = read_for_table(&p).unwrap_err().to_string();
         assert!(
             err.contains("m.csv: line 2: status")
