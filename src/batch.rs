@@ -604,7 +604,11 @@ pub fn measure_image(
             let reasons = segment::review_reasons(&fit, cfg.max_area_se_pct);
             if !reasons.is_empty() {
                 row.status = Status::Review;
-                row.message = reasons.join("; ");
+                row.message = reasons
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join("; ");
             }
             (row, Some(fit))
         }

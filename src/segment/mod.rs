@@ -186,34 +186,79 @@ pub const RIVAL_EVIDENCE_RATIO: f64 = 0.7;
 /// not to be trusted that far.
 pub const REVIEW_RIM_COVERAGE: f64 = 0.7;
 
-/// Why a measured hole should be looked at by a person before it enters Table 3; empty when the
-/// evidence pins it down. `max_area_se_pct` is the largest relative standard error of the area
-/// (from the rim evidence alone, %) that is trusted.
-pub fn review_reasons(fit: &HoleFit, max_area_se_pct: f64) -> Vec<String> {
+/// Why a measured hole should be looked at by a person before it enters Table 3.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ReviewReason {
+    /// The rim was found on less than [`REVIEW_RIM_COVERAGE`] of the perimeter.
+    Extrapolated {
+        /// The rim coverage, in [0, 1].
+        rim_coverage: f64,
+    },
+    /// The area's relative standard error is above the trusted one.
+    UncertainArea {
+        /// The area's relative SE from the rim evidence, %.
+        area_se_pct: f64,
+        /// The largest trusted (`--max-area-se-pct`), %.
+        max_area_se_pct: f64,
+    },
+    /// A distinct hole's rim is confirmed with nearly as much evidence.
+    Rival(Rival),
+    /// With a scale, the size is implausible for the needle.
+    ImplausibleSize,
+}
+
+impl fmt::Display for ReviewReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ReviewReason::Extrapolated { rim_coverage } => write!(
+                f,
+                "rim found on only {:.0} % of the perimeter; the rest is extrapolated",
+                100.0 * rim_coverage
+            ),
+            ReviewReason::UncertainArea {
+                area_se_pct,
+                max_area_se_pct,
+            } => write!(
+                f,
+                "area standard error {area_se_pct:.2} % is above {max_area_se_pct} %"
+            ),
+            ReviewReason::Rival(r) => write!(
+                f,
+                "another hole at ({:.0}, {:.0}) has {:.0} % of this rim's evidence",
+                r.ellipse.center_x_px,
+                r.ellipse.center_y_px,
+                100.0 * r.evidence_ratio
+            ),
+            ReviewReason::ImplausibleSize => {
+                f.write_str("the hole's size is implausible for the needle")
+            }
+        }
+    }
+}
+
+/// Every reason a measured hole should be looked at by a person before it enters Table 3;
+/// empty when the evidence pins it down. `max_area_se_pct` is the largest relative standard
+/// error of the area (from the rim evidence alone, %) that is trusted.
+pub fn review_reasons(fit: &HoleFit, max_area_se_pct: f64) -> Vec<ReviewReason> {
     let mut reasons = Vec::new();
     if fit.rim_coverage < REVIEW_RIM_COVERAGE {
-        reasons.push(format!(
-            "rim found on only {:.0} % of the perimeter; the rest is extrapolated",
-            100.0 * fit.rim_coverage
-        ));
+        reasons.push(ReviewReason::Extrapolated {
+            rim_coverage: fit.rim_coverage,
+        });
     }
     let area_se_pct = 100.0 * fit.uncertainty.area_se_px2 / fit.ellipse.area_px2();
     // An undetermined SE (NaN) is no better than a large one.
     if area_se_pct.is_nan() || area_se_pct > max_area_se_pct {
-        reasons.push(format!(
-            "area standard error {area_se_pct:.2} % is above {max_area_se_pct} %"
-        ));
+        reasons.push(ReviewReason::UncertainArea {
+            area_se_pct,
+            max_area_se_pct,
+        });
     }
-    if let Some(r) = &fit.rival {
-        reasons.push(format!(
-            "another hole at ({:.0}, {:.0}) has {:.0} % of this rim's evidence",
-            r.ellipse.center_x_px,
-            r.ellipse.center_y_px,
-            100.0 * r.evidence_ratio
-        ));
+    if let Some(r) = fit.rival {
+        reasons.push(ReviewReason::Rival(r));
     }
     if fit.flags.contains(&Flag::ImplausibleSize) {
-        reasons.push("the hole's size is implausible for the needle".to_string());
+        reasons.push(ReviewReason::ImplausibleSize);
     }
     reasons
 }
@@ -882,6 +927,60 @@ mod tests {
             let img = image_from(w, h, 7, 0);
             let _ = find_hole(&img, &SegmentOptions::default());
         }
+    }
+
+    #[test]
+    fn review_reasons_name_each_doubt_and_none_for_a_clean_fit() {
+        let ellipse = Ellipse::new(100.0, 100.0, 50.0, 40.0, 0.0);
+        let clean = HoleFit {
+            ellipse,
+            fit_rms_px: 0.1,
+            rim_coverage: 0.95,
+            flags: vec![],
+            polarity: Polarity::Dark,
+            rim: vec![],
+            area_rim_px2: ellipse.area_px2(),
+            irregularity_pct: 0.0,
+            rim_evidence: 1.0,
+            uncertainty: Uncertainty {
+                r1_se_px: 0.1,
+                r2_se_px: 0.1,
+                area_se_px2: 0.001 * ellipse.area_px2(),
+            },
+            rival: None,
+        };
+        assert!(review_reasons(&clean, 1.0).is_empty());
+        let doubtful = HoleFit {
+            rim_coverage: 0.6,
+            flags: vec![Flag::ImplausibleSize],
+            uncertainty: Uncertainty {
+                area_se_px2: f64::NAN,
+                ..clean.uncertainty
+            },
+            rival: Some(Rival {
+                ellipse: ellipse.translated(300.0, 0.0),
+                evidence_ratio: 0.8,
+            }),
+            ..clean.clone()
+        };
+        let reasons = review_reasons(&doubtful, 1.0);
+        assert_eq!(reasons.len(), 4, "{reasons:?}");
+        let text: Vec<String> = reasons.iter().map(ToString::to_string).collect();
+        assert!(
+            text[0].contains("60 %") && text[0].contains("extrapolated"),
+            "{text:?}"
+        );
+        assert!(
+            text[1].contains("above 1 %"),
+            "an undetermined SE is doubtful: {text:?}"
+        );
+        assert!(
+            text[2].contains("(400, 100)") && text[2].contains("80 %"),
+            "{text:?}"
+        );
+        assert!(text[3].contains("implausible"), "{text:?}");
+        // The threshold is the user's: a 0.1 % SE is too much at 0.05 %.
+        assert_eq!(review_reasons(&clean, 0.05).len(), 1);
     }
 
     #[test]
