@@ -252,12 +252,26 @@ mod tests {
             let mut ours = data;
             let lab = fill_holes_and_label(&mut ours, w, h);
             prop_assert_eq!(&ours, &expected);
-            let img = GrayImage::from_raw(w as u32, h as u32, expected).unwrap();
-            let reference = connected_components(&img, Connectivity::Eight, Luma([0u8]));
-            prop_assert_eq!(lab.labels.as_raw(), reference.as_raw());
-            prop_assert_eq!(lab.count, reference.as_raw().iter().copied().max().unwrap_or(0));
+            // imageproc 0.27's connected_components panics on a 1×1 image whose pixel is set;
+            // that case is checked on its own below.
+            if w * h > 1 {
+                let img = GrayImage::from_raw(w as u32, h as u32, expected).unwrap();
+                let reference = connected_components(&img, Connectivity::Eight, Luma([0u8]));
+                prop_assert_eq!(lab.labels.as_raw(), reference.as_raw());
+                prop_assert_eq!(lab.count, reference.as_raw().iter().copied().max().unwrap_or(0));
+            }
             let in_runs: u32 = lab.runs.iter().map(|r| r.x1 - r.x0).sum();
             prop_assert_eq!(in_runs as usize, lab.labels.as_raw().iter().filter(|&&l| l != 0).count());
+        }
+    }
+
+    #[test]
+    fn a_single_pixel_is_one_component_or_none() {
+        for (v, count) in [(255u8, 1), (0, 0)] {
+            let mut m = vec![v];
+            let lab = fill_holes_and_label(&mut m, 1, 1);
+            assert_eq!(lab.count, count);
+            assert_eq!(lab.labels.as_raw(), &vec![count]);
         }
     }
 
