@@ -11,7 +11,8 @@ const EXIT_STATUS: &str = "\
 Exit status:
   0  no row is `error` (`ok`, `review`, `no_hole` and `rejected` rows only)
   1  at least one row is `error` (the others are still written), or an output could not be written
-  2  usage error: bad flags, a bad manifest or decisions file, a missing input argument";
+  2  usage error: bad flags, a bad manifest or decisions file, a missing input argument, an --out
+     that holds a previous run (without --overwrite) or that another run is writing into";
 
 const GENERAL_EXIT: &str = "\
 Exit status: 0 success; 1 a failure of the work itself (error rows, a FAIL calibration check, no
@@ -348,9 +349,15 @@ pub struct MeasureArgs {
     /// component such as v40, v040, 40mm_s, 40mmps or 40mm-s.
     #[arg(long, value_name = "MM_S", allow_negative_numbers = true)]
     pub velocity: Option<f64>,
-    /// Output folder for measurements.csv, run.json and overlays/.
+    /// Output folder for measurements.csv, run.json, table.* and overlays/. It holds one run:
+    /// a folder with a previous run is refused unless --overwrite, and so is a folder another
+    /// run is writing into (its .orifice.lock is held).
     #[arg(long, value_name = "DIR", default_value = "orifice-out")]
     pub out: PathBuf,
+    /// Replace the previous run in --out: first remove its files (measurements.csv, run.json,
+    /// table.*, its overlays, temporary files), and only those; other files stay.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Write one PNG per image under overlays/: the ellipse, rim points used (green) and
     /// rejected (red), centre, axes and area.
     #[arg(long)]
@@ -594,6 +601,7 @@ impl MeasureArgs {
             checkpoint_interval: orifice::commands::measure::DEFAULT_CHECKPOINT_INTERVAL,
             review: review_rows(self.include_review),
             decisions: self.decisions,
+            overwrite: self.overwrite,
         })
     }
 }

@@ -3,6 +3,7 @@
 mod cli;
 
 use cli::Command;
+use orifice::commands::out_folder::OutFolderError;
 use orifice::commands::{fit, measure};
 use std::io::{IsTerminal, Write};
 use std::process::ExitCode;
@@ -55,7 +56,10 @@ fn run_measure(args: cli::MeasureArgs, command_line: Vec<String>) -> u8 {
             e @ (measure::MeasureError::Config(_)
             | measure::MeasureError::NothingToMeasure(_)
             | measure::MeasureError::Decisions(_)
-            | measure::MeasureError::DecisionsDoNotFit { .. }),
+            | measure::MeasureError::DecisionsDoNotFit { .. }
+            | measure::MeasureError::OutFolder(
+                OutFolderError::HoldsRun { .. } | OutFolderError::Locked { .. },
+            )),
         ) => fail(USAGE, e),
         Err(e) => fail(FAILED, e),
     }

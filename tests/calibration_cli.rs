@@ -79,6 +79,7 @@ fn measure_takes_the_scale_from_the_calibration_file() {
             "--calibration",
         ])
         .arg(&cal)
+        .arg("--overwrite")
         .arg("--out")
         .arg(&out)
         .output()
@@ -96,6 +97,7 @@ fn measure_takes_the_scale_from_the_calibration_file() {
             "--calibration",
         ])
         .arg(&cal)
+        .arg("--overwrite")
         .arg("--out")
         .arg(&out)
         .output()

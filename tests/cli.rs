@@ -655,11 +655,155 @@ fn the_output_folder_is_not_measured_on_the_next_run() {
     std::fs::copy(&frame, dir.join("hole.jpg")).unwrap();
     let out = dir.join("orifice-out");
     for _ in 0..2 {
-        let o = measure(&[s(&dir), "--overlays", "--out", s(&out)]);
+        let o = measure(&[s(&dir), "--overlays", "--overwrite", "--out", s(&out)]);
         assert_eq!(o.code, 0, "{}", o.stderr);
     }
     let files: Vec<String> = rows_of(&out).iter().map(|r| r["file"].clone()).collect();
     assert_eq!(files, ["hole.jpg"]);
+}
+
+/// Issue 12, item 3: a second run into a folder that holds a run is refused, and leaves it as it
+/// was.
+#[test]
+fn a_second_run_into_the_same_out_is_refused_and_touches_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let args = ["samples/standard/v004", "--velocity", "4", "--overlays"];
+    let o = measure(&[&args[..], &["--out", s(&out)]].concat());
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let before: Vec<(String, Vec<u8>)> = files_under(&out)
+        .into_iter()
+        .map(|f| (f.clone(), std::fs::read(out.join(&f)).unwrap()))
+        .collect();
+    assert!(before.iter().any(|(f, _)| f == "table.md"), "{before:?}");
+    let o = measure(&["samples/standard/v004/hole_0000.jpg", "--out", s(&out)]);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    assert!(
+        o.stderr.contains(s(&out))
+            && o.stderr.contains("previous orifice run")
+            && o.stderr.contains("--overwrite")
+            && o.stderr.contains("another --out"),
+        "{}",
+        o.stderr
+    );
+    assert!(o.stdout.is_empty(), "{}", o.stdout);
+    let after: Vec<(String, Vec<u8>)> = files_under(&out)
+        .into_iter()
+        .map(|f| (f.clone(), std::fs::read(out.join(&f)).unwrap()))
+        .collect();
+    assert!(before == after, "the refused run changed the folder");
+}
+
+/// `--overwrite` removes the previous run's files, an overlay whose input is gone included, and
+/// nothing else.
+#[test]
+fn overwrite_removes_the_previous_runs_files_and_only_those() {
+    let tmp = tempfile::tempdir().unwrap();
+    let photos = tmp.path().join("photos");
+    std::fs::create_dir_all(photos.join("day1")).unwrap();
+    let standard = repo().join("samples/standard/v004");
+    for f in ["hole_0000.jpg", "hole_0004.jpg"] {
+        std::fs::copy(standard.join(f), photos.join("day1").join(f)).unwrap();
+    }
+    let out = tmp.path().join("out");
+    let o = measure(&[
+        s(&photos),
+        "--velocity",
+        "4",
+        "--overlays",
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    assert!(out.join("table.md").exists() && out.join("overlays/day1/hole_0004.jpg.png").exists());
+    std::fs::write(out.join("notes.txt"), "slide 3 was dusty").unwrap();
+    std::fs::write(out.join(".orifice-left.tmp"), "").unwrap();
+    std::fs::remove_file(photos.join("day1/hole_0004.jpg")).unwrap();
+    // Without velocities or overlays: nothing of the first run may stay beside the new CSV.
+    let o = measure(&[
+        s(&photos),
+        "--velocity",
+        "4",
+        "--overwrite",
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    assert_eq!(
+        files_under(&out),
+        [
+            "measurements.csv",
+            "notes.txt",
+            "run.json",
+            "table.csv",
+            "table.json",
+            "table.md"
+        ]
+    );
+    assert_eq!(rows_of(&out).len(), 1);
+    let o = measure(&[s(&photos), "--overwrite", "--out", s(&out)]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    assert_eq!(
+        files_under(&out),
+        ["measurements.csv", "notes.txt", "run.json"],
+        "the old tables go even when the new run writes none"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "slide 3 was dusty"
+    );
+}
+
+/// Issue 12, item 7: a run into a folder whose lock another process holds stops at once.
+#[test]
+fn a_held_lock_stops_a_second_run_at_once_naming_the_lock() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let lock_path = out.join(".orifice.lock");
+    let lock = std::fs::File::create(&lock_path).unwrap();
+    lock.lock().unwrap();
+    let o = measure(&["samples/standard", "--out", s(&out)]);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    assert!(
+        o.stderr.contains(s(&lock_path)) && o.stderr.contains("if no other run is active"),
+        "{}",
+        o.stderr
+    );
+    assert_eq!(files_under(&out), [".orifice.lock"], "nothing written");
+    // A lock file whose OS lock is gone was left by a killed run: the next run takes it over,
+    // and removes it when done.
+    drop(lock);
+    let o = measure(&["samples/standard/v004/hole_0000.jpg", "--out", s(&out)]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    assert!(!lock_path.exists());
+    assert!(out.join("measurements.csv").exists());
+}
+
+/// Issue 12, item 6: an output folder that cannot be written to fails before any measuring.
+#[cfg(unix)]
+#[test]
+fn an_unwritable_out_fails_before_measuring() {
+    use std::os::unix::fs::PermissionsExt;
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::set_permissions(&out, std::fs::Permissions::from_mode(0o555)).unwrap();
+    // Root writes anywhere: then the folder is not unwritable and there is nothing to test.
+    if std::fs::write(out.join("probe"), "").is_ok() {
+        eprintln!("skipped: the folder is writable despite its mode (running as root?)");
+        return;
+    }
+    let o = measure(&["samples/standard", "--out", s(&out)]);
+    std::fs::set_permissions(&out, std::fs::Permissions::from_mode(0o755)).unwrap();
+    assert_eq!(o.code, 1, "{}", o.stderr);
+    assert!(
+        o.stderr.contains(s(&out.join(".orifice.lock"))) && o.stderr.contains("ermission denied"),
+        "{}",
+        o.stderr
+    );
+    assert!(o.stdout.is_empty(), "nothing was measured: {}", o.stdout);
+    assert!(files_under(&out).is_empty());
 }
 
 #[test]
@@ -781,7 +925,7 @@ fn velocity_comes_from_the_path_then_the_flag_then_the_manifest() {
     );
     assert!(rows_of(&out).iter().all(|r| r["status"] == "ok"));
 
-    let o = measure(&[s(&dir), "--velocity", "7", "--out", s(&out)]);
+    let o = measure(&[s(&dir), "--velocity", "7", "--overwrite", "--out", s(&out)]);
     assert_eq!(o.code, 0, "{}", o.stderr);
     assert!(
         velocities(&out).iter().all(|(_, v)| *v == Some(7.0)),
@@ -803,6 +947,7 @@ fn velocity_comes_from_the_path_then_the_flag_then_the_manifest() {
         "7",
         "--scale",
         "100",
+        "--overwrite",
         "--out",
         s(&out),
     ]);

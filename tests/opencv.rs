@@ -253,6 +253,7 @@ fn the_rust_backend_is_at_least_as_accurate_as_opencv() {
                 checkpoint_interval: orifice::commands::measure::DEFAULT_CHECKPOINT_INTERVAL,
                 review: orifice::stats::ReviewRows::Exclude,
                 decisions: None,
+                overwrite: false,
             };
             let report =
                 orifice::commands::measure::run(&opts, &orifice::commands::measure::NoProgress)

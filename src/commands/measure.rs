@@ -1,5 +1,7 @@
 //! `orifice measure`: a folder of photos in, `measurements.csv`, `run.json` and overlays out.
 
+use super::out_folder::{self, OutFolderError, OutputLock};
+use super::table::TABLE_FILES;
 use crate::batch::{self, InputFile, Manifest, MeasureConfig, Outcome, RunRow};
 use crate::decisions::{Applied, Decisions, DecisionsError};
 use crate::export::{self, WriteError};
@@ -33,7 +35,16 @@ pub struct MeasureOptions {
     /// A decisions file applied to the measured rows before measurements.csv and Table 3 are
     /// written (`--decisions`).
     pub decisions: Option<PathBuf>,
+    /// Replace a previous run in `out_dir` (`--overwrite`): its files are removed first (see
+    /// [`out_folder::remove_previous_run`]). Without it such a folder is refused.
+    pub overwrite: bool,
 }
+
+/// The measurement table a run writes into its output folder.
+pub const MEASUREMENTS_FILE: &str = "measurements.csv";
+
+/// The folder under the output folder that holds the overlays.
+pub const OVERLAY_DIR: &str = "overlays";
 
 /// A long batch saves what it has this often (with `complete: false` in run.json), so an
 /// interrupted run keeps its finished rows.
@@ -67,6 +78,10 @@ pub enum MeasureError {
     /// An output could not be written.
     #[error(transparent)]
     Write(#[from] WriteError),
+    /// The output folder holds a previous run, another run is writing into it, or it cannot be
+    /// written to (found before anything is measured).
+    #[error(transparent)]
+    OutFolder(#[from] OutFolderError),
     /// Nothing to measure.
     #[error("no images found in {0}")]
     NothingToMeasure(String),
@@ -250,14 +265,17 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     if let Some(d) = &decisions {
         d.check_files(inputs.iter().map(|i| i.file.as_str()))?;
     }
-    let csv_path = opts.out_dir.join("measurements.csv");
+    let csv_path = opts.out_dir.join(MEASUREMENTS_FILE);
     let run_json_path = opts.out_dir.join(batch::RUN_RECORD_FILE);
-    // Fail on an unwritable output folder before spending minutes measuring.
+    // Fail on an unwritable output folder before spending minutes measuring: creating the lock
+    // file is the test write. The lock is held until this function returns, on every path.
     std::fs::create_dir_all(&opts.out_dir).map_err(|source| WriteError {
         path: opts.out_dir.clone(),
         source,
     })?;
-    let overlay_dir = opts.out_dir.join("overlays");
+    let _lock = OutputLock::acquire(&opts.out_dir)?;
+    out_folder::prepare(&opts.out_dir, opts.overwrite)?;
+    let overlay_dir = opts.out_dir.join(OVERLAY_DIR);
     let overlay_errors = Mutex::new(Vec::<String>::new());
     let manifest_record = opts.manifest.as_ref().map(|p| FileRecord {
         path: p.display().to_string(),
@@ -578,8 +596,10 @@ pub fn summary(report: &MeasureReport) -> String {
         let dir = report.csv_path.parent().unwrap_or(Path::new(""));
         let _ = writeln!(
             s,
-            "         {} (and table.csv, table.json)",
-            dir.join("table.md").display()
+            "         {} (and {}, {})",
+            dir.join(TABLE_FILES[0]).display(),
+            TABLE_FILES[1],
+            TABLE_FILES[2]
         );
     }
     s
@@ -624,9 +644,10 @@ mod tests {
             checkpoint_interval: Duration::ZERO,
             review: ReviewRows::Exclude,
             decisions: None,
+            overwrite: false,
         };
         let watcher = Watcher {
-            csv: out.join("measurements.csv"),
+            csv: out.join(MEASUREMENTS_FILE),
             rows_seen: Mutex::new(vec![]),
         };
         let report = run(&opts, &watcher).unwrap();

@@ -5,5 +5,6 @@ pub mod crosscheck;
 pub mod fit;
 pub mod fracture_work;
 pub mod measure;
+pub mod out_folder;
 pub mod simulate;
 pub mod table;

@@ -231,8 +231,11 @@ pub fn run(opts: &TableOptions) -> Result<(TableResult, String), TableError> {
     Ok((t, text))
 }
 
-/// Write `table.md`, `table.csv` and `table.json` into a folder (what `measure` does at the end
-/// of a run with velocities); returns the Markdown.
+/// The files [`write_tables`] writes: Markdown, CSV and JSON, in that order.
+pub const TABLE_FILES: [&str; 3] = ["table.md", "table.csv", "table.json"];
+
+/// Write [`TABLE_FILES`] into a folder (what `measure` does at the end of a run with
+/// velocities); returns the Markdown.
 pub fn write_tables(
     dir: &Path,
     rows: &[Measurement],
@@ -241,11 +244,10 @@ pub fn write_tables(
 ) -> Result<String, WriteError> {
     let t = stats::table(rows, alpha, review);
     let md = fmt::markdown(&t, 3);
-    for (name, text) in [
-        ("table.md", md.clone()),
-        ("table.csv", fmt::csv(&t)),
-        ("table.json", fmt::json(&t)),
-    ] {
+    for (name, text) in TABLE_FILES
+        .into_iter()
+        .zip([md.clone(), fmt::csv(&t), fmt::json(&t)])
+    {
         export::write_atomic(&dir.join(name), |w| w.write_all(text.as_bytes()))?;
     }
     Ok(md)

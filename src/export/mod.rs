@@ -26,6 +26,22 @@ pub struct WriteError {
     pub source: std::io::Error,
 }
 
+/// How the name of [`write_atomic`]'s temporary file starts; with [`TEMP_SUFFIX`], it tells a
+/// file left by an interrupted write from anything a person keeps in the folder.
+pub const TEMP_PREFIX: &str = ".orifice-";
+
+/// How the name of [`write_atomic`]'s temporary file ends.
+pub const TEMP_SUFFIX: &str = ".tmp";
+
+/// Whether `name` is one of [`write_atomic`]'s temporary files (`.orifice-*.tmp`).
+pub fn is_temp_file_name(name: &std::ffi::OsStr) -> bool {
+    name.to_str().is_some_and(|n| {
+        n.len() > TEMP_PREFIX.len() + TEMP_SUFFIX.len()
+            && n.starts_with(TEMP_PREFIX)
+            && n.ends_with(TEMP_SUFFIX)
+    })
+}
+
 /// Write a file atomically: the content goes to a temporary file beside `path`, which is then
 /// renamed into place (a rename within one folder is atomic on POSIX and NTFS).
 pub fn write_atomic(
@@ -42,7 +58,7 @@ pub fn write_atomic(
     };
     std::fs::create_dir_all(dir).map_err(err)?;
     let mut builder = tempfile::Builder::new();
-    builder.prefix(".orifice-").suffix(".tmp");
+    builder.prefix(TEMP_PREFIX).suffix(TEMP_SUFFIX);
     // Results are for sharing: the usual rw-r--r--, not the temporary file's private 0600.
     #[cfg(unix)]
     {
