@@ -88,7 +88,20 @@ pub fn read_manifest(path: &Path) -> Result<Manifest, ConfigError> {
         .map_err(|e| bad(e.to_string()))?;
     let headers = reader.headers().map_err(|e| bad(e.to_string()))?.clone();
     let col = |name: &str| headers.iter().position(|h| h == name);
-    let file_col = col("file").ok_or_else(|| bad("has no `file` column".into()))?;
+    let file_col = col("file").ok_or_else(|| {
+        let found: Vec<&str> = headers.iter().collect();
+        // A `;`- or tab-separated file reads as one column holding the whole header line.
+        let hint = match found.as_slice() {
+            [one] if one.contains(';') || one.contains('\t') => {
+                "; the columns must be separated by commas"
+            }
+            _ => "",
+        };
+        bad(format!(
+            "has no `file` column (its header line is `{}`{hint})",
+            found.join(",")
+        ))
+    })?;
     let (vel_col, scale_col, zoom_col) = (col("velocity_mm_s"), col("px_per_mm"), col("zoom"));
     let base = path.parent().unwrap_or(Path::new(""));
     let mut entries = BTreeMap::new();
@@ -877,10 +890,22 @@ mod tests {
             .to_string();
         assert!(err.contains("bad.csv") && err.contains("line 2"), "{err}");
         std::fs::write(root.join("nofile.csv"), "name\na.jpg\n").unwrap();
-        assert!(read_manifest(&root.join("nofile.csv"))
+        let err = read_manifest(&root.join("nofile.csv"))
             .unwrap_err()
-            .to_string()
-            .contains("`file` column"));
+            .to_string();
+        assert!(
+            err.contains("`file` column") && err.contains("`name`"),
+            "{err}"
+        );
+        // A semicolon-separated manifest shows what was read and why.
+        std::fs::write(root.join("semi.csv"), "file;velocity_mm_s\na.jpg;40\n").unwrap();
+        let err = read_manifest(&root.join("semi.csv"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("`file;velocity_mm_s`") && err.contains("separated by commas"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -106,6 +106,10 @@ fn stats_clause(tr: &Trend) -> String {
     )
 }
 
+/// At most this many left-out rows are named in the Markdown table (and so in `measure`'s
+/// summary); the rest are counted. Every one is in table.json.
+pub const EXCLUDED_NAMED: usize = 20;
+
 /// Rows left out, in one line (empty when none). When the rows come from more than one input,
 /// each names its input, since the same `file` may be a different photo in each session.
 fn excluded_line(t: &TableResult) -> String {
@@ -113,9 +117,10 @@ fn excluded_line(t: &TableResult) -> String {
         return String::new();
     }
     let several = t.source_count > 1;
-    let items: Vec<String> = t
+    let mut items: Vec<String> = t
         .excluded
         .iter()
+        .take(EXCLUDED_NAMED)
         .map(|e| {
             if several {
                 format!("{} ({}): {}", e.file, e.source, e.reason)
@@ -124,6 +129,12 @@ fn excluded_line(t: &TableResult) -> String {
             }
         })
         .collect();
+    let unnamed = t.excluded.len().saturating_sub(EXCLUDED_NAMED);
+    if unnamed > 0 {
+        items.push(format!(
+            "and {unnamed} more (every excluded row is listed in table.json)"
+        ));
+    }
     format!("Excluded: {}.", items.join("; "))
 }
 
@@ -303,6 +314,26 @@ mod tests {
 
     fn edge() -> TableResult {
         table_from_sources(&edge_sources(), 0.05, ReviewRows::Exclude)
+    }
+
+    #[test]
+    fn a_long_exclusion_list_is_cut_and_counted() {
+        // 300 frames without a scale: the summary names 20 and counts the rest, not 12 KB.
+        let rows: Vec<crate::Measurement> = (0..300)
+            .map(|i| {
+                crate::Measurement::empty(
+                    format!("v040/f{i:03}.jpg"),
+                    Some(40.0),
+                    crate::Status::Ok,
+                )
+            })
+            .collect();
+        let t = table(&rows, 0.05, ReviewRows::Exclude);
+        assert_eq!(t.excluded.len(), 300);
+        let line = excluded_line(&t);
+        assert_eq!(line.matches("no area").count(), EXCLUDED_NAMED, "{line}");
+        assert!(line.contains("and 280 more"), "{line}");
+        assert!(line.len() < 1200, "{} bytes", line.len());
     }
 
     #[test]
