@@ -282,6 +282,9 @@ fn run_fracture_work(args: cli::FractureWorkArgs) -> u8 {
     }
     match fw::fracture_work(&p, &q) {
         Ok(w) => {
+            for warning in &w.warnings {
+                eprintln!("orifice: warning: {warning}");
+            }
             if args.json {
                 println!(
                     "{}",

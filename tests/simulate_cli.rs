@@ -177,6 +177,12 @@ fn fracture_work_integrates_the_difference() {
         (j["fracture_work_mj"].as_f64().unwrap() - 30.0).abs() < 1e-9,
         "{j}"
     );
+    assert!(!err.contains("warning"), "{err}");
+    // The curves the wrong way round: the number is printed, and a warning says why it is odd.
+    let (code, out, err) = run(&["fracture-work", "--first", &q, "--second", &p]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("fracture_work_mj -30.0"), "{out}");
+    assert!(err.contains("negative") && err.contains("swapped"), "{err}");
     let svg = dir.path().join("fw.svg");
     let (code, _, err) = run(&[
         "fracture-work",

@@ -31,6 +31,9 @@ pub struct FractureWork {
     pub depth_to_mm: f64,
     /// Points of the common grid.
     pub grid_points: usize,
+    /// What looks wrong with the result (printed to stderr): a negative fracture work means
+    /// the curves are most likely given the wrong way round.
+    pub warnings: Vec<String>,
 }
 
 /// Read a curve with columns `depth_mm, force_n` (other columns ignored).
@@ -112,7 +115,17 @@ pub fn fracture_work(first: &ForceCurve, second: &ForceCurve) -> Result<Fracture
         w1 += 0.5 * (interpolate(first, a) + interpolate(first, b)) * (b - a);
         w2 += 0.5 * (interpolate(second, a) + interpolate(second, b)) * (b - a);
     }
+    let mut warnings = Vec::new();
+    if w1 - w2 < 0.0 {
+        warnings.push(format!(
+            "the fracture work is negative ({:.3} mJ): the first curve (the insertion, P) does \
+             less work than the second (P′, through the cut already made); are --first and \
+             --second swapped?",
+            w1 - w2
+        ));
+    }
     Ok(FractureWork {
+        warnings,
         fracture_work_mj: w1 - w2,
         first_work_mj: w1,
         second_work_mj: w2,
@@ -187,6 +200,13 @@ mod tests {
         let q = curve(|x| 0.05 * x, 37, 25.0);
         let w = fracture_work(&p, &q).unwrap();
         assert!((w.fracture_work_mj - 30.0).abs() < 1e-9, "{w:?}");
+        assert!(w.warnings.is_empty(), "{w:?}");
+        let swapped = fracture_work(&q, &p).unwrap();
+        assert!(
+            (swapped.fracture_work_mj + 30.0).abs() < 1e-9,
+            "{swapped:?}"
+        );
+        assert!(swapped.warnings[0].contains("swapped"), "{swapped:?}");
         assert_eq!((w.depth_from_mm, w.depth_to_mm), (0.0, 20.0));
         let disjoint = curve(|x| x, 5, 1.0);
         let later = ForceCurve {
