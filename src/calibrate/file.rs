@@ -20,7 +20,9 @@ use std::path::{Path, PathBuf};
 /// The label used when no `--zoom` is given.
 pub const DEFAULT_ZOOM: &str = "default";
 
-/// One calibrated scale.
+/// One calibrated scale. A hand-written entry needs only `px_per_mm` and its standard error
+/// `px_per_mm_se` (which the millimetre standard errors carry, so it is never assumed); the
+/// provenance fields that `orifice calibrate` fills default to `manual` and empty.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Calibration {
@@ -29,13 +31,22 @@ pub struct Calibration {
     /// Standard error of `px_per_mm`.
     pub px_per_mm_se: f64,
     /// How it was measured: `micrometer`, `scale_bar` or `manual`.
+    #[serde(default = "manual")]
     pub method: String,
     /// The photo it was measured on.
+    #[serde(default)]
     pub source_image: String,
     /// SHA-256 of that photo.
+    #[serde(default)]
     pub source_sha256: String,
     /// When it was measured (RFC 3339, UTC).
+    #[serde(default)]
     pub date: String,
+}
+
+/// The method of an entry written by hand.
+fn manual() -> String {
+    "manual".to_string()
 }
 
 /// A calibration file: entries by zoom label.
@@ -186,6 +197,18 @@ mod tests {
     }
 
     #[test]
+    fn a_hand_written_entry_needs_only_the_scale_and_its_se() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("cal.toml");
+        std::fs::write(&p, "[zoom.2x]\npx_per_mm = 412.5\npx_per_mm_se = 0.8\n").unwrap();
+        let c = load(&p).unwrap();
+        let e = c.entry("2x").unwrap();
+        assert_eq!((e.px_per_mm, e.px_per_mm_se), (412.5, 0.8));
+        assert_eq!(e.method, "manual");
+        assert!(e.source_image.is_empty() && e.date.is_empty());
+    }
+
+    #[test]
     fn bad_files_name_the_problem() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("cal.toml");
@@ -195,8 +218,10 @@ mod tests {
         std::fs::write(&p, "[zoom.default]\npx_per_mm = 3\n").unwrap();
         let err = load(&p).unwrap_err().to_string();
         assert!(
-            err.contains("cal.toml") && err.contains("missing field"),
-            "{err}"
+            err.contains("cal.toml")
+                && err.contains("missing field")
+                && err.contains("px_per_mm_se"),
+            "the scale's SE is never assumed: {err}"
         );
         std::fs::write(&p, "this is = = not toml").unwrap();
         assert!(load(&p).is_err());
