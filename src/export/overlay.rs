@@ -34,16 +34,13 @@ pub fn render(base: &RgbImage, fit: Option<&HoleFit>, lines: &[String]) -> RgbIm
             dot(&mut img, p.point.x, p.point.y, thick, c);
         }
         let e = &fit.ellipse;
-        let n = (e.perimeter_px() / 3.0).clamp(64.0, 2000.0) as usize;
-        let seen = supported_arcs(fit, n);
-        let pts: Vec<(f64, f64)> = (0..=n)
-            .map(|i| e.point_at(i as f64 / n as f64 * std::f64::consts::TAU))
-            .collect();
+        let pts = outline(e);
+        let seen = supported_arcs(fit, pts.len() - 1);
         // The wider extrapolated arcs first, so that they never hide the supported ones.
-        for (_, seg) in pts.windows(2).enumerate().filter(|(i, _)| !seen[*i]) {
+        for (seg, _) in pts.windows(2).zip(&seen).filter(|(_, &s)| !s) {
             thick_line(&mut img, seg[0], seg[1], 2 * thick + 1, MISSING);
         }
-        for (_, seg) in pts.windows(2).enumerate().filter(|(i, _)| seen[*i]) {
+        for (seg, _) in pts.windows(2).zip(&seen).filter(|(_, &s)| s) {
             thick_line(&mut img, seg[0], seg[1], thick, ELLIPSE);
         }
         if let Some(r) = &fit.rival {
@@ -90,12 +87,16 @@ fn supported_arcs(fit: &HoleFit, n: usize) -> Vec<bool> {
         .collect()
 }
 
-fn draw_ellipse(img: &mut RgbImage, e: &crate::ellipse::Ellipse, thick: i32, c: Rgb<u8>) {
+/// Points every 3 px or so around the ellipse, the first repeated at the end.
+fn outline(e: &crate::ellipse::Ellipse) -> Vec<(f64, f64)> {
     let n = (e.perimeter_px() / 3.0).clamp(64.0, 2000.0) as usize;
-    let pts: Vec<(f64, f64)> = (0..=n)
+    (0..=n)
         .map(|i| e.point_at(i as f64 / n as f64 * std::f64::consts::TAU))
-        .collect();
-    for seg in pts.windows(2) {
+        .collect()
+}
+
+fn draw_ellipse(img: &mut RgbImage, e: &crate::ellipse::Ellipse, thick: i32, c: Rgb<u8>) {
+    for seg in outline(e).windows(2) {
         thick_line(img, seg[0], seg[1], thick, c);
     }
 }

@@ -723,13 +723,16 @@ fn refine<P: GreyPixel>(
     }
     flags.sort();
     let spacing_px = guide.perimeter_px() / n as f64;
+    let on_rim: Vec<&(usize, rim::RimPoint)> = points
+        .iter()
+        .zip(&model.accepted)
+        .filter_map(|(p, &ok)| ok.then_some(p))
+        .collect();
     let mut offsets: Vec<Option<f64>> = vec![None; n];
     let mut rim_evidence = 0.0;
-    for ((i, p), &ok) in points.iter().zip(&model.accepted) {
-        if ok {
-            offsets[*i] = Some(ellipse.signed_distance(p.x, p.y));
-            rim_evidence += p.strength as f64 * spacing_px;
-        }
+    for (i, p) in &on_rim {
+        offsets[*i] = Some(ellipse.signed_distance(p.x, p.y));
+        rim_evidence += p.strength as f64 * spacing_px;
     }
     // The rim's own parameters on the final ellipse, for its enclosed area.
     let rim_params: Vec<f64> = params
@@ -742,23 +745,14 @@ fn refine<P: GreyPixel>(
         })
         .collect();
     let area_rim_px2 = rim_model::enclosed_area_px2(&model, &rim_params, &offsets);
-    let rim_points: Vec<(usize, f64, f64)> = points
-        .iter()
-        .zip(&model.accepted)
-        .filter(|(_, &ok)| ok)
-        .map(|((i, p), _)| (*i, p.x, p.y))
-        .collect();
+    let rim_points: Vec<(usize, f64, f64)> = on_rim.iter().map(|(i, p)| (*i, p.x, p.y)).collect();
     let uncertainty = uncertainty::uncertainty(&uncertainty::RimEvidence {
         ellipse: &ellipse,
         lobes: &model.lobes,
         points: &rim_points,
         normal_params: &rim::arc_length_parameters(&ellipse, n),
         edge_position_se_px: uncertainty::edge_position_se_px(blur_px(
-            points
-                .iter()
-                .zip(&model.accepted)
-                .filter(|(_, &ok)| ok)
-                .map(|((_, p), _)| p),
+            on_rim.iter().map(|(_, p)| p),
         )),
     });
     let rim = points

@@ -28,8 +28,8 @@
 //!    rim moves r1 and r2 by δ each. This is the largest part on a well-seen rim, and the one
 //!    part that is a prior rather than a measurement: the offset is not visible in one frame.
 //!    The fraction was measured against two independent truths, orifice's `synth` and another
-//!    generator's frames: there the edge sits 0–0.3 px from the true boundary, at
-//!    σ_b = 0.9–2.4 px (see the README's accuracy section).
+//!    generator's frames: there the edge sits up to 0.3 px from the true boundary, either way,
+//!    at σ_b = 0.9–2.4 px (see the README's accuracy section).
 //!
 //! Not covered: a hidden arc whose rim departs from the visible lobes (a flap pressed into
 //! the hole along the whole gap), a rim taken from the wrong object (that is what `review`
@@ -88,13 +88,6 @@ pub fn uncertainty(evidence: &RimEvidence) -> Uncertainty {
         0.0,
     );
     // An undetermined fit is infinitely uncertain, never (through 0·∞ = NaN) certain.
-    let se = |variance: f64| {
-        if variance.is_finite() {
-            variance.max(0.0).sqrt()
-        } else {
-            f64::INFINITY
-        }
-    };
     if cov.iter().any(|v| !v.is_finite()) {
         return Uncertainty {
             r1_se_px: f64::INFINITY,
@@ -102,6 +95,7 @@ pub fn uncertainty(evidence: &RimEvidence) -> Uncertainty {
             area_se_px2: f64::INFINITY,
         };
     }
+    let se = |variance: f64| variance.max(0.0).sqrt();
     Uncertainty {
         r1_se_px: se(cov[(2, 2)]),
         r2_se_px: se(cov[(3, 3)]),
