@@ -84,7 +84,13 @@ mod tests {
             // nothing to measure from); that case is tested on its own below.
             prop_assume!(data.iter().any(|&v| v != 0));
             let mut expected = GrayImage::from_raw(w as u32, h as u32, data.clone()).unwrap();
-            imageproc::morphology::open_mut(&mut expected, Norm::LInf, r);
+            // The same quirk inside the opening: when the erosion leaves no set pixel, its
+            // dilation fills the frame (a proptest case: [255, 0] at r = 3). The opening of such
+            // a mask is empty.
+            imageproc::morphology::erode_mut(&mut expected, Norm::LInf, r);
+            if expected.as_raw().iter().any(|&v| v != 0) {
+                imageproc::morphology::dilate_mut(&mut expected, Norm::LInf, r);
+            }
             let mut ours = data;
             open_square(&mut ours, w, h, r as usize);
             prop_assert_eq!(ours, expected.into_raw());
