@@ -8,6 +8,7 @@ use crate::segment::{self, Detection, HoleFit, SegmentOptions};
 use rayon::prelude::*;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// One file to measure.
 #[derive(Debug, Clone, PartialEq)]
@@ -681,18 +682,25 @@ pub struct RunRow {
 /// `inputs`) to `done` as soon as it is ready, from any thread. The overlay picture lives only
 /// for that call, so memory stays bounded by the number of threads, not the batch. The rows
 /// come back in input order, whatever the scheduling.
+///
+/// Once `stop` is set (by an interrupt), no further file is started: the files in flight
+/// finish, and the files never started come back as `None`.
 pub fn run(
     inputs: &[InputFile],
     manifest: Option<&Manifest>,
     cfg: &MeasureConfig,
     jobs: usize,
+    stop: &AtomicBool,
     done: &(dyn Fn(usize, &Outcome) + Sync),
-) -> Vec<RunRow> {
+) -> Vec<Option<RunRow>> {
     let work = || {
         inputs
             .par_iter()
             .enumerate()
             .map(|(i, input)| {
+                if stop.load(Ordering::SeqCst) {
+                    return None;
+                }
                 // A bug met on one image must not take the batch down with it: it becomes that
                 // image's error row, and the other results are kept.
                 let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -712,11 +720,11 @@ pub fn run(
                     calibration_zoom: None,
                 });
                 done(i, &out);
-                RunRow {
+                Some(RunRow {
                     row: out.row,
                     sha256: out.sha256,
                     calibration_zoom: out.calibration_zoom,
-                }
+                })
             })
             .collect()
     };

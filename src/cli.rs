@@ -12,7 +12,10 @@ Exit status:
   0  no row is `error` (`ok`, `review`, `no_hole` and `rejected` rows only)
   1  at least one row is `error` (the others are still written), or an output could not be written
   2  usage error: bad flags, a bad manifest or decisions file, a missing input argument, an --out
-     that holds a previous run (without --overwrite) or that another run is writing into";
+     that holds a previous run (without --overwrite or --resume) or that another run is writing
+     into, a --resume of a run that is complete or was made with other settings
+130  interrupted (Ctrl-C, SIGTERM, SIGHUP): the finished frames are saved with complete: false;
+     run the same command with --resume to measure the rest";
 
 const GENERAL_EXIT: &str = "\
 Exit status: 0 success; 1 a failure of the work itself (error rows, a FAIL calibration check, no
@@ -356,8 +359,17 @@ pub struct MeasureArgs {
     pub out: PathBuf,
     /// Replace the previous run in --out: first remove its files (measurements.csv, run.json,
     /// table.*, its overlays, temporary files), and only those; other files stay.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub overwrite: bool,
+    /// Finish the interrupted run in --out: keep the rows it saved for inputs that are
+    /// unchanged (same SHA-256), measure the rest, and end with the files a clean run would
+    /// have written. The command must give the same inputs and settings as the first run
+    /// (--jobs may differ). An --out without a run starts afresh.
+    #[arg(long)]
+    pub resume: bool,
+    /// Seconds between the saves of a running batch (its checkpoints).
+    #[arg(long, value_name = "S", default_value_t = orifice::commands::measure::DEFAULT_CHECKPOINT_INTERVAL.as_secs_f64())]
+    pub checkpoint_interval_s: f64,
     /// Write one PNG per image under overlays/: the ellipse, rim points used (green) and
     /// rejected (red), centre, axes and area.
     #[arg(long)]
@@ -598,10 +610,13 @@ impl MeasureArgs {
                 max_area_se_pct: self.max_area_se_pct,
             },
             command_line,
-            checkpoint_interval: orifice::commands::measure::DEFAULT_CHECKPOINT_INTERVAL,
+            checkpoint_interval: std::time::Duration::try_from_secs_f64(self.checkpoint_interval_s)
+                .map_err(|_| "--checkpoint-interval-s must be a number of seconds, 0 or more")?,
             review: review_rows(self.include_review),
             decisions: self.decisions,
             overwrite: self.overwrite,
+            resume: self.resume,
+            stop: Default::default(),
         })
     }
 }

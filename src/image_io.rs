@@ -154,8 +154,19 @@ pub fn has_image_extension(path: &Path) -> bool {
 
 /// The SHA-256 of some bytes, as lower-case hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {
-    let digest = Sha256::digest(bytes);
-    let mut s = String::with_capacity(64);
+    hex(&Sha256::digest(bytes))
+}
+
+/// The SHA-256 of a file's bytes, as [`sha256_hex`] gives it, read in pieces (a file is not
+/// held in memory to be hashed).
+pub fn sha256_of_file(path: &Path) -> std::io::Result<String> {
+    let mut hasher = Sha256::new();
+    std::io::copy(&mut std::fs::File::open(path)?, &mut hasher)?;
+    Ok(hex(&hasher.finalize()))
+}
+
+fn hex(digest: &[u8]) -> String {
+    let mut s = String::with_capacity(2 * digest.len());
     for b in digest {
         use std::fmt::Write;
         let _ = write!(s, "{b:02x}");

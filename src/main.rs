@@ -4,13 +4,18 @@ mod cli;
 
 use cli::Command;
 use orifice::commands::out_folder::OutFolderError;
+use orifice::commands::resume::ResumeError;
 use orifice::commands::{fit, measure};
 use std::io::{IsTerminal, Write};
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 const OK: u8 = 0;
 const FAILED: u8 = 1;
 const USAGE: u8 = 2;
+/// 128 + SIGINT, as shells report a process ended by Ctrl-C.
+const INTERRUPTED: u8 = 130;
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().collect();
@@ -39,6 +44,7 @@ fn run_measure(args: cli::MeasureArgs, command_line: Vec<String>) -> u8 {
         Ok(o) => o,
         Err(e) => return fail(USAGE, e),
     };
+    watch_for_interrupts(&opts.stop);
     let bar = TerminalProgress::new();
     match measure::run(&opts, &bar) {
         Ok(report) => {
@@ -55,13 +61,35 @@ fn run_measure(args: cli::MeasureArgs, command_line: Vec<String>) -> u8 {
         Err(
             e @ (measure::MeasureError::Config(_)
             | measure::MeasureError::NothingToMeasure(_)
+            | measure::MeasureError::Resume(
+                ResumeError::Complete { .. } | ResumeError::Mismatch { .. },
+            )
             | measure::MeasureError::Decisions(_)
             | measure::MeasureError::DecisionsDoNotFit { .. }
             | measure::MeasureError::OutFolder(
                 OutFolderError::HoldsRun { .. } | OutFolderError::Locked { .. },
             )),
         ) => fail(USAGE, e),
+        Err(e @ measure::MeasureError::Interrupted { .. }) => fail(INTERRUPTED, e),
         Err(e) => fail(FAILED, e),
+    }
+}
+
+/// The first SIGINT, SIGTERM or SIGHUP asks the batch to stop: the frames in flight finish and
+/// everything is saved. A second one ends the process at once (`--resume` cleans up after it).
+fn watch_for_interrupts(stop: &Arc<AtomicBool>) {
+    let stop = Arc::clone(stop);
+    let installed = ctrlc::set_handler(move || {
+        if stop.swap(true, Ordering::SeqCst) {
+            std::process::exit(i32::from(INTERRUPTED));
+        }
+        eprintln!(
+            "\norifice: interrupted: finishing the frames in flight and saving (interrupt again \
+             to stop at once)"
+        );
+    });
+    if let Err(e) = installed {
+        eprintln!("orifice: warning: cannot catch interrupts ({e}); Ctrl-C loses unsaved rows");
     }
 }
 

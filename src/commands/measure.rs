@@ -1,6 +1,7 @@
 //! `orifice measure`: a folder of photos in, `measurements.csv`, `run.json` and overlays out.
 
 use super::out_folder::{self, OutFolderError, OutputLock};
+use super::resume::{self, ResumeError, Settings};
 use super::table::TABLE_FILES;
 use crate::batch::{self, InputFile, Manifest, MeasureConfig, Outcome, RunRow};
 use crate::decisions::{Applied, Decisions, DecisionsError};
@@ -10,7 +11,8 @@ use crate::stats::ReviewRows;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime};
 
 /// Typed options of a measure run.
@@ -38,6 +40,12 @@ pub struct MeasureOptions {
     /// Replace a previous run in `out_dir` (`--overwrite`): its files are removed first (see
     /// [`out_folder::remove_previous_run`]). Without it such a folder is refused.
     pub overwrite: bool,
+    /// Finish the interrupted run in `out_dir` (`--resume`): keep its saved rows that still
+    /// hold and measure the rest (see [`resume`]).
+    pub resume: bool,
+    /// Set by an interrupt (SIGINT, SIGTERM): no further frame is started, the finished ones
+    /// are saved with `complete: false`, and the run ends with [`MeasureError::Interrupted`].
+    pub stop: Arc<AtomicBool>,
 }
 
 /// The measurement table a run writes into its output folder.
@@ -85,6 +93,25 @@ pub enum MeasureError {
     /// Nothing to measure.
     #[error("no images found in {0}")]
     NothingToMeasure(String),
+    /// `--resume` found a run it cannot finish.
+    #[error(transparent)]
+    Resume(#[from] ResumeError),
+    /// The run was interrupted: the finished rows are saved, marked incomplete.
+    #[error(
+        "interrupted: {saved} of {planned} frame(s) are measured and saved in {} (run.json has \
+         complete: false, and no table was written); run the same command with --resume to \
+         measure the other {}",
+        out_dir.display(),
+        planned - saved
+    )]
+    Interrupted {
+        /// Frames with a saved row.
+        saved: usize,
+        /// Frames the run planned.
+        planned: usize,
+        /// The output folder.
+        out_dir: PathBuf,
+    },
     /// The decisions file is malformed or names a file that is not in the batch (found before
     /// anything is measured or written).
     #[error(transparent)]
@@ -151,11 +178,21 @@ struct RunRecord<'a> {
     decisions: Option<FileRecord>,
     calibration: Option<CalibrationRecord>,
     counts: BTreeMap<String, usize>,
+    /// Every input the run set out to measure, written before the first frame: what
+    /// `--resume` measures when the run is cut short.
+    planned: Vec<PlannedInput<'a>>,
+    /// The inputs measured so far, with their outcome.
     inputs: Vec<InputRecord<'a>>,
 }
 
 #[derive(Serialize)]
-struct Parameters {
+struct PlannedInput<'a> {
+    file: &'a str,
+    path: String,
+}
+
+#[derive(Serialize)]
+pub(crate) struct Parameters {
     inputs: Vec<String>,
     out_dir: String,
     px_per_mm: Option<f64>,
@@ -164,6 +201,8 @@ struct Parameters {
     expected_hole_radius_fraction_of_needle: f64,
     polarity: String,
     roi: Option<crate::segment::Roi>,
+    /// The calibration entry given with --zoom.
+    zoom: Option<String>,
     max_pixels: u64,
     overlays: bool,
     jobs: usize,
@@ -274,15 +313,49 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
         source,
     })?;
     let _lock = OutputLock::acquire(&opts.out_dir)?;
-    out_folder::prepare(&opts.out_dir, opts.overwrite)?;
-    let overlay_dir = opts.out_dir.join(OVERLAY_DIR);
-    let overlay_errors = Mutex::new(Vec::<String>::new());
     let manifest_record = opts.manifest.as_ref().map(|p| FileRecord {
         path: p.display().to_string(),
-        sha256: std::fs::read(p)
-            .ok()
-            .map(|b| crate::image_io::sha256_hex(&b)),
+        sha256: crate::image_io::sha256_of_file(p).ok(),
     });
+    let saved: Vec<Option<RunRow>> = if opts.resume {
+        let now = Settings {
+            parameters: serde_json::to_value(parameters(opts)).expect("parameters serialise"),
+            manifest_sha256: manifest_record.as_ref().and_then(|m| m.sha256.clone()),
+            calibration_sha256: opts.config.calibration.as_ref().map(|c| c.sha256.clone()),
+            tool: format!("{} ({GIT_COMMIT})", env!("CARGO_PKG_VERSION")),
+        };
+        let decisions_sha256 = decisions.as_ref().map(|d| d.sha256.as_str());
+        let saved = resume::saved_rows(
+            &opts.out_dir,
+            &inputs,
+            &now,
+            decisions_sha256,
+            opts.config.overlays,
+        )?;
+        if saved.complete {
+            return Ok(already_complete(
+                opts,
+                saved.rows,
+                warnings,
+                csv_path,
+                run_json_path,
+            ));
+        }
+        let saved = saved.rows;
+        let kept = saved.iter().flatten().count();
+        warnings.push(format!(
+            "resumed {}: {kept} of {} frame(s) kept from the interrupted run, {} measured now",
+            opts.out_dir.display(),
+            inputs.len(),
+            inputs.len() - kept
+        ));
+        saved
+    } else {
+        out_folder::prepare(&opts.out_dir, opts.overwrite)?;
+        vec![None; inputs.len()]
+    };
+    let overlay_dir = opts.out_dir.join(OVERLAY_DIR);
+    let overlay_errors = Mutex::new(Vec::<String>::new());
     // Checkpoints and a run whose decisions do not fit hold the rows as measured.
     let undecided = SideFiles {
         manifest: manifest_record.clone(),
@@ -307,9 +380,14 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
             w.write_all(b"\n")
         })
     };
-    let checkpoint = Mutex::new((vec![None; inputs.len()], Instant::now()));
+    // The plan and the CSV header are on disk before the first frame, so a run killed at
+    // any point leaves a folder that `--resume` understands.
+    write_outputs(&saved, false, &undecided)?;
+    let todo: Vec<usize> = (0..inputs.len()).filter(|&i| saved[i].is_none()).collect();
+    let todo_inputs: Vec<InputFile> = todo.iter().map(|&i| inputs[i].clone()).collect();
+    let checkpoint = Mutex::new((saved, Instant::now()));
     let checkpoint_errors = Mutex::new(None::<WriteError>);
-    progress.start(inputs.len());
+    progress.start(todo.len());
     let on_done = |i: usize, out: &Outcome| {
         if let Some(img) = &out.overlay {
             let path = overlay_path(&overlay_dir, &out.row.file);
@@ -321,7 +399,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
             }
         }
         let mut cp = checkpoint.lock().expect("not poisoned");
-        cp.0[i] = Some(RunRow {
+        cp.0[todo[i]] = Some(RunRow {
             row: out.row.clone(),
             sha256: out.sha256.clone(),
             calibration_zoom: out.calibration_zoom.clone(),
@@ -338,20 +416,31 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
         drop(cp);
         progress.advance(&out.row);
     };
-    let results = batch::run(
-        &inputs,
+    batch::run(
+        &todo_inputs,
         manifest.as_ref(),
         &opts.config,
         opts.jobs,
+        &opts.stop,
         &on_done,
     );
     progress.finish();
     if let Some(e) = checkpoint_errors.into_inner().expect("not poisoned") {
         return Err(e.into());
     }
+    let mut results = checkpoint.into_inner().expect("not poisoned").0;
+    let saved_count = results.iter().flatten().count();
+    if saved_count < results.len() {
+        // Only an interrupt leaves a frame unmeasured.
+        write_outputs(&results, false, &undecided)?;
+        return Err(MeasureError::Interrupted {
+            saved: saved_count,
+            planned: results.len(),
+            out_dir: opts.out_dir.clone(),
+        });
+    }
     let elapsed = clock.elapsed();
     warnings.extend(overlay_errors.into_inner().expect("not poisoned"));
-    let mut results: Vec<Option<RunRow>> = results.into_iter().map(Some).collect();
     let mut applied = None;
     let mut files = undecided.clone();
     if let Some(d) = &decisions {
@@ -406,6 +495,56 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     })
 }
 
+/// The report of a `--resume` that found its run complete and unchanged: the folder already
+/// holds what this run would write, and nothing is touched.
+fn already_complete(
+    opts: &MeasureOptions,
+    rows: Vec<Option<RunRow>>,
+    mut warnings: Vec<String>,
+    csv_path: PathBuf,
+    run_json_path: PathBuf,
+) -> MeasureReport {
+    warnings.push(format!(
+        "resumed {}: the run is complete and its inputs are unchanged, so nothing was measured",
+        opts.out_dir.display()
+    ));
+    MeasureReport {
+        rows: rows.into_iter().flatten().map(|r| r.row).collect(),
+        warnings,
+        elapsed: Duration::ZERO,
+        csv_path,
+        run_json_path,
+        table_markdown: std::fs::read_to_string(opts.out_dir.join(TABLE_FILES[0])).ok(),
+        review: opts.review,
+        decisions: None,
+    }
+}
+
+/// The settings that shape every row, as run.json records them.
+pub(crate) fn parameters(opts: &MeasureOptions) -> Parameters {
+    Parameters {
+        inputs: opts
+            .inputs
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect(),
+        out_dir: opts.out_dir.display().to_string(),
+        px_per_mm: opts.config.px_per_mm,
+        velocity_mm_s: opts.config.velocity_mm_s,
+        needle_diameter_mm: opts.config.needle_diameter_mm,
+        expected_hole_radius_fraction_of_needle: batch::HOLE_TO_NEEDLE_RADIUS,
+        polarity: opts.config.segment.polarity.to_string(),
+        roi: opts.config.segment.roi,
+        zoom: opts.config.zoom.clone(),
+        max_pixels: opts.config.max_pixels,
+        overlays: opts.config.overlays,
+        jobs: opts.jobs,
+        max_area_se_pct: opts.config.max_area_se_pct,
+        backend: opts.config.backend,
+        opencv_version: crate::build_info::backend_library_version(opts.config.backend),
+    }
+}
+
 fn run_record<'a>(
     opts: &'a MeasureOptions,
     inputs: &'a [InputFile],
@@ -433,26 +572,7 @@ fn run_record<'a>(
         started_utc: utc(started),
         finished_utc: complete.then(|| utc(SystemTime::now())),
         elapsed_s: elapsed.as_secs_f64(),
-        parameters: Parameters {
-            inputs: opts
-                .inputs
-                .iter()
-                .map(|p| p.display().to_string())
-                .collect(),
-            out_dir: opts.out_dir.display().to_string(),
-            px_per_mm: opts.config.px_per_mm,
-            velocity_mm_s: opts.config.velocity_mm_s,
-            needle_diameter_mm: opts.config.needle_diameter_mm,
-            expected_hole_radius_fraction_of_needle: batch::HOLE_TO_NEEDLE_RADIUS,
-            polarity: opts.config.segment.polarity.to_string(),
-            roi: opts.config.segment.roi,
-            max_pixels: opts.config.max_pixels,
-            overlays: opts.config.overlays,
-            jobs: opts.jobs,
-            max_area_se_pct: opts.config.max_area_se_pct,
-            backend: opts.config.backend,
-            opencv_version: crate::build_info::backend_library_version(opts.config.backend),
-        },
+        parameters: parameters(opts),
         manifest: files.manifest,
         decisions: files.decisions,
         calibration: opts.config.calibration.as_ref().map(|c| CalibrationRecord {
@@ -462,6 +582,13 @@ fn run_record<'a>(
             entries: c.file.zoom.clone(),
         }),
         counts,
+        planned: inputs
+            .iter()
+            .map(|i| PlannedInput {
+                file: &i.file,
+                path: i.path.display().to_string(),
+            })
+            .collect(),
         inputs: results
             .iter()
             .zip(inputs)
@@ -523,16 +650,24 @@ pub fn summary(report: &MeasureReport) -> String {
     let mut s = String::new();
     let n = report.rows.len();
     let secs = report.elapsed.as_secs_f64();
+    // A resumed run that found nothing to do took no time to speak of.
+    let pace = if report.elapsed.is_zero() {
+        String::new()
+    } else {
+        format!(
+            " in {secs:.1} s ({:.1} frames/s)",
+            n as f64 / secs.max(1e-9)
+        )
+    };
     let _ = writeln!(
         s,
-        "{n} image(s): {} measured, {} to review, {} without a hole, {} rejected, {} error(s) \
-         in {secs:.1} s ({:.1} frames/s)",
+        "{n} image(s): {} measured, {} to review, {} without a hole, {} rejected, {} error(s)\
+         {pace}",
         report.count(Status::Ok),
         report.count(Status::Review),
         report.count(Status::NoHole),
         report.count(Status::Rejected),
         report.count(Status::Error),
-        n as f64 / secs.max(1e-9),
     );
     if let Some((path, a)) = &report.decisions {
         let _ = writeln!(
@@ -645,6 +780,8 @@ mod tests {
             review: ReviewRows::Exclude,
             decisions: None,
             overwrite: false,
+            resume: false,
+            stop: Default::default(),
         };
         let watcher = Watcher {
             csv: out.join(MEASUREMENTS_FILE),

@@ -6,5 +6,6 @@ pub mod fit;
 pub mod fracture_work;
 pub mod measure;
 pub mod out_folder;
+pub mod resume;
 pub mod simulate;
 pub mod table;

@@ -23,7 +23,7 @@ pub enum OutFolderError {
     /// The folder holds an earlier run and `--overwrite` was not given.
     #[error(
         "{} holds a previous orifice run ({RUN_RECORD_FILE}); pass --overwrite to replace it, \
-         or choose another --out",
+         --resume to finish it if it was interrupted, or choose another --out",
         dir.display()
     )]
     HoldsRun {
@@ -221,7 +221,7 @@ pub fn remove_previous_run(dir: &Path) -> Result<(), WriteError> {
     remove_if_there(&record_path)
 }
 
-fn remove_if_there(path: &Path) -> Result<(), WriteError> {
+pub(crate) fn remove_if_there(path: &Path) -> Result<(), WriteError> {
     match std::fs::remove_file(path) {
         Err(e) if e.kind() != ErrorKind::NotFound => Err(WriteError {
             path: path.to_path_buf(),
@@ -233,7 +233,7 @@ fn remove_if_there(path: &Path) -> Result<(), WriteError> {
 
 /// Remove the temporary files [`export::write_atomic`] leaves when interrupted, in `dir` (and
 /// its subfolders when `recurse`). Links are not followed.
-fn remove_temp_files(dir: &Path, recurse: bool) -> Result<(), WriteError> {
+pub(crate) fn remove_temp_files(dir: &Path, recurse: bool) -> Result<(), WriteError> {
     let err = |source| WriteError {
         path: dir.to_path_buf(),
         source,
