@@ -375,6 +375,20 @@ pub fn to_gray_f32(img: &DynamicImage) -> GrayF32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_files_hash_is_the_hash_of_its_bytes() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("x.bin");
+        // More than one read buffer, so the pieces are joined in order.
+        let bytes: Vec<u8> = (0..100_000u32).map(|i| (i * 7 % 251) as u8).collect();
+        std::fs::write(&path, &bytes).unwrap();
+        assert_eq!(sha256_of_file(&path).unwrap(), sha256_hex(&bytes));
+        assert_eq!(
+            sha256_hex(b"abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+    }
     use image::{ImageEncoder, Rgb, RgbImage};
 
     fn encode(img: &DynamicImage, format: ImageFormat) -> Vec<u8> {
