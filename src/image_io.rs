@@ -163,20 +163,31 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
     s
 }
 
+/// How many bytes from the start of a file tell its format: the longest signature `image`
+/// checks is 12 bytes, so 64 leave room, and a file no longer than this is read whole by the
+/// look at its signature.
+pub const SIGNATURE_BYTES: usize = 64;
+
+/// The format of a file from its first bytes (its signature, not its name), if orifice reads it.
+/// `head` may be the whole file or only its first [`SIGNATURE_BYTES`].
+pub fn format_from_signature(head: &[u8]) -> Result<ImageFormat, ImageIoError> {
+    if head.is_empty() {
+        return Err(ImageIoError::Empty);
+    }
+    match image::guess_format(head) {
+        Ok(f @ (ImageFormat::Jpeg | ImageFormat::Png | ImageFormat::Tiff | ImageFormat::Bmp)) => {
+            Ok(f)
+        }
+        _ => Err(ImageIoError::Unsupported),
+    }
+}
+
 /// The checks every decoder makes before touching a pixel: a non-empty file in a supported
 /// format (from its content, not its name), a JPEG with its end-of-image marker, and a header
 /// within `max_pixels`. Returns the format.
 pub fn check_header(bytes: &[u8], max_pixels: u64) -> Result<ImageFormat, ImageIoError> {
-    if bytes.is_empty() {
-        return Err(ImageIoError::Empty);
-    }
-    let reader = ImageReader::new(Cursor::new(bytes)).with_guessed_format()?;
-    let format = match reader.format() {
-        Some(f @ (ImageFormat::Jpeg | ImageFormat::Png | ImageFormat::Tiff | ImageFormat::Bmp)) => {
-            f
-        }
-        _ => return Err(ImageIoError::Unsupported),
-    };
+    let format = format_from_signature(bytes)?;
+    let reader = ImageReader::with_format(Cursor::new(bytes), format);
     if format == ImageFormat::Jpeg {
         check_jpeg_end(bytes)?;
     }
@@ -232,8 +243,18 @@ pub fn decode(bytes: &[u8], max_pixels: u64) -> Result<DynamicImage, ImageIoErro
 /// Decode an in-memory file to a [`Grey`] frame. JPEGs go straight to their luma channel;
 /// other formats are decoded in full and converted at their own bit depth.
 pub fn decode_grey(bytes: &[u8], max_pixels: u64) -> Result<Grey, ImageIoError> {
-    if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
-        return decode_jpeg_luma(bytes, max_pixels);
+    match format_from_signature(bytes)? {
+        ImageFormat::Jpeg => {
+            if let Some(grey) = decode_jpeg_luma(bytes, max_pixels)? {
+                return Ok(grey);
+            }
+        }
+        ImageFormat::Tiff => {
+            if let Some(grey) = decode_float_grey_tiff(bytes, max_pixels)? {
+                return Ok(grey);
+            }
+        }
+        _ => {}
     }
     let img = decode(bytes, max_pixels)?;
     Ok(match img {
@@ -263,8 +284,11 @@ pub fn decode_grey(bytes: &[u8], max_pixels: u64) -> Result<Grey, ImageIoError> 
     })
 }
 
-/// A JPEG decoded to its Y (luma) channel only, with the same checks as [`decode`].
-fn decode_jpeg_luma(bytes: &[u8], max_pixels: u64) -> Result<Grey, ImageIoError> {
+/// A JPEG decoded to its Y (luma) channel only, with the same checks as [`decode`]; `None` for
+/// a CMYK or YCCK JPEG, which has no luma channel (zune-jpeg converts those only to RGB): it
+/// goes through [`decode`] like any other colour image, the path `calibrate` takes for every
+/// file.
+fn decode_jpeg_luma(bytes: &[u8], max_pixels: u64) -> Result<Option<Grey>, ImageIoError> {
     use zune_core::{bytestream::ZCursor, colorspace::ColorSpace, options::DecoderOptions};
     // The checks of `check_header`, on the header zune reads anyway.
     check_jpeg_end(bytes)?;
@@ -277,6 +301,12 @@ fn decode_jpeg_luma(bytes: &[u8], max_pixels: u64) -> Result<Grey, ImageIoError>
         .jpeg_set_out_colorspace(ColorSpace::Luma);
     let mut decoder = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
     decoder.decode_headers().map_err(zune_error)?;
+    if matches!(
+        decoder.input_colorspace(),
+        Some(ColorSpace::CMYK | ColorSpace::YCCK)
+    ) {
+        return Ok(None);
+    }
     let (width, height) = decoder
         .dimensions()
         .expect("dimensions are known once the headers are decoded");
@@ -284,7 +314,7 @@ fn decode_jpeg_luma(bytes: &[u8], max_pixels: u64) -> Result<Grey, ImageIoError>
     check_size(width, height, max_pixels)?;
     let pixels = decoder.decode().map_err(zune_error)?;
     image::GrayImage::from_raw(width, height, pixels)
-        .map(Grey::U8)
+        .map(|g| Some(Grey::U8(g)))
         .ok_or_else(|| {
             decode_error(
                 ImageFormat::Jpeg,
@@ -293,8 +323,62 @@ fn decode_jpeg_luma(bytes: &[u8], max_pixels: u64) -> Result<Grey, ImageIoError>
         })
 }
 
-/// Read and decode a file. The SHA-256 of the bytes comes back whenever the file could be read,
-/// even if it could not be decoded, so the run record identifies every input.
+/// A single-channel 32-bit floating-point TIFF (what ImageJ and many cameras' SDKs write), which
+/// `image` 0.25 does not decode (it reads float TIFFs only as RGB and RGBA), read with the `tiff`
+/// crate `image` itself uses. The samples are taken as fractions of full scale, 0.0 black and
+/// 1.0 white (the convention of `image`'s own float images, so an 8-bit frame saved as float
+/// v/255 measures as the 8-bit one), with values outside [0, 1] clamped and NaN read as black.
+/// `None` for every other TIFF.
+fn decode_float_grey_tiff(bytes: &[u8], max_pixels: u64) -> Result<Option<Grey>, ImageIoError> {
+    use tiff::decoder::{Decoder, DecodingResult};
+    use tiff::tags::{SampleFormat, Tag};
+    let tiff_error = |e: tiff::TiffError| decode_error(ImageFormat::Tiff, e.to_string());
+    let mut decoder = Decoder::new(Cursor::new(bytes)).map_err(tiff_error)?;
+    let float = decoder
+        .find_tag_unsigned_vec::<u16>(Tag::SampleFormat)
+        .map_err(tiff_error)?
+        .is_some_and(|f| {
+            f.iter()
+                .all(|&f| SampleFormat::from_u16(f) == Some(SampleFormat::IEEEFP))
+        });
+    if !float || decoder.colortype().map_err(tiff_error)? != tiff::ColorType::Gray(32) {
+        return Ok(None);
+    }
+    let (width, height) = decoder.dimensions().map_err(tiff_error)?;
+    check_size(width, height, max_pixels)?;
+    let mut limits = tiff::decoder::Limits::default();
+    // The whole frame is decoded at once: room for it (4 bytes a pixel) and no more.
+    limits.decoding_buffer_size =
+        usize::try_from(max_pixels.saturating_mul(4)).unwrap_or(usize::MAX);
+    let mut decoder = decoder.with_limits(limits);
+    match decoder.read_image().map_err(tiff_error)? {
+        DecodingResult::F32(v) => {
+            let v = v
+                .into_iter()
+                .map(|x| if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) })
+                .collect();
+            GrayF32::from_raw(width, height, v)
+                .map(|g| Some(Grey::F32(g)))
+                .ok_or_else(|| {
+                    decode_error(
+                        ImageFormat::Tiff,
+                        "decoder returned fewer pixels than the header announces".into(),
+                    )
+                })
+        }
+        _ => Err(decode_error(
+            ImageFormat::Tiff,
+            "32-bit float samples did not decode as floats".into(),
+        )),
+    }
+}
+
+/// Read and decode a file. Its first [`SIGNATURE_BYTES`] are read first, and a file whose
+/// signature is not a supported image is refused without reading the rest (a 1 GB file named
+/// `.tif` costs 64 bytes, not 1 GB of memory). The SHA-256 of the bytes comes back whenever the
+/// whole file was read, even if it could not be decoded, so the run record identifies every
+/// image input; a file refused from its signature alone has none (unless it is no longer than
+/// the signature, and so was read whole).
 pub fn load(path: &Path, max_pixels: u64) -> (Option<String>, Result<DynamicImage, ImageIoError>) {
     load_with(path, |bytes| decode(bytes, max_pixels))
 }
@@ -304,10 +388,35 @@ pub fn load_with<T>(
     path: &Path,
     decode: impl FnOnce(&[u8]) -> Result<T, ImageIoError>,
 ) -> (Option<String>, Result<T, ImageIoError>) {
-    match std::fs::read(path) {
+    match read_image_file(path) {
         Ok(bytes) => (Some(sha256_hex(&bytes)), decode(&bytes)),
-        Err(e) => (None, Err(e.into())),
+        Err((bytes, e)) => (bytes.map(|b| sha256_hex(&b)), Err(e)),
     }
+}
+
+/// The whole file, if its signature is a supported image; otherwise the error, with the bytes
+/// when the file was short enough to have been read whole anyway.
+fn read_image_file(path: &Path) -> Result<Vec<u8>, (Option<Vec<u8>>, ImageIoError)> {
+    use std::io::Read;
+    let mut file = std::fs::File::open(path).map_err(|e| (None, e.into()))?;
+    let mut bytes = Vec::with_capacity(SIGNATURE_BYTES);
+    (&mut file)
+        .take(SIGNATURE_BYTES as u64)
+        .read_to_end(&mut bytes)
+        .map_err(|e| (None, e.into()))?;
+    let whole = bytes.len() < SIGNATURE_BYTES;
+    if let Err(e) = format_from_signature(&bytes) {
+        return Err((whole.then_some(bytes), e));
+    }
+    if !whole {
+        if let Ok(meta) = file.metadata() {
+            // One allocation of the right size, not a doubling series.
+            let rest = meta.len().saturating_sub(bytes.len() as u64);
+            bytes.reserve_exact(usize::try_from(rest).unwrap_or(0));
+        }
+        file.read_to_end(&mut bytes).map_err(|e| (None, e.into()))?;
+    }
+    Ok(bytes)
 }
 
 /// Convert to grey in [0, 1] with Rec. 709 luma weights (what `image` uses for its own luma),
@@ -422,6 +531,115 @@ mod tests {
                 "cut at {cut}: {err}"
             );
         }
+    }
+
+    #[test]
+    fn a_non_image_is_refused_from_its_first_bytes_without_reading_the_rest() {
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("huge.tif");
+        // A sparse 1 GiB file of zeros: no disk space, but reading it whole would take 1 GiB.
+        std::fs::File::create(&path)
+            .unwrap()
+            .set_len(1 << 30)
+            .unwrap();
+        let mut decoded = false;
+        let (sha, result) = load_with(&path, |_| {
+            decoded = true;
+            Ok(())
+        });
+        assert!(
+            matches!(result, Err(ImageIoError::Unsupported)),
+            "{result:?}"
+        );
+        assert!(
+            !decoded,
+            "the decoder never sees a file with no image signature"
+        );
+        assert_eq!(sha, None, "a file not read whole has no hash");
+        // A short non-image is read whole by the look at its signature, so it keeps its hash.
+        let short = tmp.path().join("notes.png");
+        std::fs::write(&short, b"notes").unwrap();
+        let (sha, result) = load(&short, MAX_PIXELS);
+        assert!(matches!(result, Err(ImageIoError::Unsupported)));
+        assert_eq!(sha.as_deref(), Some(sha256_hex(b"notes").as_str()));
+    }
+
+    /// A baseline JPEG of four components (Adobe APP14, transform 0: CMYK) whose blocks are all
+    /// zero coefficients, i.e. every sample is 128: the smallest CMYK JPEG there is, written by
+    /// hand because neither `image` nor zune-jpeg encodes CMYK.
+    fn flat_cmyk_jpeg(blocks_x: u16, blocks_y: u16) -> Vec<u8> {
+        let mut j = vec![0xFF, 0xD8];
+        // APP14 "Adobe": version 100, flags 0, 0, transform 0 (CMYK, no YCC).
+        j.extend([0xFF, 0xEE, 0x00, 0x0E]);
+        j.extend(b"Adobe");
+        j.extend([0x00, 0x64, 0x00, 0x00, 0x00, 0x00, 0x00]);
+        // One quantisation table, all ones.
+        j.extend([0xFF, 0xDB, 0x00, 0x43, 0x00]);
+        j.extend([1u8; 64]);
+        // SOF0: 8 bits, height, width, 4 components, 1×1 sampling, table 0.
+        let (w, h) = (blocks_x * 8, blocks_y * 8);
+        j.extend([0xFF, 0xC0, 0x00, 8 + 3 * 4, 8]);
+        j.extend(h.to_be_bytes());
+        j.extend(w.to_be_bytes());
+        j.push(4);
+        for id in 1..=4u8 {
+            j.extend([id, 0x11, 0x00]);
+        }
+        // A DC table with one 1-bit code for category 0, an AC table with one for end-of-block.
+        for class in [0x00u8, 0x10] {
+            j.extend([0xFF, 0xC4, 0x00, 0x14, class, 1]);
+            j.extend([0u8; 15]);
+            j.push(0x00);
+        }
+        // SOS: 4 components, tables 0/0, full spectral range.
+        j.extend([0xFF, 0xDA, 0x00, 6 + 2 * 4, 4]);
+        for id in 1..=4u8 {
+            j.extend([id, 0x00]);
+        }
+        j.extend([0x00, 0x3F, 0x00]);
+        // Each block is the DC code and the EOB code, "0" and "0": one zero byte per MCU.
+        j.extend(std::iter::repeat_n(
+            0u8,
+            blocks_x as usize * blocks_y as usize,
+        ));
+        j.extend([0xFF, 0xD9]);
+        j
+    }
+
+    #[test]
+    fn a_cmyk_jpeg_decodes_to_the_grey_of_its_colours() {
+        let jpeg = flat_cmyk_jpeg(4, 2);
+        // `calibrate`'s path: the full colour decode and Rec. 709 luma.
+        let reference = to_gray_f32(&decode(&jpeg, MAX_PIXELS).unwrap());
+        let grey = decode_grey(&jpeg, MAX_PIXELS).expect("a CMYK JPEG decodes for measure too");
+        assert_eq!(grey.dimensions(), (32, 16));
+        let expected: Vec<u8> = reference
+            .as_raw()
+            .iter()
+            .map(|&v| (v * 255.0).round() as u8)
+            .collect();
+        assert_eq!(grey.to_u8().as_raw(), &expected);
+    }
+
+    #[test]
+    fn a_float_grey_tiff_is_read_as_fractions_of_full_scale_clamped() {
+        let values: Vec<f32> = vec![0.0, 0.25, 0.5, 1.0, -0.5, 2.0, f32::NAN, 128.0 / 255.0];
+        let mut bytes = Cursor::new(Vec::new());
+        tiff::encoder::TiffEncoder::new(&mut bytes)
+            .unwrap()
+            .write_image::<tiff::encoder::colortype::Gray32Float>(4, 2, &values)
+            .unwrap();
+        let grey = decode_grey(bytes.get_ref(), MAX_PIXELS).expect("float grey TIFF decodes");
+        let Grey::F32(g) = &grey else {
+            panic!("float stays float: {grey:?}")
+        };
+        assert_eq!(
+            g.as_raw(),
+            &[0.0, 0.25, 0.5, 1.0, 0.0, 1.0, 0.0, 128.0 / 255.0]
+        );
+        assert_eq!(grey.to_u8().as_raw(), &[0, 64, 128, 255, 0, 255, 0, 128]);
+        let err = decode_grey(bytes.get_ref(), 7).unwrap_err();
+        assert!(matches!(err, ImageIoError::TooLarge { .. }), "{err}");
     }
 
     #[test]
