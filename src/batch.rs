@@ -180,7 +180,7 @@ pub fn discover(
         } else {
             found.push(InputFile {
                 path: input.clone(),
-                file: input.to_string_lossy().into_owned(),
+                file: name_text(input.as_os_str()),
                 problem: None,
                 velocity_hint: tail(input, 2),
             });
@@ -366,10 +366,53 @@ fn slash_path(p: &Path) -> String {
     let parts: Vec<String> = p
         .components()
         .filter(|c| !matches!(c, Component::RootDir))
-        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .map(|c| name_text(c.as_os_str()))
         .collect();
     let root = if p.has_root() { "/" } else { "" };
     format!("{root}{}", parts.join("/"))
+}
+
+/// A file name as the text of the `file` column (and so of the overlay's name), unique and
+/// reversible. A name that is valid UTF-8 and has no `%` followed by two hex digits is kept as
+/// it is, which is every name in practice. Otherwise (Unix names are bytes, not text) each byte
+/// that is not part of valid UTF-8 becomes `%XX` (upper-case hex) and each `%` that would read as
+/// the start of such an escape becomes `%25`, so `a\xFF.jpg` and `a\xFE.jpg` stay two names
+/// (`a%FF.jpg`, `a%FE.jpg`) instead of both `a�.jpg`, and a real `a%FF.jpg` is `a%25FF.jpg`.
+/// Reading it back: replace every `%XX` by the byte XX. Elsewhere than Unix the name is
+/// converted lossily (Windows names are UTF-16 and nearly always valid).
+pub fn name_text(name: &std::ffi::OsStr) -> String {
+    #[cfg(unix)]
+    {
+        use std::os::unix::ffi::OsStrExt;
+        escape_name_bytes(name.as_bytes())
+    }
+    #[cfg(not(unix))]
+    {
+        name.to_string_lossy().into_owned()
+    }
+}
+
+#[cfg_attr(not(unix), allow(dead_code))]
+fn escape_name_bytes(bytes: &[u8]) -> String {
+    use std::fmt::Write;
+    let mut out = String::with_capacity(bytes.len());
+    for chunk in bytes.utf8_chunks() {
+        let valid = chunk.valid();
+        for (i, c) in valid.char_indices() {
+            let starts_escape = valid.as_bytes()[i + 1..]
+                .get(..2)
+                .is_some_and(|h| h.iter().all(u8::is_ascii_hexdigit));
+            if c == '%' && starts_escape {
+                out.push_str("%25");
+            } else {
+                out.push(c);
+            }
+        }
+        for b in chunk.invalid() {
+            let _ = write!(out, "%{b:02X}");
+        }
+    }
+    out
 }
 
 /// Merge manifest entries into the inputs: with no input arguments, the manifest's files are
@@ -420,7 +463,7 @@ pub fn velocity_from_path(path: &Path) -> Option<f64> {
     });
     let components: Vec<String> = path
         .components()
-        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .map(|c| name_text(c.as_os_str()))
         .collect();
     for (i, comp) in components.iter().enumerate().rev() {
         let name = if i + 1 == components.len() {
@@ -677,6 +720,17 @@ pub struct RunRow {
     pub calibration_zoom: Option<String>,
 }
 
+/// The most worker threads a batch uses per core. Measuring is CPU-bound, so more threads than
+/// cores only buy memory and switching; four per core leave room for waiting on slow disks.
+/// (`--jobs 10000` took 184 s for two images, starting and stopping threads.)
+pub const MAX_JOBS_PER_CORE: usize = 4;
+
+/// The most worker threads a batch uses on a machine with `cores` cores
+/// ([`MAX_JOBS_PER_CORE`] each).
+pub fn max_jobs(cores: usize) -> usize {
+    MAX_JOBS_PER_CORE * cores.max(1)
+}
+
 /// Measure every input on `jobs` threads, handing each file's outcome (with its index in
 /// `inputs`) to `done` as soon as it is ready, from any thread. The overlay picture lives only
 /// for that call, so memory stays bounded by the number of threads, not the batch. The rows
@@ -743,6 +797,63 @@ mod tests {
         assert_eq!(slash_path(Path::new("/tmp/a/b.jpg")), "/tmp/a/b.jpg");
         assert_eq!(slash_path(Path::new("a/./b.jpg")), "a/b.jpg");
         assert_eq!(slash_path(Path::new("../a/b.jpg")), "../a/b.jpg");
+    }
+
+    /// The inverse of [`name_text`] on Unix, as its documentation states it.
+    fn name_bytes(text: &str) -> Vec<u8> {
+        let b = text.as_bytes();
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < b.len() {
+            let hex = b
+                .get(i + 1..i + 3)
+                .filter(|h| h.iter().all(u8::is_ascii_hexdigit))
+                .and_then(|h| u8::from_str_radix(std::str::from_utf8(h).ok()?, 16).ok());
+            match (b[i], hex) {
+                (b'%', Some(v)) => {
+                    out.push(v);
+                    i += 3;
+                }
+                (c, _) => {
+                    out.push(c);
+                    i += 1;
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn file_names_are_kept_unless_they_need_escaping_and_always_reversible() {
+        for (raw, text) in [
+            (&b"hole_0001.jpg"[..], "hole_0001.jpg"),
+            ("Ø 2 mm, 50%.jpg".as_bytes(), "Ø 2 mm, 50%.jpg"),
+            (b"a\xFF.jpg", "a%FF.jpg"),
+            (b"a\xFE.jpg", "a%FE.jpg"),
+            (b"a%FF.jpg", "a%25FF.jpg"),
+            (b"%\xC3", "%%C3"),
+            (b"\xE9t\xE9 50%", "%E9t%E9 50%"),
+        ] {
+            assert_eq!(escape_name_bytes(raw), text, "{raw:?}");
+            assert_eq!(name_bytes(text), raw, "{text}");
+        }
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn names_that_differ_only_in_invalid_bytes_keep_their_own_rows() {
+        use std::os::unix::ffi::OsStrExt;
+        let tmp = tempfile::tempdir().unwrap();
+        for raw in [&b"a\xFF.jpg"[..], b"a\xFE.jpg"] {
+            std::fs::write(tmp.path().join(std::ffi::OsStr::from_bytes(raw)), b"x").unwrap();
+        }
+        let (found, _) = discover(&[tmp.path().to_path_buf()], &[]).unwrap();
+        let files: Vec<&str> = found.iter().map(|f| f.file.as_str()).collect();
+        assert_eq!(files, ["a%FE.jpg", "a%FF.jpg"]);
+        // A file argument is named the same way.
+        let arg = tmp.path().join(std::ffi::OsStr::from_bytes(b"a\xFF.jpg"));
+        let (found, _) = discover(std::slice::from_ref(&arg), &[]).unwrap();
+        assert!(found[0].file.ends_with("/a%FF.jpg"), "{}", found[0].file);
     }
 
     #[test]

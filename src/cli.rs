@@ -562,10 +562,20 @@ impl MeasureArgs {
         };
         // A backend missing from this build is a usage error, before any file is touched.
         backend.backend()?;
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let jobs = match self.jobs {
             Some(0) => return Err("--jobs must be at least 1".into()),
+            Some(n) if n > orifice::batch::max_jobs(cores) => {
+                let cap = orifice::batch::max_jobs(cores);
+                eprintln!(
+                    "orifice: warning: --jobs {n} is more than {} per core; using {cap} ({cores} \
+                     core(s))",
+                    orifice::batch::MAX_JOBS_PER_CORE
+                );
+                cap
+            }
             Some(n) => n,
-            None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            None => cores,
         };
         Ok(MeasureOptions {
             inputs: self.inputs,
