@@ -212,6 +212,13 @@ fn run_simulate(args: cli::SimulateArgs) -> u8 {
             OK
         }
         Err(e @ sim::SimulateError::Model(_)) => fail(USAGE, e),
+        // The model file's sampling does not fit the limit: an unusable input, named.
+        Err(
+            e @ sim::SimulateError::Simulation {
+                source: orifice::simulate::SimError::TooManySamples { .. },
+                ..
+            },
+        ) => fail(USAGE, format!("{}: {e}", opts.model.display())),
         Err(e) => fail(FAILED, e),
     }
 }
@@ -254,6 +261,9 @@ fn run_crosscheck(args: cli::CrosscheckArgs) -> u8 {
         Err(e) => return fail(USAGE, e),
     };
     match crosscheck::crosscheck(&groups, &model, args.depth_mm) {
+        Err(e @ orifice::simulate::SimError::TooManySamples { .. }) => {
+            fail(USAGE, format!("{}: {e}", args.model.display()))
+        }
         Ok(c) => {
             if args.json {
                 println!(

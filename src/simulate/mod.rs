@@ -105,6 +105,53 @@ pub enum SimError {
         x_mm: f64,
         v_mm_s: f64,
     },
+    /// The curves would hold more than [`MAX_CURVE_SAMPLES`] samples: `output.sample_dx_mm` is
+    /// too fine for the depth (found before integrating, or when the needle moved slower than
+    /// commanded and the samples piled up).
+    #[error(
+        "`output.sample_dx_mm` = {sample_dx_mm:e} mm needs {samples:.3e} curve samples at \
+         {velocity_mm_s} mm/s to {depth_mm} mm, above the limit of {MAX_CURVE_SAMPLES}; make it \
+         at least {min_sample_dx_mm:.3e} mm (or the depth smaller)"
+    )]
+    TooManySamples {
+        sample_dx_mm: f64,
+        samples: f64,
+        velocity_mm_s: f64,
+        depth_mm: f64,
+        min_sample_dx_mm: f64,
+    },
+}
+
+/// The most samples the curves of one simulation may hold (about 50 bytes each in memory and
+/// 80 in the `--curves` CSV, so 50 MB and 80 MB): the bundled model's 0.1 mm over 50 mm of
+/// travel is 500 samples, a 0.1 µm spacing still fits, and `sample_dx_mm = 1e-9` (which grew to
+/// 11 GB) is refused at once.
+pub const MAX_CURVE_SAMPLES: usize = 1_000_000;
+
+/// The most integrator steps one phase of a simulation may take (each step costs a few
+/// microseconds and no memory; the bound stops a tiny `integration.max_step_s` from running for
+/// hours).
+pub const MAX_INTEGRATOR_STEPS: usize = 2_000_000;
+
+/// How many curve samples a simulation keeps: one every `output.sample_dx_mm / v` seconds, over
+/// the time the needle takes at the commanded velocity to cross the standoff and reach the
+/// depth, plus the actuator's time constant (a first-order velocity loop started from rest lags
+/// its command by that).
+pub fn curve_samples(model: &Model, velocity_mm_s: f64, depth_mm: f64) -> f64 {
+    let travel_s =
+        (model.actuator.standoff_mm + depth_mm) / velocity_mm_s + model.actuator.time_constant_s;
+    travel_s * velocity_mm_s / model.output.sample_dx_mm
+}
+
+fn too_many_samples(model: &Model, velocity_mm_s: f64, depth_mm: f64, samples: f64) -> SimError {
+    let dx = model.output.sample_dx_mm;
+    SimError::TooManySamples {
+        sample_dx_mm: dx,
+        samples,
+        velocity_mm_s,
+        depth_mm,
+        min_sample_dx_mm: dx * samples / MAX_CURVE_SAMPLES as f64,
+    }
 }
 
 /// Sampled curves of one simulation (columns of the CSV export).
@@ -353,9 +400,18 @@ pub fn simulate(model: &Model, velocity_mm_s: f64, depth_mm: f64) -> Result<Simu
         atol: model.integration.atol,
         h_max: model.integration.max_step_s,
         event_tol: model.integration.event_tol_s,
-        max_steps: 2_000_000,
+        max_steps: MAX_INTEGRATOR_STEPS,
         first_step: None,
     };
+    let expected_samples = curve_samples(model, velocity_mm_s, depth_mm);
+    if expected_samples > MAX_CURVE_SAMPLES as f64 {
+        return Err(too_many_samples(
+            model,
+            velocity_mm_s,
+            depth_mm,
+            expected_samples,
+        ));
+    }
     let rupture_test = RuptureTest::new(model, velocity_mm_s);
     let dt_sample = model.output.sample_dx_mm / velocity_mm_s;
 
@@ -373,6 +429,9 @@ pub fn simulate(model: &Model, velocity_mm_s: f64, depth_mm: f64) -> Result<Simu
     let mut next_k: u64 = 0;
     let mut rupture: Option<RuptureEvent> = None;
     let mut steps = 0usize;
+    // Set when the curves reach MAX_CURVE_SAMPLES although the estimate said they would not
+    // (a needle slower than commanded): sampling stops and the simulation is refused.
+    let mut samples_overflowed = false;
 
     loop {
         // Events of this phase: index 0 ends the phase (contact / rupture),
@@ -408,7 +467,8 @@ pub fn simulate(model: &Model, velocity_mm_s: f64, depth_mm: f64) -> Result<Simu
                 let mut ys = vec![0.0; N_STATE];
                 loop {
                     let tk = next_k as f64 * dt_sample;
-                    if tk >= step.t_end {
+                    if tk >= step.t_end || curves.len() >= MAX_CURVE_SAMPLES {
+                        samples_overflowed |= curves.len() >= MAX_CURVE_SAMPLES;
                         break;
                     }
                     if tk >= step.t_start {
@@ -419,6 +479,11 @@ pub fn simulate(model: &Model, velocity_mm_s: f64, depth_mm: f64) -> Result<Simu
                 }
             },
         )?;
+        if samples_overflowed {
+            // The samples the curves would have needed up to where this phase ended.
+            let needed = (out.t / dt_sample).max(MAX_CURVE_SAMPLES as f64 + 1.0);
+            return Err(too_many_samples(model, velocity_mm_s, depth_mm, needed));
+        }
         steps += out.stats.accepted;
         t = out.t;
         y = out.y;
@@ -527,6 +592,54 @@ mod tests {
             "/models/bevel-pig.toml"
         ))
         .unwrap()
+    }
+
+    #[test]
+    fn a_too_fine_sampling_is_refused_before_integrating() {
+        let mut m = bundled();
+        m.output.sample_dx_mm = 1e-9;
+        let started = std::time::Instant::now();
+        let err = simulate(&m, 10.0, 40.0).unwrap_err();
+        assert!(started.elapsed().as_secs_f64() < 1.0, "refused at once");
+        let SimError::TooManySamples {
+            samples,
+            min_sample_dx_mm,
+            ..
+        } = err
+        else {
+            panic!("{err}")
+        };
+        // 10 mm standoff + 40 mm depth + 10 mm/s × τ of lag, every 1e-9 mm.
+        let expected = (50.0 + 10.0 * m.actuator.time_constant_s) / 1e-9;
+        assert!((samples / expected - 1.0).abs() < 1e-12, "{samples}");
+        let msg = err.to_string();
+        for word in ["output.sample_dx_mm", "1000000", "10 mm/s", "40 mm"] {
+            assert!(msg.contains(word), "`{msg}` lacks `{word}`");
+        }
+        // The estimate is not exact (the samples at contact, rupture and the final depth come
+        // on top, and the needle need not keep to its command): a spacing just above the
+        // proposed one may be stopped by the limit on the samples themselves; twice it runs
+        // and stays within the limit.
+        m.output.sample_dx_mm = min_sample_dx_mm * 1.000_001;
+        match simulate(&m, 10.0, 40.0) {
+            Err(SimError::TooManySamples { samples, .. }) => {
+                assert!(samples > MAX_CURVE_SAMPLES as f64, "{samples}")
+            }
+            Err(e) => panic!("{e}"),
+            Ok(sim) => assert!(sim.curves.len() <= MAX_CURVE_SAMPLES),
+        }
+        m.output.sample_dx_mm = 2.0 * min_sample_dx_mm;
+        let sim = simulate(&m, 10.0, 40.0).unwrap();
+        assert!(
+            sim.curves.len() <= MAX_CURVE_SAMPLES,
+            "{}",
+            sim.curves.len()
+        );
+        assert!(
+            sim.curves.len() > MAX_CURVE_SAMPLES / 4,
+            "{}",
+            sim.curves.len()
+        );
     }
 
     /// The bundled model with rupture pushed out of the way (force
