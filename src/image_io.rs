@@ -114,7 +114,7 @@ pub enum ImageIoError {
     #[error("empty file")]
     Empty,
     /// The content is not a format orifice reads.
-    #[error("not a supported image (JPEG, PNG, TIFF or BMP)")]
+    #[error("not a supported image (JPEG, PNG, TIFF or BMP), judged from its first bytes")]
     Unsupported,
     /// The header announces an image above the pixel limit.
     #[error("image is {width}×{height} = {} px, above the limit of {max_pixels} px (--max-pixels)", *width as u64 * *height as u64)]
