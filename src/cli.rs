@@ -16,7 +16,9 @@ Exit status:
 
 const GENERAL_EXIT: &str = "\
 Exit status: 0 success; 1 a failure of the work itself (error rows, a FAIL calibration check, no
-scale found, an unwritable output); 2 a usage error. `orifice <COMMAND> --help` has the details.";
+scale found, an unwritable output); 2 a usage or input error before any work (bad flags, an input
+file missing, unreadable or unusable; the message names it); 130 interrupted. `orifice <COMMAND>
+--help` has the details.";
 
 /// Measure needle insertion holes in stereo-microscope photographs.
 #[derive(Debug, Parser)]
@@ -102,8 +104,9 @@ pub struct FractureWorkArgs {
 const CALIBRATE_EXIT: &str = "\
 Exit status:
   0  measured (and, with --expect, PASS)
-  1  FAIL against --expect, or no scale / an ambiguous scale found, or an unreadable image
-  2  usage error";
+  1  FAIL against --expect, or no scale / an ambiguous scale found
+  2  usage or input error: bad flags, an image that cannot be read or decoded, or above
+     --max-pixels, an unreadable calibration file";
 
 /// `orifice calibrate`.
 #[derive(Debug, Args)]
@@ -149,6 +152,9 @@ pub struct CalibrateArgs {
     /// Draw the detected ticks or bar into this PNG.
     #[arg(long, value_name = "FILE.png")]
     pub overlay: Option<PathBuf>,
+    /// Refuse images larger than this many pixels (as `measure --max-pixels`).
+    #[arg(long, value_name = "N", default_value_t = orifice::image_io::MAX_PIXELS)]
+    pub max_pixels: u64,
 }
 
 impl CalibrateArgs {
@@ -178,7 +184,7 @@ impl CalibrateArgs {
                     tolerance_pct,
                 }),
             overlay: self.overlay,
-            max_pixels: orifice::image_io::MAX_PIXELS,
+            max_pixels: self.max_pixels,
         })
     }
 }

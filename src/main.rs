@@ -71,6 +71,7 @@ fn run_fit(args: cli::FitArgs) -> u8 {
         Err(e) => return fail(USAGE, e),
     };
     match fit::run(&args.points, method) {
+        Err(e @ fit::FitCommandError::Input { .. }) => fail(USAGE, e),
         Ok(report) => {
             if args.json {
                 println!(
@@ -229,7 +230,10 @@ fn run_calibrate(args: cli::CalibrateArgs) -> u8 {
         Ok(o) => o,
         Err(e) => return fail(USAGE, e),
     };
-    match orifice::commands::calibrate::run(&opts) {
+    let line = TerminalLine::new();
+    let outcome = orifice::commands::calibrate::run(&opts, &|m| line.show(m));
+    line.clear();
+    match outcome {
         Ok(report) => {
             if json {
                 println!(
@@ -245,7 +249,10 @@ fn run_calibrate(args: cli::CalibrateArgs) -> u8 {
                 OK
             }
         }
-        Err(e @ orifice::commands::calibrate::CalibrateError::File(_)) => fail(USAGE, e),
+        Err(
+            e @ (orifice::commands::calibrate::CalibrateError::File(_)
+            | orifice::commands::calibrate::CalibrateError::Image { .. }),
+        ) => fail(USAGE, e),
         Err(e) => fail(FAILED, e),
     }
 }
@@ -309,6 +316,33 @@ fn run_fracture_work(args: cli::FractureWorkArgs) -> u8 {
             OK
         }
         Err(e) => fail(USAGE, e),
+    }
+}
+
+/// One status line on stderr, rewritten in place, only when stderr is a terminal (so pipes, logs
+/// and tests see nothing).
+struct TerminalLine {
+    on: bool,
+}
+
+impl TerminalLine {
+    fn new() -> Self {
+        TerminalLine {
+            on: std::io::stderr().is_terminal(),
+        }
+    }
+
+    fn show(&self, message: &str) {
+        if self.on {
+            // Carriage return and erase-line: the new step replaces the last.
+            eprint!("\r\x1b[Korifice: {message} …");
+        }
+    }
+
+    fn clear(&self) {
+        if self.on {
+            eprint!("\r\x1b[K");
+        }
     }
 }
 

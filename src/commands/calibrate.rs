@@ -134,9 +134,15 @@ pub enum CalibrateError {
     Write(#[from] WriteError),
 }
 
-/// Measure the photo; write the calibration file and the overlay when asked.
-pub fn run(opts: &CalibrateOptions) -> Result<CalibrationReport, CalibrateError> {
+/// Measure the photo; write the calibration file and the overlay when asked. `progress` is told
+/// what is being done before each step that may take long on a large frame (decoding, then the
+/// search for ticks or a bar), so a caller on a terminal can show it.
+pub fn run(
+    opts: &CalibrateOptions,
+    progress: &dyn Fn(&str),
+) -> Result<CalibrationReport, CalibrateError> {
     let path = opts.image.display().to_string();
+    progress(&format!("decoding {path}"));
     let (sha, img) = image_io::load(&opts.image, opts.max_pixels);
     let img = img.map_err(|source| CalibrateError::Image {
         path: path.clone(),
@@ -144,6 +150,15 @@ pub fn run(opts: &CalibrateOptions) -> Result<CalibrationReport, CalibrateError>
     })?;
     let sha = sha.unwrap_or_default();
     let gray = image_io::to_gray_f32(&img);
+    let what = match opts.mode {
+        CalibrateMode::Micrometer { .. } => "micrometer ticks",
+        CalibrateMode::ScaleBar { .. } => "a scale bar",
+    };
+    progress(&format!(
+        "searching {path} ({}×{} px) for {what}",
+        gray.width(),
+        gray.height()
+    ));
     let cal_err = |source| CalibrateError::Calibration {
         path: path.clone(),
         source,
