@@ -335,7 +335,8 @@ pub enum PolarityArg {
 pub struct MeasureArgs {
     /// Image files or folders (searched recursively, in sorted path order; a folder holding an
     /// orifice run.json is skipped, and each folder is searched once, whatever links lead to
-    /// it). JPEG, PNG, TIFF (8/16-bit, grey or colour), BMP. May be omitted with --manifest.
+    /// it). JPEG (incl. CMYK), PNG, TIFF (8/16-bit, grey or colour; 32-bit float), BMP, told from
+    /// the first bytes of the file. May be omitted with --manifest.
     pub inputs: Vec<PathBuf>,
     /// One scale for all images, in pixels per millimetre.
     #[arg(long, value_name = "PX_PER_MM", allow_negative_numbers = true)]
