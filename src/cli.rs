@@ -19,7 +19,9 @@ Exit status:
 
 const GENERAL_EXIT: &str = "\
 Exit status: 0 success; 1 a failure of the work itself (error rows, a FAIL calibration check, no
-scale found, an unwritable output); 2 a usage error. `orifice <COMMAND> --help` has the details.";
+scale found, an unwritable output); 2 a usage or input error before any work (bad flags, an input
+file missing, unreadable or unusable; the message names it); 130 interrupted. `orifice <COMMAND>
+--help` has the details.";
 
 /// Measure needle insertion holes in stereo-microscope photographs.
 #[derive(Debug, Parser)]
@@ -105,8 +107,9 @@ pub struct FractureWorkArgs {
 const CALIBRATE_EXIT: &str = "\
 Exit status:
   0  measured (and, with --expect, PASS)
-  1  FAIL against --expect, or no scale / an ambiguous scale found, or an unreadable image
-  2  usage error";
+  1  FAIL against --expect, or no scale / an ambiguous scale found
+  2  usage or input error: bad flags, an image that cannot be read or decoded, or above
+     --max-pixels, an unreadable calibration file";
 
 /// `orifice calibrate`.
 #[derive(Debug, Args)]
@@ -152,6 +155,9 @@ pub struct CalibrateArgs {
     /// Draw the detected ticks or bar into this PNG.
     #[arg(long, value_name = "FILE.png")]
     pub overlay: Option<PathBuf>,
+    /// Refuse images larger than this many pixels (as `measure --max-pixels`).
+    #[arg(long, value_name = "N", default_value_t = orifice::image_io::MAX_PIXELS)]
+    pub max_pixels: u64,
 }
 
 impl CalibrateArgs {
@@ -181,7 +187,7 @@ impl CalibrateArgs {
                     tolerance_pct,
                 }),
             overlay: self.overlay,
-            max_pixels: orifice::image_io::MAX_PIXELS,
+            max_pixels: self.max_pixels,
         })
     }
 }
@@ -332,7 +338,8 @@ pub enum PolarityArg {
 pub struct MeasureArgs {
     /// Image files or folders (searched recursively, in sorted path order; a folder holding an
     /// orifice run.json is skipped, and each folder is searched once, whatever links lead to
-    /// it). JPEG, PNG, TIFF (8/16-bit, grey or colour), BMP. May be omitted with --manifest.
+    /// it). JPEG (incl. CMYK), PNG, TIFF (8/16-bit, grey or colour; 32-bit float), BMP, told from
+    /// the first bytes of the file. May be omitted with --manifest.
     pub inputs: Vec<PathBuf>,
     /// One scale for all images, in pixels per millimetre.
     #[arg(long, value_name = "PX_PER_MM", allow_negative_numbers = true)]
@@ -574,10 +581,20 @@ impl MeasureArgs {
         };
         // A backend missing from this build is a usage error, before any file is touched.
         backend.backend()?;
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let jobs = match self.jobs {
             Some(0) => return Err("--jobs must be at least 1".into()),
+            Some(n) if n > orifice::batch::max_jobs(cores) => {
+                let cap = orifice::batch::max_jobs(cores);
+                eprintln!(
+                    "orifice: warning: --jobs {n} is more than {} per core; using {cap} ({cores} \
+                     core(s))",
+                    orifice::batch::MAX_JOBS_PER_CORE
+                );
+                cap
+            }
             Some(n) => n,
-            None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            None => cores,
         };
         Ok(MeasureOptions {
             inputs: self.inputs,
