@@ -21,14 +21,41 @@ const MISSING: Rgb<u8> = Rgb([255, 0, 255]);
 /// A rival hole's ellipse.
 const RIVAL: Rgb<u8> = Rgb([0, 255, 255]);
 
+/// A frame whose shorter side is below this is enlarged for its overlay (by a whole factor, each
+/// pixel a block), so that the ellipse, the rim points and the text can be told apart on a crop
+/// of a few dozen pixels.
+pub const MIN_OVERLAY_SIDE_PX: u32 = 400;
+
+/// The largest enlargement of a small frame.
+const MAX_ENLARGEMENT: u32 = 16;
+
+/// The text box may cover at most this share of the picture's height; a longer text goes into a
+/// band below the picture instead, so that it never hides the hole.
+const MAX_LABEL_SHARE: f32 = 0.25;
+
 /// Draw the fitted ellipse (yellow, magenta where no rim point supports it: extrapolated), accepted
 /// (green) and rejected (red) rim points, the centre, the major (orange) and minor (blue)
 /// semi-axes, a rival hole's ellipse (cyan), and the text lines top left.
+///
+/// A frame with a side below [`MIN_OVERLAY_SIDE_PX`] is drawn enlarged (see [`enlargement`]),
+/// and a text that would cover more than [`MAX_LABEL_SHARE`] of the picture goes into a band
+/// below it; otherwise the overlay has the frame's own size.
 pub fn render(base: &RgbImage, fit: Option<&HoleFit>, lines: &[String]) -> RgbImage {
-    let mut img = base.clone();
+    let k = enlargement(base.width(), base.height());
+    let fit = fit.map(|f| scaled(f, k));
+    let mut img = if k > 1 {
+        image::imageops::resize(
+            base,
+            base.width() * k,
+            base.height() * k,
+            image::imageops::FilterType::Nearest,
+        )
+    } else {
+        base.clone()
+    };
     let (w, h) = img.dimensions();
     let thick = (w.max(h) / 700).max(1) as i32;
-    if let Some(fit) = fit {
+    if let Some(fit) = &fit {
         for p in &fit.rim {
             let c = if p.accepted { ACCEPTED } else { REJECTED };
             dot(&mut img, p.point.x, p.point.y, thick, c);
@@ -68,22 +95,66 @@ pub fn render(base: &RgbImage, fit: Option<&HoleFit>, lines: &[String]) -> RgbIm
             ELLIPSE,
         );
     }
-    draw_label(&mut img, lines);
-    img
+    draw_label(img, lines)
 }
 
-/// Which of `n` equal steps of the ellipse's parameter have an accepted rim point within a
-/// step of them.
+/// The whole factor a `w`×`h` frame is enlarged by for its overlay: 1 unless its shorter side
+/// is below [`MIN_OVERLAY_SIDE_PX`].
+pub fn enlargement(w: u32, h: u32) -> u32 {
+    let side = w.min(h).max(1);
+    if side >= MIN_OVERLAY_SIDE_PX {
+        1
+    } else {
+        MIN_OVERLAY_SIDE_PX.div_ceil(side).min(MAX_ENLARGEMENT)
+    }
+}
+
+/// The fit in the coordinates of the frame enlarged `k` times: frame pixel (i, j), centred at
+/// x = j, becomes the block of output pixels whose centre is at x = k·j + (k − 1)/2.
+fn scaled(fit: &HoleFit, k: u32) -> HoleFit {
+    let mut fit = fit.clone();
+    if k == 1 {
+        return fit;
+    }
+    let k = f64::from(k);
+    let to = |v: f64| k * v + 0.5 * (k - 1.0);
+    let ellipse = |e: &crate::ellipse::Ellipse| {
+        crate::ellipse::Ellipse::new(
+            to(e.center_x_px),
+            to(e.center_y_px),
+            k * e.r1_px,
+            k * e.r2_px,
+            e.angle_rad,
+        )
+    };
+    fit.ellipse = ellipse(&fit.ellipse);
+    if let Some(r) = &mut fit.rival {
+        r.ellipse = ellipse(&r.ellipse);
+    }
+    for p in &mut fit.rim {
+        p.point.x = to(p.point.x);
+        p.point.y = to(p.point.y);
+    }
+    fit
+}
+
+/// Which of `n` equal steps of the ellipse's parameter have an accepted rim point near them:
+/// within one rim-point spacing (the parameter is cut into as many bins as there are rim
+/// points, and a step is supported when its bin or a neighbour holds an accepted point), so
+/// the answer does not depend on how finely the outline is drawn.
 fn supported_arcs(fit: &HoleFit, n: usize) -> Vec<bool> {
     let e = &fit.ellipse;
-    let mut hit = vec![false; n];
+    let bins = fit.rim.len().max(16);
+    let bin_of = |t: f64| ((t / std::f64::consts::TAU * bins as f64) as usize).min(bins - 1);
+    let mut hit = vec![false; bins];
     for p in fit.rim.iter().filter(|p| p.accepted) {
-        let t = e.parameter_of(p.point.x, p.point.y);
-        let bin = ((t / std::f64::consts::TAU * n as f64) as usize).min(n - 1);
-        hit[bin] = true;
+        hit[bin_of(e.parameter_of(p.point.x, p.point.y))] = true;
     }
     (0..n)
-        .map(|i| hit[(i + n - 1) % n] || hit[i] || hit[(i + 1) % n])
+        .map(|i| {
+            let b = bin_of((i as f64 + 0.5) / n as f64 * std::f64::consts::TAU);
+            hit[(b + bins - 1) % bins] || hit[b] || hit[(b + 1) % bins]
+        })
         .collect()
 }
 
@@ -101,34 +172,42 @@ fn draw_ellipse(img: &mut RgbImage, e: &crate::ellipse::Ellipse, thick: i32, c: 
     }
 }
 
-/// The text lines in a black box, top left.
-fn draw_label(img: &mut RgbImage, lines: &[String]) {
+/// The text lines in a black box, top left; or, when the box would hide more than
+/// [`MAX_LABEL_SHARE`] of the picture, in a black band added below it.
+fn draw_label(mut img: RgbImage, lines: &[String]) -> RgbImage {
+    if lines.is_empty() {
+        return img;
+    }
     let (w, h) = img.dimensions();
     let size = (h as f32 / 40.0).clamp(12.0, 40.0);
     let font = font();
     let line_h = (size * 1.2) as i32;
     let box_w = lines.iter().map(|l| l.chars().count()).max().unwrap_or(0) as f32 * size * 0.62;
-    if !lines.is_empty() {
+    let box_h = (line_h * lines.len() as i32) as u32 + 12;
+    let (mut img, top) = if box_h as f32 > MAX_LABEL_SHARE * h as f32 {
+        let mut tall = RgbImage::new(w, h + box_h);
+        image::imageops::replace(&mut tall, &img, 0, 0);
+        (tall, h)
+    } else {
         draw_filled_rect_mut(
-            img,
-            Rect::at(0, 0).of_size(
-                (box_w as u32 + 16).min(w),
-                ((line_h * lines.len() as i32) as u32 + 12).min(h),
-            ),
+            &mut img,
+            Rect::at(0, 0).of_size((box_w as u32 + 16).min(w), box_h.min(h)),
             Rgb([0, 0, 0]),
         );
-    }
+        (img, 0)
+    };
     for (i, l) in lines.iter().enumerate() {
         draw_text_mut(
-            img,
+            &mut img,
             Rgb([255, 255, 255]),
             8,
-            6 + i as i32 * line_h,
+            top as i32 + 6 + i as i32 * line_h,
             PxScale::from(size),
             &font,
             l,
         );
     }
+    img
 }
 
 /// Draw calibration marks: each tick centre (green when used by the fit, red when rejected),
@@ -169,8 +248,7 @@ pub fn render_marks(
             );
         }
     }
-    draw_label(&mut img, lines);
-    img
+    draw_label(img, lines)
 }
 
 fn dot(img: &mut RgbImage, x: f64, y: f64, r: i32, c: Rgb<u8>) {
@@ -206,10 +284,10 @@ mod tests {
     use crate::ellipse::Ellipse;
     use crate::segment::{ClassifiedRimPoint, Polarity};
 
-    #[test]
-    fn overlay_draws_the_ellipse_points_and_text() {
-        let base = RgbImage::from_pixel(200, 150, Rgb([90, 90, 90]));
-        let fit = HoleFit {
+    /// A fit whose ellipse is centred at (100, 80) with one rejected rim point at (150, 100)
+    /// and one accepted at (60, 120).
+    fn example_fit() -> HoleFit {
+        HoleFit {
             ellipse: Ellipse::new(100.0, 80.0, 50.0, 30.0, 0.3),
             fit_rms_px: 0.1,
             rim_coverage: 1.0,
@@ -242,7 +320,13 @@ mod tests {
                     accepted: true,
                 },
             ],
-        };
+        }
+    }
+
+    #[test]
+    fn overlay_draws_the_ellipse_points_and_text() {
+        let base = RgbImage::from_pixel(640, 480, Rgb([90, 90, 90]));
+        let fit = example_fit();
         let out = render(&base, Some(&fit), &["A = 1.234 mm²".into()]);
         assert_eq!(out.dimensions(), base.dimensions());
         assert_eq!(*out.get_pixel(150, 100), REJECTED);
@@ -258,5 +342,40 @@ mod tests {
             .filter(|&(x, y)| out.get_pixel(x, y)[0] > 200)
             .count();
         assert!(text_pixels > 10, "the label is drawn");
+    }
+
+    #[test]
+    fn a_small_frame_is_enlarged_by_whole_pixels_and_its_marks_follow() {
+        assert_eq!(enlargement(640, 480), 1);
+        assert_eq!(enlargement(2048, 399), 2);
+        assert_eq!(enlargement(56, 58), 8);
+        assert_eq!(enlargement(3, 3), MAX_ENLARGEMENT);
+        let base = RgbImage::from_fn(200, 150, |x, _| Rgb([if x < 100 { 40 } else { 160 }; 3]));
+        let out = render(&base, Some(&example_fit()), &["a".into()]);
+        let k = enlargement(200, 150);
+        assert_eq!(k, 3);
+        assert_eq!(out.dimensions(), (600, 450));
+        // Frame pixel (j, i) is the block k·j .. k·j + k − 1: the edge at x = 99.5 stays there.
+        assert_eq!(out.get_pixel(3 * 99 + 2, 440)[0], 40);
+        assert_eq!(out.get_pixel(3 * 100, 440)[0], 160);
+        // The accepted point at (60, 120) is drawn at (3·60 + 1, 3·120 + 1).
+        assert_eq!(*out.get_pixel(181, 361), ACCEPTED);
+        assert_eq!(*out.get_pixel(451, 301), REJECTED);
+    }
+
+    #[test]
+    fn a_long_text_goes_below_the_picture_instead_of_over_it() {
+        let base = RgbImage::from_pixel(640, 400, Rgb([90, 90, 90]));
+        let lines: Vec<String> = (0..10).map(|i| format!("line {i}")).collect();
+        let out = render(&base, None, &lines);
+        assert_eq!(out.width(), 640);
+        assert!(out.height() > 400, "a band is added");
+        // The picture is untouched top left, where a box would have been drawn.
+        assert_eq!(*out.get_pixel(2, 2), Rgb([90, 90, 90]));
+        let text = (400..out.height())
+            .flat_map(|y| (0..80).map(move |x| (x, y)))
+            .filter(|&(x, y)| out.get_pixel(x, y)[0] > 200)
+            .count();
+        assert!(text > 50, "the text is in the band");
     }
 }
