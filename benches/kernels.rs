@@ -53,6 +53,7 @@ fn kernels(c: &mut Criterion) {
                 let illumination = background::Illumination::of(&reduced);
                 let opts = candidates::CandidateOptions {
                     expected_radius: None,
+                    min_region_px: 0,
                 };
                 [Polarity::Dark, Polarity::Bright]
                     .map(|p| candidates::find(&illumination.flatten(&reduced, p), p, &opts).len())

@@ -31,7 +31,14 @@ pub struct Candidate {
 pub struct CandidateOptions {
     /// Expected equivalent radius √(r1·r2) of a hole, in reduced pixels (the size prior).
     pub expected_radius: Option<f64>,
+    /// Regions with fewer pixels are not fitted at all (at least [`MIN_REGION_PX`]): a caller
+    /// that keeps only large candidates says so here, and the small regions cost nothing.
+    pub min_region_px: usize,
 }
+
+/// The smallest region fitted: fewer pixels do not make an outline an ellipse can be fitted
+/// to with any confidence.
+pub const MIN_REGION_PX: usize = 20;
 
 const MAX_PER_THRESHOLD: usize = 6;
 /// Without a scale, the smallest hole considered: equivalent radius as a fraction of the searched
@@ -86,7 +93,9 @@ pub fn find(flat: &Reduced, polarity: Polarity, opts: &CandidateOptions) -> Vec<
         let labels = labelled.labels;
         let mut ranked: Vec<&Region> = stats
             .iter()
-            .filter(|r| r.n >= 20 && r.equivalent_radius() >= min_radius)
+            .filter(|r| {
+                r.n >= MIN_REGION_PX.max(opts.min_region_px) && r.equivalent_radius() >= min_radius
+            })
             .collect();
         ranked.sort_by_key(|r| std::cmp::Reverse(r.n));
         for region in ranked.into_iter().take(MAX_PER_THRESHOLD) {
@@ -456,6 +465,7 @@ mod tests {
             Polarity::Dark,
             &CandidateOptions {
                 expected_radius: None,
+                min_region_px: 0,
             },
         );
         let best = &found[0];

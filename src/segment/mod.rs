@@ -406,6 +406,14 @@ fn all_candidates(
 ) -> Vec<candidates::Candidate> {
     let copts = candidates::CandidateOptions {
         expected_radius: opts.expected_radius_px.map(|r| r / factor as f64),
+        min_region_px: 0,
+    };
+    let frame_px = (reduced.width * reduced.height) as f64;
+    // Under one level only large candidates are kept; a region with under half their area would
+    // need an ellipse enclosing twice its own pixels, so it is not fitted at all.
+    let level_opts = candidates::CandidateOptions {
+        min_region_px: (0.5 * LEVEL_MIN_AREA_FRACTION * frame_px) as usize,
+        ..copts
     };
     let polarities: &[Polarity] = match opts.polarity {
         Polarity::Auto => &[Polarity::Dark, Polarity::Bright],
@@ -420,8 +428,7 @@ fn all_candidates(
             // One level stands in for the surface only where the surface cannot: for a hole
             // covering much of the frame. Elsewhere uneven light makes its own dark and bright
             // regions under one level.
-            let frame_px = (reduced.width * reduced.height) as f64;
-            let level = candidates::find(&background::flatten_constant(reduced, p), p, &copts)
+            let level = candidates::find(&background::flatten_constant(reduced, p), p, &level_opts)
                 .into_iter()
                 .filter(move |c| c.ellipse.area_px2() >= LEVEL_MIN_AREA_FRACTION * frame_px);
             surface.into_iter().chain(level)

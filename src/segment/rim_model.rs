@@ -359,10 +359,13 @@ fn fit_lobes(
             }
             let w = (1.0 - u * u).powi(2);
             let basis = &g.basis[i][..m];
-            for a in 0..m {
-                atb[a] += w * basis[a] * g.distance[i];
-                for b in 0..=a {
-                    ata[a * m + b] += w * basis[a] * basis[b];
+            // Row a of the lower triangle gains (w·basis[a])·basis[..=a]: the same products
+            // in the same order as entry by entry, in slices the compiler can vectorise.
+            for (a, (row, &ba)) in ata.chunks_exact_mut(m).zip(basis).enumerate() {
+                let wa = w * ba;
+                atb[a] += wa * g.distance[i];
+                for (cell, &bb) in row[..=a].iter_mut().zip(&basis[..=a]) {
+                    *cell += wa * bb;
                 }
             }
         }
