@@ -81,7 +81,9 @@ pub const REQUIRED_COLUMNS: [&str; 5] = ["file", "status", "area_mm2", "r1_mm", 
 ///
 /// An area, radius or velocity that is negative or not finite is an error naming the line, the
 /// row's `file` and the value: such a row would otherwise become A_m, a group of its own or
-/// the `unknown` velocity without a word.
+/// the `unknown` velocity without a word. A standard error must be zero or more; `inf` is read,
+/// as `measure` writes it for a fit its rim does not determine (the table leaves it out of the
+/// mean frame SE).
 pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
     let bad = |message: String| TableError::Input {
         path: path.display().to_string(),
@@ -133,6 +135,18 @@ pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
                 v => Ok(v),
             }
         };
+        // A standard error: ∞ is an undetermined fit's; a negative or NaN one would enter the
+        // mean frame SE.
+        let standard_error = |c: Option<usize>, name: &str| -> Result<Option<f64>, TableError> {
+            match number(c, name)? {
+                Some(v) if v.is_nan() || v < 0.0 => Err(bad(format!(
+                    "line {line} ({}): {name} must be a number ≥ 0 or inf, got `{}`",
+                    cell(file_c),
+                    cell(c)
+                ))),
+                v => Ok(v),
+            }
+        };
         // The status names are serde's, as measurements.csv writes them.
         let status = Status::deserialize(serde::de::value::StrDeserializer::<
             serde::de::value::Error,
@@ -142,7 +156,7 @@ pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
         m.area_mm2 = magnitude(area_c, "area_mm2")?;
         m.r1_mm = magnitude(r1_c, "r1_mm")?;
         m.r2_mm = magnitude(r2_c, "r2_mm")?;
-        m.area_se_mm2 = number(area_se_c, "area_se_mm2")?;
+        m.area_se_mm2 = standard_error(area_se_c, "area_se_mm2")?;
         rows.push(m);
     }
     Ok(rows)
@@ -311,5 +325,36 @@ mod tests {
                 && err.contains("review"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn a_negative_or_nan_area_se_is_an_error_and_inf_is_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.csv");
+        // The input tests/fuzz.rs (csv_measurements_for_table) found: -1e308 was read.
+        std::fs::write(
+            &p,
+            "area_se_mm2,status,r1_mm,area_mm2,r2_mm,file,velocity_mm_s\n-1e308,ok,,,,,",
+        )
+        .unwrap();
+        let err = read_for_table(&p).unwrap_err().to_string();
+        assert!(
+            err.contains("line 2") && err.contains("area_se_mm2") && err.contains("`-1e308`"),
+            "{err}"
+        );
+        std::fs::write(
+            &p,
+            "file,status,area_mm2,area_se_mm2,r1_mm,r2_mm\na,ok,2,NaN,1,1\n",
+        )
+        .unwrap();
+        let err = read_for_table(&p).unwrap_err().to_string();
+        assert!(err.contains("line 2 (a)") && err.contains("`NaN`"), "{err}");
+        std::fs::write(
+            &p,
+            "file,status,area_mm2,area_se_mm2,r1_mm,r2_mm\na,review,2,inf,1,1\n",
+        )
+        .unwrap();
+        let rows = read_for_table(&p).unwrap();
+        assert_eq!(rows[0].area_se_mm2, Some(f64::INFINITY));
     }
 }
