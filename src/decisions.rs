@@ -198,14 +198,18 @@ impl Decisions {
     /// Parse the bytes of a decisions file read from `path` (named in errors).
     pub fn parse(bytes: &[u8], path: &Path) -> Result<Self, DecisionsError> {
         // The csv crate counts neither blank lines nor them in a record's position, which
-        // starts where the blank lines before it do: skip those and count the newlines before
-        // the record, for the line an editor shows.
+        // starts where the blank lines before it do: skip those and count the line ends before
+        // the record, for the line an editor shows. `\n`, `\r\n` and a lone `\r` (old Mac
+        // files) each end a line, as each ends a record for the csv crate.
         let line_at = |p: &csv::Position| {
             let mut start = (p.byte() as usize).min(bytes.len());
             while start < bytes.len() && matches!(bytes[start], b'\r' | b'\n') {
                 start += 1;
             }
-            1 + bytes[..start].iter().filter(|&&b| b == b'\n').count()
+            let ends_line = |i: usize| {
+                bytes[i] == b'\n' || (bytes[i] == b'\r' && bytes.get(i + 1) != Some(&b'\n'))
+            };
+            1 + (0..start).filter(|&i| ends_line(i)).count()
         };
         let malformed = |e: csv::Error| DecisionsError::Malformed {
             path: path.to_path_buf(),
@@ -464,6 +468,25 @@ mod tests {
         }
         let e = Decisions::read(Path::new("/no/such/d.csv")).unwrap_err();
         assert!(e.to_string().contains("/no/such/d.csv"), "{e}");
+    }
+
+    #[test]
+    fn lines_ended_by_a_lone_carriage_return_are_counted() {
+        // The input tests/fuzz.rs (csv_decisions) found: the decision was said to be on line 1,
+        // the header's line.
+        let d = parse("DECISION, file \raccept,0.001").unwrap();
+        assert_eq!(
+            (d.decisions[0].file.as_str(), d.decisions[0].line),
+            ("0.001", 2)
+        );
+        let e = parse("file,decision\ra,accept\r\rb,maybe\r")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("d.csv: line 4: decision must be"), "{e}");
+        let e = parse("file,decision\r\na,accept\r\n\r\nb,maybe\r\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("d.csv: line 4: decision must be"), "{e}");
     }
 
     #[test]
