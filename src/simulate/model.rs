@@ -486,9 +486,16 @@ impl Model {
             k_n_per_mm: r.non_negative(t, "deformation", "k_n_per_mm")?,
             tau_s_s: r.positive(t, "deformation", "tau_s_s")?,
         };
-        // f_s must not push the needle out of the tissue on the range used.
+        // f_s must not push the needle out of the tissue on the range used, and must be a
+        // number there: finite coefficients can still overflow (1e308·x at x > 1.8 mm).
         for i in 0..=1000 {
             let x = i as f64 * 0.1;
+            if !deformation.fs(x).is_finite() {
+                return Err(r.invalid(
+                    "deformation.fs_poly_n",
+                    format!("gives a static force f_s({x:.1} mm) too large for a number"),
+                ));
+            }
             if deformation.fs(x) < 0.0 {
                 return Err(r.invalid(
                     "deformation.fs_poly_n",
@@ -733,6 +740,16 @@ mod tests {
             "fs_poly_n = [0.0, -0.0114]",
         );
         assert!(err_of(&text).contains("`deformation.fs_poly_n` gives a negative static force"));
+        // The input tests/fuzz.rs (toml_model_static_force) found: f_s(1.8 mm) = ∞ was accepted.
+        let text = bundled_text().replace(
+            "fs_poly_n = [0.0, 0.0114, 0.0115]",
+            "fs_poly_n = [0.0, 1e308]",
+        );
+        assert_eq!(
+            err_of(&text),
+            "models/x.toml: `deformation.fs_poly_n` gives a static force f_s(1.8 mm) too large \
+             for a number"
+        );
         let e = err_of("name = \"x\"\n[needle\n");
         assert!(e.starts_with("models/x.toml: not valid TOML"), "{e}");
     }
