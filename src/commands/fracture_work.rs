@@ -115,6 +115,14 @@ pub fn fracture_work(first: &ForceCurve, second: &ForceCurve) -> Result<Fracture
         w1 += 0.5 * (interpolate(first, a) + interpolate(first, b)) * (b - a);
         w2 += 0.5 * (interpolate(second, a) + interpolate(second, b)) * (b - a);
     }
+    // Each value is finite as read, but near the limits of f64 the products of the trapezoid
+    // rule are not; ∞ or NaN is no result.
+    if !(w1 - w2).is_finite() {
+        return Err(format!(
+            "the work over {lo}–{hi} mm is too large for a number ({w1} mJ and {w2} mJ): are \
+             the depths in mm and the forces in N?"
+        ));
+    }
     let mut warnings = Vec::new();
     if w1 - w2 < 0.0 {
         warnings.push(format!(
@@ -191,6 +199,21 @@ mod tests {
         let depth_mm: Vec<f64> = (0..n).map(|i| to * i as f64 / (n - 1) as f64).collect();
         let force_n = depth_mm.iter().map(|&d| f(d)).collect();
         ForceCurve { depth_mm, force_n }
+    }
+
+    #[test]
+    fn a_work_too_large_for_a_number_is_an_error() {
+        // The input tests/fuzz.rs (csv_fracture_work_extreme_values) found: ∞ mJ was a result.
+        let first = ForceCurve {
+            depth_mm: vec![0.0, 5.34427200869289e238],
+            force_n: vec![0.0, 1e154],
+        };
+        let second = ForceCurve {
+            depth_mm: vec![0.0, 1.7821671850472403e223],
+            force_n: vec![0.0, 0.0],
+        };
+        let err = fracture_work(&first, &second).unwrap_err();
+        assert!(err.contains("too large for a number"), "{err}");
     }
 
     #[test]
