@@ -123,9 +123,13 @@ pub fn read_manifest(path: &Path) -> Result<Manifest, ConfigError> {
         let file = cell(Some(file_col))
             .ok_or_else(|| bad(format!("line {line}: empty `file`")))?
             .to_string();
+        let px_per_mm = number(scale_col, "px_per_mm")?;
+        if let Some(s) = px_per_mm {
+            crate::calibrate::check_px_per_mm(s).map_err(|m| bad(format!("line {line}: {m}")))?;
+        }
         let entry = ManifestEntry {
             velocity_mm_s: number(vel_col, "velocity_mm_s")?,
-            px_per_mm: number(scale_col, "px_per_mm")?,
+            px_per_mm,
             zoom: cell(zoom_col).map(str::to_string),
             file: file.clone(),
         };
@@ -895,6 +899,16 @@ mod tests {
             .to_string();
         assert!(
             err.contains("`file` column") && err.contains("`name`"),
+            "{err}"
+        );
+        // A positive scale whose millimetre areas are ∞ (tests/fuzz.rs checks every scale it
+        // reads with `usable_scale`).
+        std::fs::write(root.join("tiny.csv"), "file,px_per_mm\na.jpg,5e-324\n").unwrap();
+        let err = read_manifest(&root.join("tiny.csv"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("line 2: px_per_mm = 5e-324 is outside"),
             "{err}"
         );
         // A semicolon-separated manifest shows what was read and why.

@@ -550,6 +550,9 @@ impl MeasureArgs {
     /// Validate the flags into the library's options.
     pub fn into_options(self, command_line: Vec<String>) -> Result<MeasureOptions, String> {
         positive(self.scale, "--scale")?;
+        if let Some(s) = self.scale {
+            orifice::calibrate::check_px_per_mm(s).map_err(|m| format!("--scale: {m}"))?;
+        }
         positive(self.velocity, "--velocity")?;
         positive(Some(self.needle_diameter_mm), "--needle-diameter-mm")?;
         positive(Some(self.max_area_se_pct), "--max-area-se-pct")?;

@@ -1233,8 +1233,12 @@ fn usage_errors_exit_2_and_write_nothing() {
     let missing = tmp.path().join("missing.jpg");
     let empty_dir = tmp.path().join("empty");
     std::fs::create_dir_all(&empty_dir).unwrap();
-    let cases: [(&[&str], &str); 9] = [
+    let cases: [(&[&str], &str); 10] = [
         (&["--out", out], "--manifest"),
+        (
+            &[frame, "--scale", "1e-300", "--out", out],
+            "--scale: px_per_mm = 1e-300 is outside",
+        ),
         (&[frame, "--scale", "-1", "--out", out], "-1"),
         (
             &[frame, "--scale=-1", "--out", out],

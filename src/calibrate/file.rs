@@ -119,6 +119,7 @@ fn validate(file: &CalibrationFile) -> Result<(), String> {
                 c.px_per_mm
             ));
         }
+        super::check_px_per_mm(c.px_per_mm).map_err(|m| format!("zoom.{label}.{m}"))?;
         if !(c.px_per_mm_se.is_finite() && c.px_per_mm_se >= 0.0) {
             return Err(format!(
                 "zoom.{label}.px_per_mm_se must be zero or positive, got {}",
@@ -222,6 +223,14 @@ mod tests {
                 && err.contains("missing field")
                 && err.contains("px_per_mm_se"),
             "the scale's SE is never assumed: {err}"
+        );
+        // A positive scale whose millimetre areas are ∞ (tests/fuzz.rs checks every scale it
+        // reads with `usable_scale`).
+        std::fs::write(&p, "[zoom.default]\npx_per_mm = 5e-324\npx_per_mm_se = 0\n").unwrap();
+        let err = load(&p).unwrap_err().to_string();
+        assert!(
+            err.contains("zoom.default.px_per_mm = 5e-324 is outside"),
+            "{err}"
         );
         std::fs::write(&p, "this is = = not toml").unwrap();
         assert!(load(&p).is_err());

@@ -40,6 +40,27 @@ impl Scale {
     }
 }
 
+/// The scales orifice accepts from a file or a flag (px/mm). Far beyond any optical set-up
+/// either way (a pixel of 1 km, a pixel of 1 fm): the bounds only keep a hole's millimetre
+/// values finite and non-zero for every semi-axis a frame can show (0.5 to 10⁵ px), which a
+/// merely positive scale such as 1e-300 or 1e300 px/mm does not (its area is ∞ or 0 mm²).
+pub const PX_PER_MM_RANGE: std::ops::RangeInclusive<f64> = 1e-6..=1e12;
+
+/// Check that a positive scale lies in [`PX_PER_MM_RANGE`]; the error names the value and the
+/// range, for the caller to prefix with where it came from.
+pub fn check_px_per_mm(px_per_mm: f64) -> Result<(), String> {
+    if PX_PER_MM_RANGE.contains(&px_per_mm) {
+        Ok(())
+    } else {
+        Err(format!(
+            "px_per_mm = {px_per_mm:?} is outside {:e} to {:e} px/mm: no microscope gives such a \
+             scale, and a hole's millimetre values would overflow or vanish",
+            PX_PER_MM_RANGE.start(),
+            PX_PER_MM_RANGE.end()
+        ))
+    }
+}
+
 /// Whether the measured marks are darker or brighter than their background.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Polarity {
