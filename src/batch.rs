@@ -87,8 +87,8 @@ pub fn read_manifest(path: &Path) -> Result<Manifest, ConfigError> {
         .from_path(path)
         .map_err(|e| bad(e.to_string()))?;
     let headers = reader.headers().map_err(|e| bad(e.to_string()))?.clone();
-    let col = |name: &str| headers.iter().position(|h| h == name);
-    let file_col = col("file").ok_or_else(|| {
+    let col = |name: &str| crate::export::csv_column(&headers, name, false).map_err(bad);
+    let file_col = col("file")?.ok_or_else(|| {
         let found: Vec<&str> = headers.iter().collect();
         // A `;`- or tab-separated file reads as one column holding the whole header line.
         let hint = match found.as_slice() {
@@ -102,7 +102,7 @@ pub fn read_manifest(path: &Path) -> Result<Manifest, ConfigError> {
             found.join(",")
         ))
     })?;
-    let (vel_col, scale_col, zoom_col) = (col("velocity_mm_s"), col("px_per_mm"), col("zoom"));
+    let (vel_col, scale_col, zoom_col) = (col("velocity_mm_s")?, col("px_per_mm")?, col("zoom")?);
     let base = path.parent().unwrap_or(Path::new(""));
     let mut entries = BTreeMap::new();
     for (i, rec) in reader.records().enumerate() {

@@ -68,8 +68,8 @@ pub fn read_points(path: &Path) -> Result<Vec<(f64, f64)>, FitCommandError> {
         .from_path(path)
         .map_err(|e| bad(e.to_string()))?;
     let headers = r.headers().map_err(|e| bad(e.to_string()))?.clone();
-    let col = |n: &str| headers.iter().position(|h| h.eq_ignore_ascii_case(n));
-    let (Some(xc), Some(yc)) = (col("x"), col("y")) else {
+    let col = |n: &str| crate::export::csv_column(&headers, n, true).map_err(bad);
+    let (Some(xc), Some(yc)) = (col("x")?, col("y")?) else {
         return Err(bad("needs columns named `x` and `y`".into()));
     };
     let mut pts = Vec::new();

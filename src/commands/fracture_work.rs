@@ -44,8 +44,8 @@ pub fn read_curve(path: &Path) -> Result<ForceCurve, String> {
         .from_path(path)
         .map_err(|e| bad(e.to_string()))?;
     let h = r.headers().map_err(|e| bad(e.to_string()))?.clone();
-    let col = |n: &str| h.iter().position(|x| x == n);
-    let (Some(dc), Some(fc)) = (col("depth_mm"), col("force_n")) else {
+    let col = |n: &str| crate::export::csv_column(&h, n, false).map_err(bad);
+    let (Some(dc), Some(fc)) = (col("depth_mm")?, col("force_n")?) else {
         return Err(bad("needs columns `depth_mm` and `force_n`".into()));
     };
     let mut curve = ForceCurve {

@@ -94,11 +94,13 @@ pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
         .from_path(path)
         .map_err(|e| bad(e.to_string()))?;
     let headers = r.headers().map_err(|e| bad(e.to_string()))?.clone();
-    let col = |n: &str| headers.iter().position(|h| h == n);
-    let missing: Vec<&str> = REQUIRED_COLUMNS
-        .into_iter()
-        .filter(|c| col(c).is_none())
-        .collect();
+    let col = |n: &str| export::csv_column(&headers, n, false).map_err(bad);
+    let mut missing = Vec::new();
+    for c in REQUIRED_COLUMNS {
+        if col(c)?.is_none() {
+            missing.push(c);
+        }
+    }
     if !missing.is_empty() {
         return Err(bad(format!(
             "not a measurements file: no column {} (found: {}; the table needs {})",
@@ -107,9 +109,9 @@ pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
             REQUIRED_COLUMNS.join(", ")
         )));
     }
-    let (file_c, status_c, area_c) = (col("file"), col("status"), col("area_mm2"));
-    let (vel_c, r1_c, r2_c) = (col("velocity_mm_s"), col("r1_mm"), col("r2_mm"));
-    let area_se_c = col("area_se_mm2");
+    let (file_c, status_c, area_c) = (col("file")?, col("status")?, col("area_mm2")?);
+    let (vel_c, r1_c, r2_c) = (col("velocity_mm_s")?, col("r1_mm")?, col("r2_mm")?);
+    let area_se_c = col("area_se_mm2")?;
     let mut rows = Vec::new();
     for (i, rec) in r.records().enumerate() {
         let line = i + 2;

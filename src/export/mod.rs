@@ -95,6 +95,33 @@ pub fn write_measurements(path: &Path, rows: &[Measurement]) -> Result<(), Write
     write_atomic(path, |w| w.write_all(&bytes))
 }
 
+/// The position of the column `name` in the header of a CSV file orifice reads (compared
+/// exactly, or ignoring ASCII case where that reader does), or an error when two columns have
+/// the name: which of them a reader would take is a guess, and two `px_per_mm` columns in a
+/// spreadsheet are more likely a mistake than a choice.
+pub fn csv_column(
+    headers: &csv::StringRecord,
+    name: &str,
+    ignore_case: bool,
+) -> Result<Option<usize>, String> {
+    let same = |h: &str| {
+        if ignore_case {
+            h.eq_ignore_ascii_case(name)
+        } else {
+            h == name
+        }
+    };
+    let mut found = headers.iter().enumerate().filter(|(_, h)| same(h));
+    match (found.next(), found.next()) {
+        (Some((i, _)), Some((j, _))) => Err(format!(
+            "the header names the column `{name}` twice (columns {} and {})",
+            i + 1,
+            j + 1
+        )),
+        (first, _) => Ok(first.map(|(i, _)| i)),
+    }
+}
+
 /// Read a measurements (or truth) CSV written by orifice.
 pub fn read_measurements(path: &Path) -> Result<Vec<Measurement>, String> {
     let mut r = csv::Reader::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -121,6 +148,20 @@ mod tests {
         let rows = vec![row, Measurement::empty("z.png", None, Status::NoHole)];
         write_measurements(&path, &rows).unwrap();
         assert_eq!(read_measurements(&path).unwrap(), rows);
+    }
+
+    #[test]
+    fn a_column_named_twice_is_an_error() {
+        // tests/fuzz.rs generates headers with duplicate names; every reader took the first.
+        let headers = csv::StringRecord::from(vec!["file", "px_per_mm", "X", "px_per_mm"]);
+        assert_eq!(csv_column(&headers, "file", false), Ok(Some(0)));
+        assert_eq!(csv_column(&headers, "zoom", false), Ok(None));
+        assert_eq!(csv_column(&headers, "x", false), Ok(None));
+        assert_eq!(csv_column(&headers, "x", true), Ok(Some(2)));
+        assert_eq!(
+            csv_column(&headers, "px_per_mm", false),
+            Err("the header names the column `px_per_mm` twice (columns 2 and 4)".into())
+        );
     }
 
     #[test]
