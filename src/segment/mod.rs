@@ -299,8 +299,16 @@ pub const RIM_SPACING_PX: f64 = 3.0;
 /// Longer side of the reduced working image (px).
 pub const REDUCED_SIZE: u32 = 192;
 
+/// The most pixels the reduced working image may have: four times a square frame's. Every
+/// frame the search is made for stays below it (up to 287 px a side a frame is not reduced;
+/// above, its longer side is reduced to at most 1.25 × [`REDUCED_SIZE`]); a strip does not,
+/// because the reduction keeps the shorter side at 16 px or more, and its search would take
+/// seconds to minutes (a fuzzed JPEG whose width byte was corrupt: 59688×30 px, 10 s).
+pub const MAX_REDUCED_PIXELS: u64 = 4 * REDUCED_SIZE as u64 * REDUCED_SIZE as u64;
+
 /// The rectangle a search covers: the ROI clamped to the frame, or the whole frame; an error
-/// when less than 16×16 px would remain. Every backend searches the same area.
+/// when less than 16×16 px would remain, or when it is so elongated that its reduced image
+/// would exceed [`MAX_REDUCED_PIXELS`]. Every backend searches the same area.
 pub fn searched_area(roi: Option<Roi>, fw: u32, fh: u32) -> Result<Roi, String> {
     let roi = match roi {
         Some(r) => {
@@ -328,6 +336,15 @@ pub fn searched_area(roi: Option<Roi>, fw: u32, fh: u32) -> Result<Roi, String> 
     };
     if roi.w < 16 || roi.h < 16 {
         return Err(format!("image is {fw}×{fh} px, too small to measure"));
+    }
+    let factor = background::reduction_factor(roi.w, roi.h, REDUCED_SIZE) as u64;
+    let reduced_px = (roi.w as u64 / factor) * (roi.h as u64 / factor);
+    if reduced_px > MAX_REDUCED_PIXELS {
+        return Err(format!(
+            "the searched area, {}×{} px, is too elongated to measure (reduced for the hole \
+             search it keeps {reduced_px} px, above {MAX_REDUCED_PIXELS})",
+            roi.w, roi.h
+        ));
     }
     Ok(roi)
 }
@@ -912,6 +929,23 @@ mod tests {
                 prop_assert!(fit.ellipse.r1_px.is_finite() && fit.ellipse.r2_px > 0.0);
                 prop_assert!((0.0..=1.0).contains(&fit.rim_coverage));
             }
+        }
+    }
+
+    #[test]
+    fn a_strip_is_refused_before_the_search() {
+        // The shape tests/fuzz.rs (images_mutated_valid_files) found: a JPEG whose width byte
+        // was corrupt decoded to 59688×30 px, and the search took 10 s.
+        let err = searched_area(None, 59688, 30).unwrap_err();
+        assert!(err.contains("59688×30 px, is too elongated"), "{err}");
+        for (w, h) in [
+            (287, 287),
+            (2048, 1536),
+            (1536, 2048),
+            (4000, 40),
+            (5000, 20),
+        ] {
+            assert!(searched_area(None, w, h).is_ok(), "{w}×{h}");
         }
     }
 
