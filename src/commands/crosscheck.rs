@@ -93,9 +93,28 @@ pub fn read_groups(path: &Path) -> Result<Vec<GroupStats>, String> {
             groups: Vec<GroupStats>,
         }
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        serde_json::from_str::<TableJson>(&text)
+        let groups = serde_json::from_str::<TableJson>(&text)
             .map_err(|e| format!("{}: not a table.json: {e}", path.display()))?
-            .groups
+            .groups;
+        // The checks `table::read_for_table` makes on rows, made on the groups of a file that
+        // may have been edited by hand: the model is simulated at each velocity and compared
+        // with each mean area.
+        for (i, g) in groups.iter().enumerate() {
+            let velocity_ok = g.velocity_mm_s.is_none_or(|v| v.is_finite() && v > 0.0);
+            let area_ok = g.area_mean_mm2.is_finite() && g.area_mean_mm2 >= 0.0;
+            if !(velocity_ok && area_ok && g.n > 0) {
+                return Err(format!(
+                    "{}: group {} needs a positive velocity_mm_s, n ≥ 1 and an area_mean_mm2 ≥ 0, \
+                     got {:?} mm/s, n = {}, {} mm²",
+                    path.display(),
+                    i + 1,
+                    g.velocity_mm_s,
+                    g.n,
+                    g.area_mean_mm2
+                ));
+            }
+        }
+        groups
     } else {
         let rows = super::table::read_for_table(path).map_err(|e| e.to_string())?;
         stats::table(&rows, 0.05, stats::ReviewRows::Exclude).groups
@@ -295,6 +314,27 @@ impl Crosscheck {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_table_json_group_with_a_negative_velocity_is_an_error() {
+        // The input tests/fuzz.rs (measurements_and_json_for_crosscheck) found: it was read.
+        let group = |v: i32| {
+            format!(
+                "{{\"velocity_mm_s\": {v}, \"n\": 1, \"area_max_mm2\": 1, \"area_min_mm2\": 1, \
+                 \"area_mean_mm2\": 1, \"area_median_mm2\": 1, \"r1_mean_mm\": 1, \"r2_mean_mm\": 1}}"
+            )
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("table.json");
+        std::fs::write(&p, format!("{{\"groups\": [{}, {}]}}", group(1), group(-1))).unwrap();
+        let err = read_groups(&p).unwrap_err();
+        assert!(
+            err.contains("table.json: group 2 needs a positive velocity_mm_s"),
+            "{err}"
+        );
+        std::fs::write(&p, format!("{{\"groups\": [{}, {}]}}", group(1), group(2))).unwrap();
+        assert_eq!(read_groups(&p).unwrap().len(), 2);
+    }
 
     #[test]
     fn kendall_tau_b_against_known_values() {
