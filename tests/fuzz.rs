@@ -31,7 +31,7 @@ use std::path::Path;
 /// Cases per target when `ORIFICE_FUZZ_CASES` is not set: a few seconds for the whole file.
 const DEFAULT_CASES: u32 = 64;
 
-/// A case that runs longer than this has hung: every input here is a few KiB.
+/// A case that runs longer than this has hung: every input here is at most some tens of KiB.
 const CASE_TIMEOUT_MS: u32 = 20_000;
 
 /// The pixel limit the images are decoded with: far above the fuzzed images (at most a few
@@ -478,6 +478,23 @@ fn with_dimensions(format: usize, w: u32, h: u32) -> (Vec<u8>, u32, u32) {
 }
 
 #[test]
+fn a_jpeg_with_a_corrupt_width_is_refused_by_the_hole_search() {
+    // The input images_mutated_valid_files found: byte 27 of the 8-bit JPEG seed is in its
+    // frame header's width, which becomes 59688; the decoder pads the missing columns, and
+    // the hole search took 10 s over the strip (more than the timeout beside other builds).
+    let mut bytes = seeds()[3].clone();
+    bytes[27] = 233;
+    let grey = image_io::decode_grey(&bytes, FUZZ_MAX_PIXELS).unwrap();
+    assert_eq!(grey.dimensions(), (59688, 30));
+    let Err(err) =
+        orifice::segment::find_hole_in(&grey, &orifice::segment::SegmentOptions::default())
+    else {
+        panic!("a strip is refused");
+    };
+    assert!(err.contains("too elongated"), "{err}");
+}
+
+#[test]
 fn every_seed_decodes_and_every_format_refuses_a_huge_header() {
     for (i, seed) in seeds().iter().enumerate() {
         assert!(
@@ -673,7 +690,7 @@ fn cells_for(column: &str) -> &'static [&'static str] {
         "file" => FILES,
         "status" => STATUSES,
         "decision" => VERDICTS,
-        "note" | "zoom" => &["", "2x", "rim checked", "default", "a,b"],
+        "note" | "zoom" | "flags" | "message" => &["", "2x", "rim checked", "default", "a,b"],
         _ => NUMBERS,
     }
 }
@@ -700,6 +717,26 @@ fn positive(v: Option<f64>) -> bool {
 /// A value that must be a finite number, zero or more.
 fn magnitude(v: Option<f64>) -> bool {
     v.is_none_or(|v| v.is_finite() && v >= 0.0)
+}
+
+/// Whether the header of a CSV file, as the readers parse it, names one of `names` twice.
+fn names_twice(text: &[u8], names: &[&str], ignore_case: bool) -> bool {
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(text);
+    let Ok(headers) = reader.headers() else {
+        return false;
+    };
+    let same = |h: &str, n: &str| {
+        if ignore_case {
+            h.eq_ignore_ascii_case(n)
+        } else {
+            h == n
+        }
+    };
+    names
+        .iter()
+        .any(|n| headers.iter().filter(|h| same(h, n)).count() > 1)
 }
 
 /// The smallest and largest hole semi-axis (px) a frame within the pixel limit may show.
@@ -747,8 +784,11 @@ proptest! {
 
     #[test]
     fn csv_manifest(text in csv_file(MANIFEST_COLUMNS)) {
-        let path = write_case("manifest.csv", &text);
-        match orifice::batch::read_manifest(&path) {
+        let read = orifice::batch::read_manifest(&write_case("manifest.csv", &text));
+        if names_twice(&text, MANIFEST_COLUMNS, false) {
+            prop_assert!(read.is_err(), "a column named twice was read");
+        }
+        match read {
             Ok(m) => {
                 for e in m.entries.values() {
                     prop_assert!(!e.file.is_empty());
@@ -762,8 +802,11 @@ proptest! {
 
     #[test]
     fn csv_measurements_for_table(text in csv_file(TABLE_COLUMNS)) {
-        let path = write_case("measurements.csv", &text);
-        match table::read_for_table(&path) {
+        let read = table::read_for_table(&write_case("measurements.csv", &text));
+        if names_twice(&text, TABLE_COLUMNS, false) {
+            prop_assert!(read.is_err(), "a column named twice was read");
+        }
+        match read {
             Ok(rows) => {
                 for r in &rows {
                     prop_assert!(magnitude(r.velocity_mm_s) && magnitude(r.area_mm2), "{r:?}");
@@ -794,8 +837,11 @@ proptest! {
 
     #[test]
     fn csv_fit_points(text in csv_file(POINT_COLUMNS)) {
-        let path = write_case("points.csv", &text);
-        match fit::read_points(&path) {
+        let read = fit::read_points(&write_case("points.csv", &text));
+        if names_twice(&text, &["x", "y"], true) {
+            prop_assert!(read.is_err(), "a column named twice was read");
+        }
+        match read {
             Ok(points) => {
                 prop_assert!(points.iter().all(|(x, y)| x.is_finite() && y.is_finite()));
                 for method in [fit::FitMethod::Direct, fit::FitMethod::Geometric] {
@@ -817,6 +863,11 @@ proptest! {
     fn csv_fracture_work_curves(first in csv_file(CURVE_COLUMNS), second in csv_file(CURVE_COLUMNS)) {
         let a = fracture_work::read_curve(&write_case("first.csv", &first));
         let b = fracture_work::read_curve(&write_case("second.csv", &second));
+        for (text, read) in [(&first, &a), (&second, &b)] {
+            if names_twice(text, &["depth_mm", "force_n"], false) {
+                prop_assert!(read.is_err(), "a column named twice was read");
+            }
+        }
         for c in [&a, &b] {
             match c {
                 Ok(c) => {
@@ -896,6 +947,147 @@ proptest! {
             }
         }
     }
+}
+
+/// The keys of a `table.json` group, as `orifice table --format json` writes them.
+const GROUP_KEYS: &[&str] = &[
+    "velocity_mm_s",
+    "n",
+    "area_max_mm2",
+    "area_min_mm2",
+    "area_mean_mm2",
+    "area_median_mm2",
+    "area_sd_mm2",
+    "area_se_mm2",
+    "ci95_low_mm2",
+    "ci95_high_mm2",
+    "r1_mean_mm",
+    "r2_mean_mm",
+    "frame_area_se_mm2",
+    "n_review",
+];
+
+/// JSON values: numbers at the edges (1e400 is out of range for JSON readers), other types.
+const JSON_VALUES: &[&str] = &[
+    "0",
+    "-0",
+    "1",
+    "3",
+    "40",
+    "100",
+    "2.5",
+    "-1",
+    "-3.5",
+    "1e308",
+    "-1e308",
+    "1e400",
+    "5e-324",
+    "18446744073709551615",
+    "18446744073709551616",
+    "null",
+    "\"1\"",
+    "true",
+    "[]",
+    "{}",
+];
+
+/// A `table.json` for `orifice crosscheck`: groups with the keys written (sometimes one left
+/// out or named twice) and values from [`JSON_VALUES`].
+fn table_json() -> impl Strategy<Value = Bytes> {
+    let group = prop::collection::vec((0u8..10, any::<usize>()), GROUP_KEYS.len());
+    (
+        prop::collection::vec(group, 0..5),
+        prop::option::weighted(0.1, "[ -~]{1,8}"),
+    )
+        .prop_map(|(groups, junk)| {
+            let objects: Vec<String> = groups
+                .iter()
+                .map(|g| {
+                    let fields: Vec<String> = GROUP_KEYS
+                        .iter()
+                        .zip(g)
+                        .filter(|(_, (kind, _))| *kind > 0)
+                        .map(|(k, &(kind, pick))| {
+                            // Mostly plausible values (small whole numbers read as any type).
+                            let v = if kind < 9 {
+                                ["1", "2", "40", "100", "2.5"][pick % 5]
+                            } else {
+                                JSON_VALUES[pick % JSON_VALUES.len()]
+                            };
+                            format!("\"{k}\": {v}")
+                        })
+                        .collect();
+                    format!("{{{}}}", fields.join(", "))
+                })
+                .collect();
+            Bytes(
+                format!(
+                    "{{\"groups\": [{}]}}{}",
+                    objects.join(", "),
+                    junk.unwrap_or_default()
+                )
+                .into_bytes(),
+            )
+        })
+}
+
+proptest! {
+    #![proptest_config(config())]
+
+    #[test]
+    fn csv_measurements_for_evaluate(measured in csv_file(&orifice::measurement::COLUMNS),
+                                     truth in csv_file(&orifice::measurement::COLUMNS)) {
+        let m = orifice::export::read_measurements(&write_case("measured.csv", &measured));
+        let t = orifice::export::read_measurements(&write_case("truth.csv", &truth));
+        for r in [&m, &t] {
+            if let Err(e) = r {
+                clear(e.clone())?;
+            }
+        }
+        if let (Ok(m), Ok(t)) = (&m, &t) {
+            // What `orifice evaluate` does with them; it must not panic on what was read.
+            let report = orifice::accuracy::evaluate(t, m);
+            prop_assert_eq!(report.frames.len(), t.len(), "a frame per truth row");
+        }
+    }
+
+    #[test]
+    fn measurements_and_json_for_crosscheck(csv in csv_file(TABLE_COLUMNS), json in table_json()) {
+        for path in [write_case("crosscheck.csv", &csv), write_case("table.json", &json)] {
+            match orifice::commands::crosscheck::read_groups(&path) {
+                Ok(groups) => {
+                    prop_assert!(groups.len() >= 2);
+                    for g in &groups {
+                        // The model is simulated at each velocity and compared with the mean.
+                        prop_assert!(g.velocity_mm_s.is_some_and(|v| v.is_finite() && v > 0.0), "{g:?}");
+                        prop_assert!(g.n >= 1 && magnitude(Some(g.area_mean_mm2)), "{g:?}");
+                    }
+                }
+                Err(e) => clear(e)?,
+            }
+        }
+    }
+}
+
+#[test]
+fn a_column_named_twice_is_refused_by_every_reader() {
+    // Every reader took the first of two columns of the same name without a word.
+    let says_twice = |e: String| assert!(e.contains("twice (columns"), "{e}");
+    let manifest = write_case("twice.csv", b"file,px_per_mm,px_per_mm\na.png,100,200\n");
+    says_twice(
+        orifice::batch::read_manifest(&manifest)
+            .unwrap_err()
+            .to_string(),
+    );
+    let rows = write_case(
+        "twice.csv",
+        b"file,status,area_mm2,r1_mm,r2_mm,area_mm2\na,ok,1,1,1,2\n",
+    );
+    says_twice(table::read_for_table(&rows).unwrap_err().to_string());
+    let points = write_case("twice.csv", b"x,y,X\n1,2,3\n");
+    says_twice(fit::read_points(&points).unwrap_err().to_string());
+    let curve = write_case("twice.csv", b"depth_mm,force_n,force_n\n0,1,2\n1,2,3\n");
+    says_twice(fracture_work::read_curve(&curve).unwrap_err());
 }
 
 // ---------------------------------------------------------------------------
