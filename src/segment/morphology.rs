@@ -83,6 +83,10 @@ mod tests {
             // imageproc opens a mask with no set pixel to a full one (its distance transform has
             // nothing to measure from); that case is tested on its own below.
             prop_assume!(data.iter().any(|&v| v != 0));
+            // A full mask has no background to measure from either: imageproc erodes a full
+            // 1×1 mask to nothing at r ≥ 2 (a proptest case), though any larger full mask stays
+            // full. Full masks are tested on their own below.
+            prop_assume!(data.contains(&0));
             let mut expected = GrayImage::from_raw(w as u32, h as u32, data.clone()).unwrap();
             // The same quirk inside the opening: when the erosion leaves no set pixel, its
             // dilation fills the frame (a proptest case: [255, 0] at r = 3). The opening of such
@@ -94,6 +98,17 @@ mod tests {
             let mut ours = data;
             open_square(&mut ours, w, h, r as usize);
             prop_assert_eq!(ours, expected.into_raw());
+        }
+    }
+
+    #[test]
+    fn a_full_mask_stays_full() {
+        for (w, h) in [(1, 1), (3, 1), (5, 5)] {
+            for r in 0..4 {
+                let mut m = vec![255u8; w * h];
+                open_square(&mut m, w, h, r);
+                assert!(m.iter().all(|&v| v == 255), "{w}×{h}, r = {r}");
+            }
         }
     }
 
