@@ -464,13 +464,20 @@ pub fn median(xs: &[f64]) -> f64 {
     if xs.is_empty() {
         return f64::NAN;
     }
+    // By selection, not sorting: the values of rank m (and m − 1) are the same either way, and
+    // this runs on every pixel of the reduced image.
     let mut s = xs.to_vec();
-    s.sort_by(f64::total_cmp);
     let m = s.len() / 2;
-    if s.len() % 2 == 1 {
-        s[m]
+    let (left, &mut upper, _) = s.select_nth_unstable_by(m, f64::total_cmp);
+    if xs.len() % 2 == 1 {
+        upper
     } else {
-        0.5 * (s[m - 1] + s[m])
+        let lower = left
+            .iter()
+            .copied()
+            .max_by(f64::total_cmp)
+            .expect("an even count of at least 2 leaves a lower half");
+        0.5 * (lower + upper)
     }
 }
 
@@ -1500,6 +1507,22 @@ mod tests {
     }
 
     proptest! {
+        /// The median by selection is the sorted list's middle (or the mean of its two
+        /// middles), bit for bit, with repeated values too.
+        #[test]
+        fn median_is_the_middle_of_the_sorted_values(xs in proptest::collection::vec(
+            prop_oneof![-1e6f64..1e6, (0i32..5).prop_map(f64::from)], 1..60)) {
+            let mut sorted = xs.clone();
+            sorted.sort_by(f64::total_cmp);
+            let m = sorted.len() / 2;
+            let expected = if sorted.len() % 2 == 1 {
+                sorted[m]
+            } else {
+                0.5 * (sorted[m - 1] + sorted[m])
+            };
+            prop_assert_eq!(median(&xs).to_bits(), expected.to_bits());
+        }
+
         #[test]
         fn quantile_inverts_cdf(p in 0.001f64..0.999, df in 0.5f64..2000.0) {
             // (Once failed at p = 0.5000209, df = 1392: 1 − x cancelled near t = 0.)

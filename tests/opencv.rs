@@ -254,6 +254,8 @@ fn the_rust_backend_is_at_least_as_accurate_as_opencv() {
                 review: orifice::stats::ReviewRows::Exclude,
                 decisions: None,
                 overwrite: false,
+                resume: false,
+                stop: Default::default(),
             };
             let report =
                 orifice::commands::measure::run(&opts, &orifice::commands::measure::NoProgress)
