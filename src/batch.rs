@@ -512,6 +512,9 @@ pub struct MeasureConfig {
     /// A hole whose area has a relative standard error (from the rim evidence) above this, in
     /// %, is put to `review`.
     pub max_area_se_pct: f64,
+    /// Make each decoded frame's thumbnail for the review page (`report.html`), which the run
+    /// then writes. Not a setting of the rows: run.json does not record it.
+    pub report: bool,
 }
 
 /// The paper's biopsy needle (mm).
@@ -530,6 +533,7 @@ impl Default for MeasureConfig {
             zoom: None,
             backend: crate::backend::BackendKind::default(),
             max_area_se_pct: DEFAULT_MAX_AREA_SE_PCT,
+            report: false,
         }
     }
 }
@@ -554,6 +558,8 @@ pub struct Outcome {
     pub overlay: Option<image::RgbImage>,
     /// The calibration entry (zoom label) the scale came from, if any.
     pub calibration_zoom: Option<String>,
+    /// The frame's thumbnail for the review page, when asked for and the row is not `error`.
+    pub thumbnail: Option<crate::export::report::Thumbnail>,
 }
 
 /// Measure one file: read, decode, find the hole, fill the row. Never panics on bad input;
@@ -573,6 +579,7 @@ pub fn measure_file(
         sha256: None,
         overlay: None,
         calibration_zoom: None,
+        thumbnail: None,
     };
     if let Some(p) = &input.problem {
         return fail(p.clone());
@@ -620,11 +627,14 @@ pub fn measure_file(
         let lines = overlay_text(&row);
         overlay::render(&img.to_rgb8(), fit.as_ref(), &lines)
     });
+    let thumbnail =
+        (cfg.report && row.status != Status::Error).then(|| crate::export::report::thumbnail(&img));
     Outcome {
         row,
         sha256: sha,
         overlay,
         calibration_zoom,
+        thumbnail,
     }
 }
 
@@ -772,6 +782,7 @@ pub fn run(
                     sha256: None,
                     overlay: None,
                     calibration_zoom: None,
+                    thumbnail: None,
                 });
                 done(i, &out);
                 Some(RunRow {

@@ -48,6 +48,9 @@ pub enum Command {
     /// Measure the hole in every photo: a CSV of ellipses in px and mm, a run record, overlays.
     #[command(after_help = EXIT_STATUS)]
     Measure(MeasureArgs),
+    /// Write report.html, the review page of a measure run, again from its output folder
+    /// (measurements.csv, run.json, overlays/; thumbnails from the photos run.json lists).
+    Report(ReportArgs),
     /// Fit an ellipse to rim points traced by hand (a CSV with columns x,y).
     Fit(FitArgs),
     /// Generate synthetic microscope frames with exact ground truth (truth.csv, manifest.csv).
@@ -359,13 +362,13 @@ pub struct MeasureArgs {
     /// component such as v40, v040, 40mm_s, 40mmps or 40mm-s.
     #[arg(long, value_name = "MM_S", allow_negative_numbers = true)]
     pub velocity: Option<f64>,
-    /// Output folder for measurements.csv, run.json, table.* and overlays/. It holds one run:
-    /// a folder with a previous run is refused unless --overwrite, and so is a folder another
-    /// run is writing into (its .orifice.lock is held).
+    /// Output folder for measurements.csv, run.json, table.*, report.html and overlays/. It
+    /// holds one run: a folder with a previous run is refused unless --overwrite, and so is a
+    /// folder another run is writing into (its .orifice.lock is held).
     #[arg(long, value_name = "DIR", default_value = "orifice-out")]
     pub out: PathBuf,
     /// Replace the previous run in --out: first remove its files (measurements.csv, run.json,
-    /// table.*, its overlays, temporary files), and only those; other files stay.
+    /// table.*, report.html, its overlays, temporary files), and only those; other files stay.
     #[arg(long, conflicts_with = "resume")]
     pub overwrite: bool,
     /// Finish the interrupted run in --out: keep the rows it saved for inputs that are
@@ -421,6 +424,17 @@ pub struct MeasureArgs {
     /// a CSV with columns file, decision (accept | reject) and an optional note.
     #[arg(long, value_name = "FILE.csv")]
     pub decisions: Option<PathBuf>,
+    /// Do not write report.html, the review page (cards with thumbnails, Table 3, the plot,
+    /// accept/reject buttons); `orifice report DIR` can write it later.
+    #[arg(long)]
+    pub no_report: bool,
+}
+
+/// `orifice report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The output folder of a measure run (its measurements.csv, run.json and overlays/).
+    pub out_dir: PathBuf,
 }
 
 /// `--include-review` as the library's choice.
@@ -625,6 +639,7 @@ impl MeasureArgs {
                 zoom: self.zoom,
                 backend,
                 max_area_se_pct: self.max_area_se_pct,
+                report: !self.no_report,
             },
             command_line,
             checkpoint_interval: std::time::Duration::try_from_secs_f64(self.checkpoint_interval_s)

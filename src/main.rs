@@ -22,6 +22,7 @@ fn main() -> ExitCode {
     let cli = cli::parse();
     let code = match cli.command {
         Command::Measure(a) => run_measure(a, args),
+        Command::Report(a) => run_report(a),
         Command::Fit(a) => run_fit(a),
         Command::Synth(a) => run_synth(a),
         Command::Evaluate(a) => run_evaluate(a),
@@ -195,6 +196,28 @@ fn run_evaluate(args: cli::EvaluateArgs) -> u8 {
     }
     let _ = std::io::stdout().flush();
     OK
+}
+
+fn run_report(args: cli::ReportArgs) -> u8 {
+    use orifice::commands::report::{self, ReportError};
+    match report::run(&report::ReportOptions {
+        out_dir: args.out_dir,
+    }) {
+        Ok(w) => {
+            for warning in &w.warnings {
+                eprintln!("orifice: warning: {warning}");
+            }
+            println!(
+                "{}: {} card(s), {:.1} MB",
+                w.path.display(),
+                w.rows,
+                w.bytes as f64 / 1e6
+            );
+            OK
+        }
+        Err(e @ (ReportError::NotARun(_) | ReportError::Input { .. })) => fail(USAGE, e),
+        Err(e) => fail(FAILED, e),
+    }
 }
 
 fn run_table(args: cli::TableArgs) -> u8 {

@@ -342,12 +342,13 @@ fn measures_the_samples_with_their_manifest() {
         assert_eq!(rec["status"], "ok");
     }
 
-    // Nothing else in the output folder but the tables of a run with velocities: no temporary
-    // files, no overlays unasked.
+    // Nothing else in the output folder but the tables of a run with velocities and the
+    // review page: no temporary files, no overlays unasked.
     assert_eq!(
         files_under(&out),
         [
             "measurements.csv",
+            "report.html",
             "run.json",
             "table.csv",
             "table.json",
@@ -410,6 +411,7 @@ fn overlays_mirror_the_inputs_and_show_the_fitted_ellipse() {
     expected.extend(
         [
             "measurements.csv",
+            "report.html",
             "run.json",
             "table.csv",
             "table.json",
@@ -716,14 +718,16 @@ fn overwrite_removes_the_previous_runs_files_and_only_those() {
     ]);
     assert_eq!(o.code, 0, "{}", o.stderr);
     assert!(out.join("table.md").exists() && out.join("overlays/day1/hole_0004.jpg.png").exists());
+    assert!(out.join("report.html").exists());
     std::fs::write(out.join("notes.txt"), "slide 3 was dusty").unwrap();
     std::fs::write(out.join(".orifice-left.tmp"), "").unwrap();
     std::fs::remove_file(photos.join("day1/hole_0004.jpg")).unwrap();
-    // Without velocities or overlays: nothing of the first run may stay beside the new CSV.
+    // Without overlays or a report: nothing of the first run may stay beside the new CSV.
     let o = measure(&[
         s(&photos),
         "--velocity",
         "4",
+        "--no-report",
         "--overwrite",
         "--out",
         s(&out),
@@ -741,7 +745,7 @@ fn overwrite_removes_the_previous_runs_files_and_only_those() {
         ]
     );
     assert_eq!(rows_of(&out).len(), 1);
-    let o = measure(&[s(&photos), "--overwrite", "--out", s(&out)]);
+    let o = measure(&[s(&photos), "--overwrite", "--no-report", "--out", s(&out)]);
     assert_eq!(o.code, 0, "{}", o.stderr);
     assert_eq!(
         files_under(&out),

@@ -69,7 +69,7 @@ fn finish(child: Child) -> Finished {
 }
 
 /// Every file under `dir` by its path relative to `dir`, with its bytes, except run.json
-/// (which records times) and the lock.
+/// (which records times) and the lock; report.html without the run block that shows them.
 fn outputs(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     let mut found = BTreeMap::new();
     let mut todo = vec![dir.to_path_buf()];
@@ -81,12 +81,26 @@ fn outputs(dir: &Path) -> BTreeMap<String, Vec<u8>> {
                 continue;
             }
             let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
-            if rel != "run.json" {
+            if rel == "report.html" {
+                found.insert(rel, without_run_block(std::fs::read(&p).unwrap()));
+            } else if rel != "run.json" {
                 found.insert(rel, std::fs::read(&p).unwrap());
             }
         }
     }
     found
+}
+
+/// report.html without its `<!--run-->` block, which shows run.json's times, command line and
+/// output folder (a resumed run has its own); everything else on the page must be the clean
+/// run's.
+fn without_run_block(page: Vec<u8>) -> Vec<u8> {
+    let text = String::from_utf8(page).unwrap();
+    let (start, end) = (
+        text.find("<!--run-->").unwrap(),
+        text.find("<!--/run-->").unwrap(),
+    );
+    format!("{}{}", &text[..start], &text[end..]).into_bytes()
 }
 
 fn record(dir: &Path) -> serde_json::Value {
@@ -99,7 +113,11 @@ fn clean_run(set: &Path, out: &Path) -> (BTreeMap<String, Vec<u8>>, Duration) {
     let f = finish(measure_cmd(set, out, &[]).spawn().unwrap());
     assert_eq!(f.code, Some(0), "{}", f.stderr);
     let files = outputs(out);
-    assert!(files.contains_key("measurements.csv") && files.contains_key("table.csv"));
+    assert!(
+        files.contains_key("measurements.csv")
+            && files.contains_key("table.csv")
+            && files.contains_key("report.html")
+    );
     let overlays = files.keys().filter(|k| k.starts_with("overlays/")).count();
     assert_eq!(overlays, FRAMES, "{:?}", files.keys());
     (files, t.elapsed())
@@ -214,8 +232,8 @@ fn sigint_and_sigterm_save_the_finished_frames_and_exit_130() {
             files.keys()
         );
         assert!(
-            !files.contains_key("table.csv"),
-            "no table from an unfinished run"
+            !files.contains_key("table.csv") && !files.contains_key("report.html"),
+            "no table and no report from an unfinished run"
         );
         // Every saved row has its overlay, and no overlay is without its row.
         let saved = rec["inputs"].as_array().unwrap().len();

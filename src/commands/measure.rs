@@ -112,6 +112,9 @@ pub enum MeasureError {
         /// The output folder.
         out_dir: PathBuf,
     },
+    /// The review page could not be written.
+    #[error(transparent)]
+    Report(#[from] super::report::ReportError),
     /// The decisions file is malformed or names a file that is not in the batch (found before
     /// anything is measured or written).
     #[error(transparent)]
@@ -152,6 +155,8 @@ pub struct MeasureReport {
     pub review: ReviewRows,
     /// The decisions file applied, and what it changed.
     pub decisions: Option<(PathBuf, Applied)>,
+    /// Where the review page went (none with `--no-report`).
+    pub report_html: Option<PathBuf>,
 }
 
 impl MeasureReport {
@@ -387,6 +392,8 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     let todo_inputs: Vec<InputFile> = todo.iter().map(|&i| inputs[i].clone()).collect();
     let checkpoint = Mutex::new((saved, Instant::now()));
     let checkpoint_errors = Mutex::new(None::<WriteError>);
+    // The report's thumbnails, by file: small JPEGs, made while each frame was decoded.
+    let thumbnails = Mutex::new(std::collections::HashMap::new());
     progress.start(todo.len());
     let on_done = |i: usize, out: &Outcome| {
         if let Some(img) = &out.overlay {
@@ -397,6 +404,10 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
                     .expect("not poisoned")
                     .push(e.to_string());
             }
+        }
+        if let Some(t) = &out.thumbnail {
+            let mut thumbs = thumbnails.lock().expect("not poisoned");
+            thumbs.insert(out.row.file.clone(), t.clone());
         }
         let mut cp = checkpoint.lock().expect("not poisoned");
         cp.0[todo[i]] = Some(RunRow {
@@ -483,6 +494,13 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     } else {
         None
     };
+    let mut report_html = None;
+    if opts.config.report {
+        let thumbnails = thumbnails.into_inner().expect("not poisoned");
+        let written = super::report::write_report(&opts.out_dir, thumbnails)?;
+        warnings.extend(written.warnings);
+        report_html = Some(written.path);
+    }
     Ok(MeasureReport {
         rows,
         warnings,
@@ -492,6 +510,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
         table_markdown,
         review: opts.review,
         decisions: applied,
+        report_html,
     })
 }
 
@@ -517,6 +536,8 @@ fn already_complete(
         table_markdown: std::fs::read_to_string(opts.out_dir.join(TABLE_FILES[0])).ok(),
         review: opts.review,
         decisions: None,
+        report_html: Some(opts.out_dir.join(super::report::REPORT_FILE))
+            .filter(|p| opts.config.report && p.is_file()),
     }
 }
 
@@ -737,6 +758,13 @@ pub fn summary(report: &MeasureReport) -> String {
             TABLE_FILES[2]
         );
     }
+    if let Some(p) = &report.report_html {
+        let _ = writeln!(
+            s,
+            "         {} (the review page: open it in a browser)",
+            p.display()
+        );
+    }
     s
 }
 
@@ -822,6 +850,7 @@ mod tests {
                     rejected: 1,
                 },
             )),
+            report_html: None,
         };
         let text = summary(&report);
         assert!(

@@ -6,6 +6,7 @@ pub mod fit;
 pub mod fracture_work;
 pub mod measure;
 pub mod out_folder;
+pub mod report;
 pub mod resume;
 pub mod simulate;
 pub mod table;

@@ -49,11 +49,12 @@ pub enum OutFolderError {
 /// The files every measure run may write at the top of its output folder besides
 /// [`RUN_RECORD_FILE`] (which an overwrite removes last, so a folder whose cleaning failed
 /// half-way is still recognised as a run).
-pub const RUN_FILES: [&str; 4] = [
+pub const RUN_FILES: [&str; 5] = [
     MEASUREMENTS_FILE,
     TABLE_FILES[0],
     TABLE_FILES[1],
     TABLE_FILES[2],
+    super::report::REPORT_FILE,
 ];
 
 /// The lock on an output folder, held while a run writes into it and released when dropped

@@ -1,10 +1,12 @@
-//! Everything orifice writes: the measurement CSV, the run record and the overlay pictures.
+//! Everything orifice writes: the measurement CSV, the run record, the overlay pictures and the
+//! review page.
 //!
 //! Every file is written atomically: into a temporary file in the destination folder, then
 //! renamed over the target, so an interrupted run never leaves a half-written file behind.
 
 pub mod overlay;
 pub mod plot;
+pub mod report;
 pub mod table;
 
 /// The embedded font (DejaVu Sans Mono, licence beside it), so overlays and plots render the
@@ -74,6 +76,28 @@ pub fn write_atomic(
     tmp.as_file().sync_all().map_err(err)?;
     tmp.persist(path).map_err(|e| err(e.error))?;
     Ok(())
+}
+
+/// Standard base64 (RFC 4648 §4, with padding): embedded fonts and thumbnails.
+pub fn base64(bytes: &[u8]) -> String {
+    const ABC: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
+    for chunk in bytes.chunks(3) {
+        let b = [
+            chunk[0],
+            *chunk.get(1).unwrap_or(&0),
+            *chunk.get(2).unwrap_or(&0),
+        ];
+        let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
+        for k in 0..4 {
+            if k <= chunk.len() {
+                out.push(ABC[(n >> (18 - 6 * k) & 63) as usize] as char);
+            } else {
+                out.push('=');
+            }
+        }
+    }
+    out
 }
 
 /// Serialise measurement rows as CSV (the header is [`crate::measurement::COLUMNS`]).

@@ -7,6 +7,7 @@
 //! `DejaVu Sans Mono` in its `<text>` elements; set [`PlotOptions::svg_embed_font`] to carry the
 //! font inside the SVG (≈ 450 kB) so that viewers without it render the same glyphs.
 
+use super::base64;
 use std::sync::OnceLock;
 
 use plotters::coord::Shift;
@@ -673,24 +674,6 @@ fn embed_font(svg: &str) -> String {
         base64(FONT),
         &svg[at..]
     )
-}
-
-/// Standard base64 (RFC 4648 §4) with padding.
-fn base64(data: &[u8]) -> String {
-    const A: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-    let mut out = String::with_capacity(data.len().div_ceil(3) * 4);
-    for c in data.chunks(3) {
-        let b = [c[0], *c.get(1).unwrap_or(&0), *c.get(2).unwrap_or(&0)];
-        let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
-        for k in 0..4 {
-            if k <= c.len() {
-                out.push(A[(n >> (18 - 6 * k) & 63) as usize] as char);
-            } else {
-                out.push('=');
-            }
-        }
-    }
-    out
 }
 
 #[cfg(test)]

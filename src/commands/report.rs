@@ -1,0 +1,172 @@
+//! `orifice report`: (re)build `report.html`, the review page of a run, from the run's own
+//! files: `measurements.csv`, `run.json` and `overlays/`. The thumbnails are made again from the
+//! photos, read from the paths run.json records (relative ones from the folder the command
+//! runs in, as `measure` read them), and only when a photo still has the SHA-256 the run
+//! recorded. `measure` calls the same [`write_report`] at the end of a run, with the thumbnails
+//! it made while each frame was decoded, so both give the same bytes for the same rows.
+
+use super::measure::{overlay_path, MEASUREMENTS_FILE, OVERLAY_DIR, TABLE_ALPHA};
+use crate::batch::{holds_orifice_run, RUN_RECORD_FILE};
+use crate::export::report::{self, ReportInput, RunInfo, Thumbnail};
+use crate::export::{self, WriteError};
+use crate::measurement::{Measurement, Status};
+use rayon::prelude::*;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// The review page in a run's output folder.
+pub const REPORT_FILE: &str = "report.html";
+
+/// Typed options of `orifice report`.
+#[derive(Debug, Clone)]
+pub struct ReportOptions {
+    /// The output folder of a measure run.
+    pub out_dir: PathBuf,
+}
+
+/// Why a report could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// The folder holds no orifice run.
+    #[error("{}: not the output folder of an orifice run (no run.json written by orifice)", .0.display())]
+    NotARun(PathBuf),
+    /// A file of the run is unreadable or malformed.
+    #[error("{}: {message}", path.display())]
+    Input {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// The page could not be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+}
+
+/// What [`write_report`] wrote.
+#[derive(Debug, Clone)]
+pub struct ReportWritten {
+    /// The page.
+    pub path: PathBuf,
+    /// Cards on it.
+    pub rows: usize,
+    /// Its size (bytes).
+    pub bytes: usize,
+    /// Photos that could not be read again for their thumbnail.
+    pub warnings: Vec<String>,
+}
+
+/// Run `orifice report`.
+pub fn run(opts: &ReportOptions) -> Result<ReportWritten, ReportError> {
+    write_report(&opts.out_dir, HashMap::new())
+}
+
+/// Build `report.html` in `dir` from the run's files; `thumbnails` (by `file`) are used as
+/// they are, the other rows' are made from their photos (in parallel). `error` rows have no
+/// thumbnail.
+pub fn write_report(
+    dir: &Path,
+    mut thumbnails: HashMap<String, Thumbnail>,
+) -> Result<ReportWritten, ReportError> {
+    if !holds_orifice_run(dir) {
+        return Err(ReportError::NotARun(dir.to_path_buf()));
+    }
+    let run_path = dir.join(RUN_RECORD_FILE);
+    let bad = |path: &Path, message: String| ReportError::Input {
+        path: path.to_path_buf(),
+        message,
+    };
+    let run_bytes = std::fs::read(&run_path).map_err(|e| bad(&run_path, e.to_string()))?;
+    let run = RunInfo::from_json(&run_bytes).map_err(|e| bad(&run_path, e.to_string()))?;
+    let csv_path = dir.join(MEASUREMENTS_FILE);
+    let rows = export::read_measurements(&csv_path).map_err(|m| bad(&csv_path, m))?;
+    thumbnails.retain(|f, _| {
+        rows.iter()
+            .any(|r| &r.file == f && r.status != Status::Error)
+    });
+    let mut warnings = Vec::new();
+    let missing: Vec<&Measurement> = rows
+        .iter()
+        .filter(|r| r.status != Status::Error && !thumbnails.contains_key(&r.file))
+        .collect();
+    let made: Vec<(String, Result<Thumbnail, String>)> = missing
+        .par_iter()
+        .map(|r| (r.file.clone(), thumbnail_again(&run, &r.file)))
+        .collect();
+    let mut unreadable = Vec::new();
+    for (file, t) in made {
+        match t {
+            Ok(t) => {
+                thumbnails.insert(file, t);
+            }
+            Err(why) => unreadable.push(format!("{file} ({why})")),
+        }
+    }
+    if !unreadable.is_empty() {
+        let n = unreadable.len();
+        unreadable.truncate(5);
+        warnings.push(format!(
+            "{n} photo(s) could not be read again for their thumbnail: {}{}",
+            unreadable.join("; "),
+            if n > 5 { "; …" } else { "" }
+        ));
+    }
+    let overlay_dir = dir.join(OVERLAY_DIR);
+    let overlays: HashMap<String, String> = rows
+        .iter()
+        .filter_map(|r| {
+            let p = overlay_path(&overlay_dir, &r.file);
+            let rel = p.strip_prefix(dir).ok()?;
+            p.is_file().then(|| {
+                let parts: Vec<String> = rel
+                    .components()
+                    .map(|c| c.as_os_str().to_string_lossy().into_owned())
+                    .collect();
+                (r.file.clone(), report::url_path(&parts.join("/")))
+            })
+        })
+        .collect();
+    let table = crate::stats::table(&rows, TABLE_ALPHA, run.review_rows());
+    let page = report::html(&ReportInput {
+        rows: &rows,
+        run: &run,
+        table: &table,
+        thumbnails: &thumbnails,
+        overlays: &overlays,
+        warnings: &warnings,
+    });
+    let path = dir.join(REPORT_FILE);
+    export::write_atomic(&path, |w| w.write_all(page.as_bytes()))?;
+    Ok(ReportWritten {
+        path,
+        rows: rows.len(),
+        bytes: page.len(),
+        warnings,
+    })
+}
+
+/// A row's thumbnail from its photo, when the photo is still the one the run measured.
+fn thumbnail_again(run: &RunInfo, file: &str) -> Result<Thumbnail, String> {
+    let input = run
+        .inputs
+        .iter()
+        .find(|i| i.file == file)
+        .ok_or("not in run.json")?;
+    let max_pixels = run
+        .parameters
+        .max_pixels
+        .unwrap_or(crate::image_io::MAX_PIXELS);
+    let backend = crate::backend::BackendKind::Rust.backend()?;
+    let (sha, img) = crate::image_io::load_with(Path::new(&input.path), |bytes| {
+        backend.decode(bytes, max_pixels)
+    });
+    if input.sha256.is_some() && sha != input.sha256 {
+        return Err(if sha.is_none() {
+            format!("{} cannot be read", input.path)
+        } else {
+            format!("{} has changed since the run", input.path)
+        });
+    }
+    let img = img.map_err(|e| e.to_string())?;
+    Ok(report::thumbnail(&img))
+}
