@@ -60,21 +60,34 @@ pub fn thumbnail(grey: &Grey) -> Thumbnail {
     let (tw, th) = (w.div_ceil(factor).max(1), h.div_ceil(factor).max(1));
     let mut sum = vec![0f32; (tw * th) as usize];
     let mut count = vec![0u32; (tw * th) as usize];
-    let mut add = |x: u32, y: u32, v: f32| {
-        let k = ((y / factor) * tw + x / factor) as usize;
-        sum[k] += v;
-        count[k] += 1;
-    };
     match grey {
-        Grey::U8(g) => g
-            .enumerate_pixels()
-            .for_each(|(x, y, p)| add(x, y, p[0] as f32)),
-        Grey::U16(g) => g
-            .enumerate_pixels()
-            .for_each(|(x, y, p)| add(x, y, p[0] as f32 / 65535.0 * 255.0)),
-        Grey::F32(g) => g
-            .enumerate_pixels()
-            .for_each(|(x, y, p)| add(x, y, p[0].clamp(0.0, 1.0) * 255.0)),
+        Grey::U8(g) => add_blocks(
+            g.as_raw(),
+            w,
+            factor,
+            tw,
+            |p| p as f32,
+            &mut sum,
+            &mut count,
+        ),
+        Grey::U16(g) => add_blocks(
+            g.as_raw(),
+            w,
+            factor,
+            tw,
+            |p| p as f32 * (255.0 / 65535.0),
+            &mut sum,
+            &mut count,
+        ),
+        Grey::F32(g) => add_blocks(
+            g.as_raw(),
+            w,
+            factor,
+            tw,
+            |p| p.clamp(0.0, 1.0) * 255.0,
+            &mut sum,
+            &mut count,
+        ),
     }
     let pixels: Vec<u8> = sum
         .iter()
@@ -90,6 +103,25 @@ pub fn thumbnail(grey: &Grey) -> Thumbnail {
         width: tw,
         height: th,
         factor,
+    }
+}
+
+/// Add each row of `raw` (width `w`), in runs of `factor` pixels, to its block's sum and count.
+fn add_blocks<P: Copy>(
+    raw: &[P],
+    w: u32,
+    factor: u32,
+    tw: u32,
+    value: impl Fn(P) -> f32,
+    sum: &mut [f32],
+    count: &mut [u32],
+) {
+    for (y, row) in raw.chunks_exact(w.max(1) as usize).enumerate() {
+        let base = (y as u32 / factor * tw) as usize;
+        for (bx, run) in row.chunks(factor as usize).enumerate() {
+            sum[base + bx] += run.iter().map(|&p| value(p)).sum::<f32>();
+            count[base + bx] += run.len() as u32;
+        }
     }
 }
 
