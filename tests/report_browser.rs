@@ -403,14 +403,18 @@ fn report_size_and_load_time() {
         }
         assert!(b.errors().is_empty(), "{:#?}", b.errors());
         println!(
-            "| {n} | {:.1} MB | {:.1} kB | {without:.2} s | {with:.2} s | {:+.1} % | {rebuild:.2} s | {:.0} ms | {:.0} ms | {:.0} ms | {:.0} ms |",
+            "| {n} | {:.1} MB | {:.1} kB | {without:.2} s | {with:.2} s | {:+.1} % | {rebuild:.2} s | {:.0} ms | {:.0} ms | {:.0} ms | {} |",
             bytes / 1e6,
             bytes / n as f64 / 1e3,
             100.0 * (with / without - 1.0),
             median(dcl),
             median(ready),
             median(load),
-            median(paint)
+            // Chromium records no paint entry for a page drawn before the entry is read.
+            match median(paint) {
+                p if p < 0.0 => "n/a".to_string(),
+                p => format!("{p:.0} ms"),
+            }
         );
     }
 }

@@ -3,7 +3,9 @@
 //! photos, read from the paths run.json records (relative ones from the folder the command
 //! runs in, as `measure` read them), and only when a photo still has the SHA-256 the run
 //! recorded. `measure` calls the same [`write_report`] at the end of a run, with the thumbnails
-//! it made while each frame was decoded, so both give the same bytes for the same rows.
+//! it made while each frame was decoded, so both give the same bytes for the same rows (with
+//! the Rust decoder; a run measured with `--backend opencv` decoded its frames with OpenCV,
+//! whose JPEG decoding may differ in the last bit, so its rebuilt thumbnails may too).
 
 use super::measure::{overlay_path, MEASUREMENTS_FILE, OVERLAY_DIR, TABLE_ALPHA};
 use crate::batch::{holds_orifice_run, RUN_RECORD_FILE};
@@ -80,10 +82,12 @@ pub fn write_report(
     let run = RunInfo::from_json(&run_bytes).map_err(|e| bad(&run_path, e.to_string()))?;
     let csv_path = dir.join(MEASUREMENTS_FILE);
     let rows = export::read_measurements(&csv_path).map_err(|m| bad(&csv_path, m))?;
-    thumbnails.retain(|f, _| {
-        rows.iter()
-            .any(|r| &r.file == f && r.status != Status::Error)
-    });
+    let pictured: std::collections::HashSet<&str> = rows
+        .iter()
+        .filter(|r| r.status != Status::Error)
+        .map(|r| r.file.as_str())
+        .collect();
+    thumbnails.retain(|f, _| pictured.contains(f.as_str()));
     let mut warnings = Vec::new();
     let missing: Vec<&Measurement> = rows
         .iter()
