@@ -151,14 +151,16 @@ def main():
     def measure(*extra):
         if out_dir.exists():
             shutil.rmtree(out_dir)
-        return [str(orifice), "measure", "--out", str(out_dir), *extra, str(frames)]
+        # One run per output folder: every repeat replaces the one before.
+        return [str(orifice), "measure", "--overwrite", "--out", str(out_dir), *extra, str(frames)]
 
     dec = parse(run(["cargo", "bench", "--quiet", "--bench", "decode", "--", str(frames), "--repeat", str(args.repeat)], cwd=ROOT).stdout)
     decode_ms = float(dec["decode_ms_per_frame"])
     t1, rss1 = best_of(args.repeat, measure("--jobs", "1"))
+    tr, _ = best_of(args.repeat, measure("--jobs", "1", "--no-report"))
     tn, rssn = best_of(args.repeat, measure("--jobs", str(cores)))
     to, _ = best_of(args.repeat, measure("--jobs", "1", "--overlays"))
-    ms1, msn, mso = (1e3 * t / n for t in (t1, tn, to))
+    ms1, msr, msn, mso = (1e3 * t / n for t in (t1, tr, tn, to))
 
     py, why = recipe_python(work)
     recipes = []
@@ -190,6 +192,7 @@ def main():
     print("|---|---|---|---|")
     print("| decode only (orifice's decoder, 1 thread) | %.2f | %.1f | |" % (decode_ms, 1e3 / decode_ms))
     print("| orifice measure --jobs 1 | %.2f | %.1f | %.2f x decode (target <= 1.3) |" % (ms1, 1e3 / ms1, ms1 / decode_ms))
+    print("| orifice measure --jobs 1 --no-report | %.2f | %.1f | %.2f x decode; the report adds %.0f %% |" % (msr, 1e3 / msr, msr / decode_ms, 100 * (ms1 / msr - 1)))
     print("| orifice measure --jobs %d | %.2f | %.1f | %.2f x one core (target >= 1.8) |" % (cores, msn, 1e3 / msn, ms1 / msn))
     print("| orifice measure --jobs 1 --overlays | %.2f | %.1f | +%.2f ms/frame for overlays |" % (mso, 1e3 / mso, mso - ms1))
     for recipe_ms, recipe_info in recipes:
