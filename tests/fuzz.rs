@@ -949,23 +949,9 @@ proptest! {
     }
 }
 
-/// The keys of a `table.json` group, as `orifice table --format json` writes them.
-const GROUP_KEYS: &[&str] = &[
-    "velocity_mm_s",
-    "n",
-    "area_max_mm2",
-    "area_min_mm2",
-    "area_mean_mm2",
-    "area_median_mm2",
-    "area_sd_mm2",
-    "area_se_mm2",
-    "ci95_low_mm2",
-    "ci95_high_mm2",
-    "r1_mean_mm",
-    "r2_mean_mm",
-    "frame_area_se_mm2",
-    "n_review",
-];
+/// The keys of a `table.json` group, as `orifice table --format json` writes them (the CSV
+/// columns of Table 3 are the group's fields, in order).
+const GROUP_KEYS: &[&str] = &orifice::export::table::COLUMNS;
 
 /// JSON values: numbers at the edges (1e400 is out of range for JSON readers), other types.
 const JSON_VALUES: &[&str] = &[
