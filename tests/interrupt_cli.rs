@@ -285,6 +285,14 @@ fn resume_refuses_other_settings_and_remeasures_a_changed_photo() {
         .collect();
     assert!(names.len() >= 2, "{names:?}");
     std::fs::copy(&names[1], &names[0]).unwrap();
+    if record(&out)["complete"] == true {
+        // On a starved machine the batch can finish before the kill lands: a finished run
+        // whose photo changed is refused, not resumed.
+        let f = finish(measure_cmd(&set, &out, &["--resume"]).spawn().unwrap());
+        assert_eq!(f.code, Some(2), "{}", f.stderr);
+        assert!(f.stderr.contains("its inputs have changed"), "{}", f.stderr);
+        return;
+    }
     let (clean, _) = clean_run(&set, &tmp.path().join("clean"));
     resume_and_compare(&set, &out, &clean, "changed photo");
 }
