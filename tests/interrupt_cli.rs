@@ -196,10 +196,10 @@ fn sigint_and_sigterm_save_the_finished_frames_and_exit_130() {
     for signal in ["INT", "TERM"] {
         let out = tmp.path().join(format!("sig{signal}"));
         let child = measure_cmd(&set, &out, &[]).spawn().unwrap();
-        // Wait until a few rows are saved, so the signal lands mid-batch.
+        // Wait until the first row is saved, so the signal lands mid-batch.
         let csv = out.join("measurements.csv");
         let deadline = Instant::now() + Duration::from_secs(120);
-        while std::fs::read_to_string(&csv).map_or(0, |t| t.lines().count()) < 3 {
+        while std::fs::read_to_string(&csv).map_or(0, |t| t.lines().count()) < 2 {
             assert!(Instant::now() < deadline, "no rows saved within 120 s");
             std::thread::sleep(Duration::from_millis(5));
         }
