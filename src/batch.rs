@@ -213,40 +213,91 @@ pub const RUN_RECORD_FILE: &str = "run.json";
 /// The `tool` field of every run record orifice writes.
 pub const RUN_RECORD_TOOL: &str = "orifice";
 
+/// What orifice reads back from a run record (`run.json`, written by `orifice measure`): the
+/// one reader of that file for discovery, `table`, `--overwrite` and `--resume`. Every field is
+/// optional, so a record of an older orifice, or another program's `run.json`, still parses;
+/// [`RecordedRun::is_orifice`] tells them apart.
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(default)]
+pub struct RecordedRun {
+    /// `orifice` for orifice's own records.
+    pub tool: Option<String>,
+    /// The orifice version that wrote it.
+    pub version: String,
+    /// The git commit of that build.
+    pub git_commit: String,
+    /// False while the run was still going (a checkpoint) or after an interrupt.
+    pub complete: bool,
+    /// The settings that shaped the rows, as written.
+    pub parameters: serde_json::Value,
+    /// The manifest, if one was given.
+    pub manifest: Option<RecordedFile>,
+    /// The decisions file applied, if any.
+    pub decisions: Option<RecordedFile>,
+    /// The calibration file, if one was given.
+    pub calibration: Option<RecordedFile>,
+    /// The inputs measured, with their outcome.
+    pub inputs: Vec<RecordedInput>,
+}
+
+/// A side file of a recorded run.
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(default)]
+pub struct RecordedFile {
+    /// Its SHA-256, when it could be read.
+    pub sha256: Option<String>,
+}
+
+/// One measured input of a recorded run.
+#[derive(Debug, Default, serde::Deserialize)]
+#[serde(default)]
+pub struct RecordedInput {
+    /// The row's `file`.
+    pub file: String,
+    /// Where it was read.
+    pub path: String,
+    /// Its SHA-256, when it could be read.
+    pub sha256: Option<String>,
+    /// The calibration entry its scale came from.
+    pub calibration_zoom: Option<String>,
+}
+
+impl RecordedRun {
+    /// The record in `dir`: `Ok(None)` when there is none, `Err` (the reason) when it cannot
+    /// be read or is not JSON.
+    pub fn read(dir: &Path) -> Result<Option<Self>, String> {
+        match std::fs::read(dir.join(RUN_RECORD_FILE)) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(e.to_string()),
+            Ok(bytes) => serde_json::from_slice(&bytes)
+                .map(Some)
+                .map_err(|e| format!("not a run record: {e}")),
+        }
+    }
+
+    /// The record in `dir` if it is orifice's own, else `None` (none, unreadable, another
+    /// program's).
+    pub fn read_orifice(dir: &Path) -> Option<Self> {
+        Self::read(dir).ok().flatten().filter(Self::is_orifice)
+    }
+
+    /// Whether orifice wrote it.
+    pub fn is_orifice(&self) -> bool {
+        self.tool.as_deref() == Some(RUN_RECORD_TOOL)
+    }
+}
+
 /// Whether `dir` holds an orifice run: a `run.json` whose `tool` is `orifice`. Another
 /// program's `run.json` (or one that is not JSON) does not count, so it cannot hide photos.
 pub fn holds_orifice_run(dir: &Path) -> bool {
-    #[derive(serde::Deserialize)]
-    struct Tool {
-        tool: Option<String>,
-    }
-    std::fs::read(dir.join(RUN_RECORD_FILE))
-        .ok()
-        .and_then(|bytes| serde_json::from_slice::<Tool>(&bytes).ok())
-        .and_then(|t| t.tool)
-        .is_some_and(|t| t == RUN_RECORD_TOOL)
+    RecordedRun::read_orifice(dir).is_some()
 }
 
 /// The SHA-256 of each input of the orifice run in `dir`, by its `file` (as the rows of that
 /// run's `measurements.csv` name it); empty when `dir` holds no orifice run or the record gives
 /// no hashes.
 pub fn run_input_hashes(dir: &Path) -> HashMap<String, String> {
-    #[derive(serde::Deserialize)]
-    struct Input {
-        file: String,
-        sha256: Option<String>,
-    }
-    #[derive(serde::Deserialize)]
-    struct Record {
-        #[serde(default)]
-        inputs: Vec<Input>,
-    }
-    if !holds_orifice_run(dir) {
-        return HashMap::new();
-    }
-    std::fs::read(dir.join(RUN_RECORD_FILE))
-        .ok()
-        .and_then(|bytes| serde_json::from_slice::<Record>(&bytes).ok())
+    RecordedRun::read_orifice(dir)
         .map(|r| {
             r.inputs
                 .into_iter()

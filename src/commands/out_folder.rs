@@ -173,20 +173,11 @@ pub fn prepare(dir: &Path, overwrite: bool) -> Result<(), OutFolderError> {
 /// An overlay written by a run that was killed before its record listed that input is not
 /// known, and stays.
 pub fn remove_previous_run(dir: &Path) -> Result<(), WriteError> {
-    #[derive(serde::Deserialize)]
-    struct Input {
-        file: String,
-    }
-    #[derive(serde::Deserialize)]
-    struct Record {
-        #[serde(default)]
-        inputs: Vec<Input>,
-    }
     let record_path = dir.join(RUN_RECORD_FILE);
-    let record: Record = std::fs::read(&record_path)
+    let record = batch::RecordedRun::read(dir)
         .ok()
-        .and_then(|bytes| serde_json::from_slice(&bytes).ok())
-        .unwrap_or(Record { inputs: vec![] });
+        .flatten()
+        .unwrap_or_default();
     let overlay_dir = dir.join(OVERLAY_DIR);
     let mut folders = Vec::new();
     for input in &record.inputs {

@@ -16,10 +16,9 @@
 
 use super::measure::{overlay_path, MEASUREMENTS_FILE, OVERLAY_DIR};
 use super::out_folder;
-use crate::batch::{InputFile, RunRow, RUN_RECORD_FILE};
+use crate::batch::{InputFile, RecordedInput, RecordedRun, RunRow, RUN_RECORD_FILE};
 use crate::export::WriteError;
 use crate::measurement::Measurement;
-use serde::Deserialize;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -86,19 +85,6 @@ pub struct Settings {
     pub tool: String,
 }
 
-#[derive(Deserialize)]
-struct Record {
-    version: String,
-    git_commit: String,
-    complete: bool,
-    parameters: serde_json::Value,
-    manifest: Option<Sha>,
-    calibration: Option<Sha>,
-    decisions: Option<Sha>,
-    #[serde(default)]
-    inputs: Vec<RecordedInput>,
-}
-
 /// What an earlier run leaves for its resumption.
 #[derive(Debug)]
 pub struct Saved {
@@ -107,19 +93,6 @@ pub struct Saved {
     /// The run had finished, and every input still has its row: there is nothing to do, and
     /// the folder already holds what a clean run writes (decisions applied).
     pub complete: bool,
-}
-
-#[derive(Deserialize)]
-struct Sha {
-    sha256: Option<String>,
-}
-
-#[derive(Deserialize)]
-struct RecordedInput {
-    file: String,
-    path: String,
-    sha256: Option<String>,
-    calibration_zoom: Option<String>,
 }
 
 /// The rows of the interrupted run in `dir` that still hold for `inputs`, after removing the
@@ -136,16 +109,18 @@ pub fn saved_rows(
     overlays: bool,
 ) -> Result<Saved, ResumeError> {
     let record_path = dir.join(RUN_RECORD_FILE);
-    let record: Record = match std::fs::read(&record_path) {
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+    let record = match RecordedRun::read(dir) {
+        Ok(Some(r)) if r.is_orifice() => r,
+        Ok(Some(_)) => {
+            return Err(unreadable(&record_path, "not an orifice run record".into()));
+        }
+        Ok(None) => {
             return Ok(Saved {
                 rows: vec![None; inputs.len()],
                 complete: false,
             })
         }
-        Err(e) => return Err(unreadable(&record_path, e.to_string())),
-        Ok(bytes) => serde_json::from_slice(&bytes)
-            .map_err(|e| unreadable(&record_path, format!("not a run record: {e}")))?,
+        Err(problem) => return Err(unreadable(&record_path, problem)),
     };
     let before = Settings {
         parameters: record.parameters.clone(),
@@ -328,7 +303,7 @@ mod tests {
         assert!(saved.rows[0].is_none() && !saved.complete);
         std::fs::write(
             dir.path().join(RUN_RECORD_FILE),
-            r#"{"version": "0.1.0", "git_commit": "abc", "complete": true, "parameters": {},
+            r#"{"tool": "orifice", "version": "0.1.0", "git_commit": "abc", "complete": true, "parameters": {},
                 "manifest": null, "calibration": null}"#,
         )
         .unwrap();
