@@ -42,7 +42,9 @@ const MAX_LABEL_SHARE: f32 = 0.25;
 /// below it; otherwise the overlay has the frame's own size.
 pub fn render(base: &RgbImage, fit: Option<&HoleFit>, lines: &[String]) -> RgbImage {
     let k = enlargement(base.width(), base.height());
-    let fit = fit.map(|f| scaled(f, k));
+    // Only an enlarged frame needs its fit copied into the enlarged coordinates.
+    let enlarged = fit.filter(|_| k > 1).map(|f| scaled(f, k));
+    let fit = enlarged.as_ref().or(fit);
     let mut img = if k > 1 {
         image::imageops::resize(
             base,
@@ -55,7 +57,7 @@ pub fn render(base: &RgbImage, fit: Option<&HoleFit>, lines: &[String]) -> RgbIm
     };
     let (w, h) = img.dimensions();
     let thick = (w.max(h) / 700).max(1) as i32;
-    if let Some(fit) = &fit {
+    if let Some(fit) = fit {
         for p in &fit.rim {
             let c = if p.accepted { ACCEPTED } else { REJECTED };
             dot(&mut img, p.point.x, p.point.y, thick, c);
@@ -113,9 +115,6 @@ pub fn enlargement(w: u32, h: u32) -> u32 {
 /// x = j, becomes the block of output pixels whose centre is at x = k·j + (k − 1)/2.
 fn scaled(fit: &HoleFit, k: u32) -> HoleFit {
     let mut fit = fit.clone();
-    if k == 1 {
-        return fit;
-    }
     let k = f64::from(k);
     let to = |v: f64| k * v + 0.5 * (k - 1.0);
     let ellipse = |e: &crate::ellipse::Ellipse| {
