@@ -186,6 +186,36 @@ fn a_run_killed_at_any_point_resumes_to_the_clean_runs_files() {
     }
 }
 
+/// The window the random kill points hit only now and then, made on purpose: run.json says
+/// complete, but the run died while writing its tables and review page.
+#[test]
+fn a_complete_run_killed_while_writing_its_tables_and_page_resumes_to_the_clean_runs_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let set = frames(tmp.path());
+    let (clean, _) = clean_run(&set, &tmp.path().join("clean"));
+    let out = tmp.path().join("cut");
+    clean_run(&set, &out);
+    for name in ["report.html", "table.md", "table.json"] {
+        std::fs::remove_file(out.join(name)).unwrap();
+    }
+    std::fs::write(out.join(".orifice-cut.tmp"), b"<!DOCTYPE html><html><he").unwrap();
+    assert_eq!(record(&out)["complete"], true);
+    resume_and_compare(&set, &out, &clean, "killed while writing the page");
+    // And a complete folder resumes to itself without writing anything.
+    let before = std::fs::metadata(out.join("report.html"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    let f = finish(measure_cmd(&set, &out, &["--resume"]).spawn().unwrap());
+    assert_eq!(f.code, Some(0), "{}", f.stderr);
+    assert!(f.stderr.contains("nothing was measured"), "{}", f.stderr);
+    let after = std::fs::metadata(out.join("report.html"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    assert_eq!(before, after, "an unchanged complete run was written again");
+}
+
 #[test]
 fn sigint_and_sigterm_save_the_finished_frames_and_exit_130() {
     let tmp = tempfile::tempdir().unwrap();

@@ -338,13 +338,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
             opts.config.overlays,
         )?;
         if saved.complete {
-            return Ok(already_complete(
-                opts,
-                saved.rows,
-                warnings,
-                csv_path,
-                run_json_path,
-            ));
+            return already_complete(opts, saved.rows, warnings, csv_path, run_json_path);
         }
         let saved = saved.rows;
         let kept = saved.iter().flatten().count();
@@ -480,27 +474,8 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
             "{no_scale} image(s) have no scale: the mm columns are empty (give --scale or a manifest px_per_mm column)"
         ));
     }
-    // A table also when only review rows have velocities: it lists them as left out.
-    let with_velocity = rows
-        .iter()
-        .any(|r| matches!(r.status, Status::Ok | Status::Review) && r.velocity_mm_s.is_some());
-    let table_markdown = if with_velocity {
-        Some(super::table::write_tables(
-            &opts.out_dir,
-            &rows,
-            TABLE_ALPHA,
-            opts.review,
-        )?)
-    } else {
-        None
-    };
-    let mut report_html = None;
-    if opts.config.report {
-        let thumbnails = thumbnails.into_inner().expect("not poisoned");
-        let written = super::report::write_report(&opts.out_dir, thumbnails)?;
-        warnings.extend(written.warnings);
-        report_html = Some(written.path);
-    }
+    let thumbnails = thumbnails.into_inner().expect("not poisoned");
+    let (table_markdown, report_html) = write_derived(opts, &rows, thumbnails, &mut warnings)?;
     Ok(MeasureReport {
         rows,
         warnings,
@@ -514,31 +489,91 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     })
 }
 
+/// Table 3 and the review page, written after run.json is complete: both are made from the
+/// rows alone, so a resume that finds one missing (a run killed while writing them) makes them
+/// again. `thumbnails` are those made while measuring; the page makes the others from the photos.
+fn write_derived(
+    opts: &MeasureOptions,
+    rows: &[Measurement],
+    thumbnails: std::collections::HashMap<String, crate::export::report::Thumbnail>,
+    warnings: &mut Vec<String>,
+) -> Result<(Option<String>, Option<PathBuf>), MeasureError> {
+    // A table also when only review rows have velocities: it lists them as left out.
+    let with_velocity = rows
+        .iter()
+        .any(|r| matches!(r.status, Status::Ok | Status::Review) && r.velocity_mm_s.is_some());
+    let table_markdown = if with_velocity {
+        Some(super::table::write_tables(
+            &opts.out_dir,
+            rows,
+            TABLE_ALPHA,
+            opts.review,
+        )?)
+    } else {
+        None
+    };
+    let mut report_html = None;
+    if opts.config.report {
+        let written = super::report::write_report(&opts.out_dir, thumbnails)?;
+        warnings.extend(written.warnings);
+        report_html = Some(written.path);
+    }
+    Ok((table_markdown, report_html))
+}
+
+/// Whether the folder of a complete run lacks one of the files [`write_derived`] makes.
+fn derived_missing(opts: &MeasureOptions, rows: &[Measurement]) -> bool {
+    let with_velocity = rows
+        .iter()
+        .any(|r| matches!(r.status, Status::Ok | Status::Review) && r.velocity_mm_s.is_some());
+    let tables_missing = with_velocity
+        && TABLE_FILES
+            .iter()
+            .any(|name| !opts.out_dir.join(name).is_file());
+    let report_missing =
+        opts.config.report && !opts.out_dir.join(super::report::REPORT_FILE).is_file();
+    tables_missing || report_missing
+}
+
 /// The report of a `--resume` that found its run complete and unchanged: the folder already
-/// holds what this run would write, and nothing is touched.
+/// holds what this run would write, and nothing is touched, except that a table or page
+/// missing because the run was killed while writing it is written again.
 fn already_complete(
     opts: &MeasureOptions,
     rows: Vec<Option<RunRow>>,
     mut warnings: Vec<String>,
     csv_path: PathBuf,
     run_json_path: PathBuf,
-) -> MeasureReport {
-    warnings.push(format!(
-        "resumed {}: the run is complete and its inputs are unchanged, so nothing was measured",
-        opts.out_dir.display()
-    ));
-    MeasureReport {
-        rows: rows.into_iter().flatten().map(|r| r.row).collect(),
+) -> Result<MeasureReport, MeasureError> {
+    let rows: Vec<Measurement> = rows.into_iter().flatten().map(|r| r.row).collect();
+    let (table_markdown, report_html) = if derived_missing(opts, &rows) {
+        warnings.push(format!(
+            "resumed {}: the run is complete and its inputs are unchanged; its tables and review page were written again",
+            opts.out_dir.display()
+        ));
+        write_derived(opts, &rows, Default::default(), &mut warnings)?
+    } else {
+        warnings.push(format!(
+            "resumed {}: the run is complete and its inputs are unchanged, so nothing was measured",
+            opts.out_dir.display()
+        ));
+        (
+            std::fs::read_to_string(opts.out_dir.join(TABLE_FILES[0])).ok(),
+            Some(opts.out_dir.join(super::report::REPORT_FILE))
+                .filter(|p| opts.config.report && p.is_file()),
+        )
+    };
+    Ok(MeasureReport {
+        rows,
         warnings,
         elapsed: Duration::ZERO,
         csv_path,
         run_json_path,
-        table_markdown: std::fs::read_to_string(opts.out_dir.join(TABLE_FILES[0])).ok(),
+        table_markdown,
         review: opts.review,
         decisions: None,
-        report_html: Some(opts.out_dir.join(super::report::REPORT_FILE))
-            .filter(|p| opts.config.report && p.is_file()),
-    }
+        report_html,
+    })
 }
 
 /// The settings that shape every row, as run.json records them.

@@ -176,10 +176,14 @@ pub fn saved_rows(
                 dir: dir.to_path_buf(),
                 change: change.into(),
             }),
-            None => Ok(Saved {
-                rows,
-                complete: true,
-            }),
+            None => {
+                // A run killed while writing its tables or page leaves a temporary file.
+                out_folder::remove_temp_files(dir, false)?;
+                Ok(Saved {
+                    rows,
+                    complete: true,
+                })
+            }
         };
     }
     let kept: std::collections::HashSet<&str> =
