@@ -1,65 +1,162 @@
-//! Binary opening by a square, a few vector operations per pixel.
+//! Binary opening by a square, on masks packed 64 pixels to a word.
 //!
-//! The candidate search opens a dozen masks per frame; imageproc's opening goes through two
-//! distance transforms per mask, which cost more than everything else on the reduced image.
-//! A square structuring element is separable, and for the small radii used (1–3 px) each 1-D
-//! erosion or dilation is the AND or OR of a few shifted copies of a row (or of neighbouring
-//! rows): loops the compiler turns into wide vector instructions. Pixels outside the image take
-//! no part (as in imageproc: the border neither erodes nor dilates).
+//! The candidate search opens a dozen or more masks per frame; imageproc's opening goes
+//! through two distance transforms per mask, which cost more than everything else on the
+//! reduced image. A square structuring element is separable, and each 1-D erosion or dilation
+//! is the AND or OR of a few shifted copies of a row (or of neighbouring rows). Packed into
+//! bits, one word operation does the work of 64 pixel operations, so the opening costs little
+//! more than packing the mask and unpacking it. Pixels outside the image take no part (as in
+//! imageproc: the border neither erodes nor dilates).
 
 /// Open a 0/255 mask in place by the square of side 2r + 1 (erosion, then dilation): the same
-/// result as `imageproc::morphology::open_mut(mask, Norm::LInf, r)`.
+/// result as `imageproc::morphology::open_mut(mask, Norm::LInf, r)`. Any non-zero pixel counts
+/// as set.
 pub fn open_square(mask: &mut [u8], width: usize, height: usize, r: usize) {
     if r == 0 || width == 0 || height == 0 {
         return;
     }
     debug_assert_eq!(mask.len(), width * height);
-    let mut tmp = mask.to_vec();
-    // Erode: a pixel stays set if its whole (clipped) window is set.
-    rows(mask, &mut tmp, width, r, |a, b| a & b);
-    cols(&tmp, mask, width, height, r, |a, b| a & b);
-    // Dilate: a pixel is set if anything in its (clipped) window is.
-    tmp.copy_from_slice(mask);
-    rows(mask, &mut tmp, width, r, |a, b| a | b);
-    cols(&tmp, mask, width, height, r, |a, b| a | b);
+    let mut bits = Packed::of(mask, width, height);
+    let mut scratch = bits.words.clone();
+    for op in [Op::Erode, Op::Dilate] {
+        bits.rows(&mut scratch, r, op);
+        bits.cols(&mut scratch, r, op);
+    }
+    bits.unpack(mask);
 }
 
-/// `dst` (a copy of `src` on entry) combined with `src` shifted by 1..=r either way along rows.
-fn rows(src: &[u8], dst: &mut [u8], w: usize, r: usize, op: impl Fn(u8, u8) -> u8 + Copy) {
-    for (s, d) in src.chunks_exact(w).zip(dst.chunks_exact_mut(w)) {
-        for k in 1..=r.min(w - 1) {
-            for (o, &v) in d[..w - k].iter_mut().zip(&s[k..]) {
-                *o = op(*o, v);
+#[derive(Clone, Copy, PartialEq)]
+enum Op {
+    Erode,
+    Dilate,
+}
+
+impl Op {
+    fn apply(self, a: u64, b: u64) -> u64 {
+        match self {
+            Op::Erode => a & b,
+            Op::Dilate => a | b,
+        }
+    }
+
+    /// What a pixel outside the image contributes: nothing, so the identity of the operation.
+    fn outside(self) -> u64 {
+        match self {
+            Op::Erode => u64::MAX,
+            Op::Dilate => 0,
+        }
+    }
+}
+
+/// A mask with pixel (x, y) at bit x % 64 of word y · stride + x / 64.
+struct Packed {
+    words: Vec<u64>,
+    width: usize,
+    height: usize,
+    stride: usize,
+}
+
+impl Packed {
+    fn of(mask: &[u8], width: usize, height: usize) -> Packed {
+        let stride = width.div_ceil(64);
+        let mut words = vec![0u64; stride * height];
+        for (row, out) in mask.chunks_exact(width).zip(words.chunks_exact_mut(stride)) {
+            for (chunk, word) in row.chunks(64).zip(out.iter_mut()) {
+                *word = chunk
+                    .iter()
+                    .enumerate()
+                    .fold(0u64, |w, (j, &v)| w | (u64::from(v != 0) << j));
             }
-            for (o, &v) in d[k..].iter_mut().zip(&s[..w - k]) {
-                *o = op(*o, v);
+        }
+        Packed {
+            words,
+            width,
+            height,
+            stride,
+        }
+    }
+
+    fn unpack(&self, mask: &mut [u8]) {
+        for (row, words) in mask
+            .chunks_exact_mut(self.width)
+            .zip(self.words.chunks_exact(self.stride))
+        {
+            for (chunk, &word) in row.chunks_mut(64).zip(words) {
+                for (j, v) in chunk.iter_mut().enumerate() {
+                    *v = if word >> j & 1 == 1 { 255 } else { 0 };
+                }
+            }
+        }
+    }
+
+    /// The last word's bits past the image's width, which must not leak in through a shift.
+    fn tail_mask(&self) -> u64 {
+        match self.width % 64 {
+            0 => u64::MAX,
+            n => (1u64 << n) - 1,
+        }
+    }
+
+    /// Each row combined with its copies shifted by 1..=r pixels either way, into `self`;
+    /// `scratch` receives the input.
+    fn rows(&mut self, scratch: &mut [u64], r: usize, op: Op) {
+        scratch.copy_from_slice(&self.words);
+        let tail = self.tail_mask();
+        let stride = self.stride;
+        for (src, dst) in scratch
+            .chunks_exact_mut(stride)
+            .zip(self.words.chunks_exact_mut(stride))
+        {
+            // Outside pixels past the right edge are the identity, as those before the left.
+            let last = stride - 1;
+            src[last] = (src[last] & tail) | (op.outside() & !tail);
+            for k in 1..=r.min(self.width - 1) {
+                for (i, d) in dst.iter_mut().enumerate() {
+                    *d = op.apply(*d, shifted_down(src, i, k, op.outside()));
+                    *d = op.apply(*d, shifted_up(src, i, k, op.outside()));
+                }
+            }
+            dst[last] &= tail;
+        }
+    }
+
+    /// Each row combined with the rows up to r above and below it; `scratch` receives the
+    /// input.
+    fn cols(&mut self, scratch: &mut [u64], r: usize, op: Op) {
+        let stride = self.stride;
+        scratch.copy_from_slice(&self.words);
+        let src = &*scratch;
+        for y in 0..self.height {
+            let out = &mut self.words[y * stride..(y + 1) * stride];
+            let near = y.saturating_sub(r)..(y + r + 1).min(self.height);
+            for yy in near.filter(|&yy| yy != y) {
+                for (o, &v) in out.iter_mut().zip(&src[yy * stride..(yy + 1) * stride]) {
+                    *o = op.apply(*o, v);
+                }
             }
         }
     }
 }
 
-/// `dst` = `src` combined with the rows 1..=r above and below it.
-fn cols(
-    src: &[u8],
-    dst: &mut [u8],
-    w: usize,
-    h: usize,
-    r: usize,
-    op: impl Fn(u8, u8) -> u8 + Copy,
-) {
-    dst.copy_from_slice(src);
-    for y in 0..h {
-        let out = &mut dst[y * w..(y + 1) * w];
-        for k in 1..=r {
-            for yy in [y.checked_sub(k), Some(y + k).filter(|&v| v < h)]
-                .into_iter()
-                .flatten()
-            {
-                for (o, &v) in out.iter_mut().zip(&src[yy * w..(yy + 1) * w]) {
-                    *o = op(*o, v);
-                }
-            }
-        }
+/// Word i of the row whose pixel x holds the row's pixel x + k (`fill` beyond the row).
+fn shifted_down(row: &[u64], i: usize, k: usize, fill: u64) -> u64 {
+    let word = |j: usize| row.get(j).copied().unwrap_or(fill);
+    let (q, b) = (i + k / 64, k % 64);
+    if b == 0 {
+        word(q)
+    } else {
+        (word(q) >> b) | (word(q + 1) << (64 - b))
+    }
+}
+
+/// Word i of the row whose pixel x holds the row's pixel x − k (`fill` before the row).
+fn shifted_up(row: &[u64], i: usize, k: usize, fill: u64) -> u64 {
+    let word = |j: Option<usize>| j.and_then(|j| row.get(j)).copied().unwrap_or(fill);
+    let (q, b) = (i.checked_sub(k / 64), k % 64);
+    if b == 0 {
+        word(q)
+    } else {
+        (word(q) << b) | (word(q.and_then(|q| q.checked_sub(1))) >> (64 - b))
     }
 }
 
@@ -72,9 +169,10 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(200))]
-        /// Identical to imageproc's opening on any mask, size and radius.
+        /// Identical to imageproc's opening on any mask, size and radius: rows of one word and
+        /// of several, and radii that shift by whole words.
         #[test]
-        fn matches_imageproc(w in 1usize..40, h in 1usize..40, r in 0u8..4, density in 0.0f64..1.0, seed in any::<u64>()) {
+        fn matches_imageproc(w in 1usize..200, h in 1usize..40, r in prop_oneof![0u8..4, 60u8..70], density in 0.0f64..1.0, seed in any::<u64>()) {
             let mut state = seed | 1;
             let data: Vec<u8> = (0..w * h).map(|_| {
                 state ^= state << 13; state ^= state >> 7; state ^= state << 17;
