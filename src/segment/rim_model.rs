@@ -12,7 +12,8 @@
 //!
 //! A point is rim when it lies on the smooth curve E + h: within
 //! [`RimModelOptions::inlier_sigmas`] robust standard deviations of it (continuity along the
-//! rim), and no further from E than [`RimModelOptions::max_irregularity`] of the radius (a
+//! rim), and no further from E than [`RimModelOptions::max_irregularity`] of the radius, or
+//! [`RimModelOptions::min_irregularity_px`] on a small hole (a
 //! hole's rim, not a flap's edge). Hairs, cracks, highlights and flap edges break the
 //! continuity and fall out; lobes do not. The number of harmonics is chosen by the Bayesian
 //! information criterion, so an exact ellipse gets none and cannot bend towards a stray edge.
@@ -39,6 +40,10 @@ pub struct RimModelOptions {
     /// a point that is still rim: torn rims deviate by a few per cent, flap edges and hairs by
     /// more.
     pub max_irregularity: f64,
+    /// Floor of that distance, px: on a small hole a share of the radius is under a pixel,
+    /// where the rim's own shape (a flattened side, a pixel-scale bump) and a flap's edge look
+    /// alike, so nearness to the ellipse cannot be held against a point.
+    pub min_irregularity_px: f64,
     /// Rounds of (lobes, verdicts, ellipse) at most; the verdicts are usually stable in three.
     pub rounds: usize,
 }
@@ -51,6 +56,7 @@ impl Default for RimModelOptions {
             min_sigma_px: 0.15,
             min_sigma_fraction: 0.0005,
             max_irregularity: MAX_IRREGULARITY,
+            min_irregularity_px: MIN_IRREGULARITY_PX,
             rounds: 6,
         }
     }
@@ -58,6 +64,12 @@ impl Default for RimModelOptions {
 
 /// Default of [`RimModelOptions::max_irregularity`]; also the search band of the rim stage.
 pub const MAX_IRREGULARITY: f64 = 0.05;
+
+/// Default of [`RimModelOptions::min_irregularity_px`]: about the blur of a sharp photo's edge
+/// (σ ≈ 1 px) plus the half-pixel of its grid. It matters below a radius of 30 px: on the real
+/// sieve-plate pores (r ≈ 20 px) the flattened side of an opening was rejected by 5 % of the
+/// radius alone, and the ellipse bulged past it into the tissue.
+pub const MIN_IRREGULARITY_PX: f64 = 1.5;
 
 /// Coefficients of the rim's smooth offset from its ellipse, h(t) = Σ_{k=0..} (aₖ cos kt +
 /// bₖ sin kt). Harmonics 0–2 stay small for the least-squares ellipse (they are nearly its own
@@ -160,7 +172,7 @@ pub fn fit_rim(
         let plausible: Vec<bool> = geometry
             .distance
             .iter()
-            .map(|d| d.abs() <= opts.max_irregularity * radius)
+            .map(|d| d.abs() <= (opts.max_irregularity * radius).max(opts.min_irregularity_px))
             .collect();
         let floor = opts.min_sigma_px.max(opts.min_sigma_fraction * radius);
         // The number of harmonics is chosen while the ellipse settles, then kept: later rounds
@@ -480,6 +492,51 @@ mod tests {
         assert!(centre < 0.05, "centre {centre}");
         // The noise is 0.05 px; what is reported is the floor (0.0005 of the radius).
         assert!(m.scatter_px < 0.19, "scatter {}", m.scatter_px);
+    }
+
+    /// A small opening with one flattened side, as real pores have: the flat chord is rim, and
+    /// the ellipse must not bulge past it into the tissue.
+    #[test]
+    fn the_flattened_side_of_a_small_opening_is_rim() {
+        let circle = Ellipse::new(30.0, 30.0, 20.0, 20.0, 0.0);
+        // The rim is cut by the chord x = 30 + 18.4 (1.6 px deep, about 47° of the rim).
+        let chord_x = 48.4;
+        let pts: Vec<(f64, f64)> = lobed(&circle, 126, &[], 0.25)
+            .into_iter()
+            .map(|(x, y)| (x.min(chord_x), y))
+            .collect();
+        let flat = pts.iter().filter(|p| p.0 >= chord_x).count();
+        assert!(flat >= 12, "{flat} points on the chord");
+        let fit = |opts: &RimModelOptions| {
+            let m = fit_rim(&pts, &circle, opts).unwrap();
+            let accepted = m.accepted.iter().filter(|&&a| a).count();
+            (accepted, m.ellipse.area_px2())
+        };
+        let (accepted, area_px2) = fit(&RimModelOptions::default());
+        assert!(
+            accepted >= pts.len() - 2,
+            "{accepted} of {} accepted",
+            pts.len()
+        );
+        // The same rim judged by a share of the radius alone (1 px here) loses its flat side,
+        // and its ellipse reaches further past the chord.
+        let (share_accepted, share_area_px2) = fit(&RimModelOptions {
+            min_irregularity_px: 0.0,
+            ..RimModelOptions::default()
+        });
+        assert!(
+            share_accepted + 5 < accepted,
+            "{share_accepted} against {accepted}"
+        );
+        let cut_px2 = {
+            // The disc's area less the circular segment beyond the chord.
+            let (r, d) = (20.0f64, chord_x - 30.0);
+            std::f64::consts::PI * r * r - (r * r * (d / r).acos() - d * (r * r - d * d).sqrt())
+        };
+        assert!(
+            (area_px2 - cut_px2).abs() < (share_area_px2 - cut_px2).abs(),
+            "area {area_px2:.1} px², without the floor {share_area_px2:.1}, the cut disc {cut_px2:.1}"
+        );
     }
 
     #[test]
