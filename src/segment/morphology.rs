@@ -9,8 +9,7 @@
 //! imageproc: the border neither erodes nor dilates).
 
 /// Open a 0/255 mask in place by the square of side 2r + 1 (erosion, then dilation): the same
-/// result as `imageproc::morphology::open_mut(mask, Norm::LInf, r)`. Any non-zero pixel counts
-/// as set.
+/// result as `imageproc::morphology::open_mut(mask, Norm::LInf, r)`.
 pub fn open_square(mask: &mut [u8], width: usize, height: usize, r: usize) {
     if r == 0 || width == 0 || height == 0 {
         return;
@@ -62,10 +61,9 @@ impl Packed {
         let mut words = vec![0u64; stride * height];
         for (row, out) in mask.chunks_exact(width).zip(words.chunks_exact_mut(stride)) {
             for (chunk, word) in row.chunks(64).zip(out.iter_mut()) {
-                *word = chunk
-                    .iter()
-                    .enumerate()
-                    .fold(0u64, |w, (j, &v)| w | (u64::from(v != 0) << j));
+                *word = chunk.chunks(8).enumerate().fold(0u64, |w, (j, eight)| {
+                    w | u64::from(high_bits(eight)) << (8 * j)
+                });
             }
         }
         Packed {
@@ -82,8 +80,9 @@ impl Packed {
             .zip(self.words.chunks_exact(self.stride))
         {
             for (chunk, &word) in row.chunks_mut(64).zip(words) {
-                for (j, v) in chunk.iter_mut().enumerate() {
-                    *v = if word >> j & 1 == 1 { 255 } else { 0 };
+                for (j, eight) in chunk.chunks_mut(8).enumerate() {
+                    let bytes = BYTES_OF_BITS[(word >> (8 * j)) as u8 as usize].to_le_bytes();
+                    eight.copy_from_slice(&bytes[..eight.len()]);
                 }
             }
         }
@@ -137,6 +136,32 @@ impl Packed {
         }
     }
 }
+
+/// Bit j set for each of up to eight 0/255 pixels that is 255: their high bits, gathered by
+/// one multiplication (each byte's bit 7 lands in bit 56 + j of the product).
+fn high_bits(eight: &[u8]) -> u8 {
+    let mut bytes = [0u8; 8];
+    bytes[..eight.len()].copy_from_slice(eight);
+    let x = u64::from_le_bytes(bytes) & 0x8080_8080_8080_8080;
+    (x.wrapping_mul(0x0002_0408_1020_4081) >> 56) as u8
+}
+
+/// For each byte of bits, the eight pixels it stands for (bit j → byte j, 0 or 255).
+const BYTES_OF_BITS: [u64; 256] = {
+    let mut table = [0u64; 256];
+    let mut bits = 0;
+    while bits < 256 {
+        let mut j = 0;
+        while j < 8 {
+            if bits >> j & 1 == 1 {
+                table[bits] |= 0xff << (8 * j);
+            }
+            j += 1;
+        }
+        bits += 1;
+    }
+    table
+};
 
 /// Word i of the row whose pixel x holds the row's pixel x + k (`fill` beyond the row).
 fn shifted_down(row: &[u64], i: usize, k: usize, fill: u64) -> u64 {
