@@ -171,6 +171,41 @@ fn report_refuses_a_folder_without_a_run_and_renders_a_run_without_rows_or_veloc
     assert!(page.contains("No plot: "), "{page}");
 }
 
+/// What measure warns about while running reaches run.json and the page: here an earlier run
+/// kept among the photos, which discovery skips.
+#[test]
+fn the_runs_own_warnings_are_recorded_and_shown_on_the_page() {
+    let tmp = tempfile::tempdir().unwrap();
+    let set = frames(tmp.path());
+    measure(&set, &set.join("earlier"), &[]);
+    let out = tmp.path().join("out");
+    let o = measure(&set, &out, &[]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("earlier"), "{stderr}");
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
+    let warnings: Vec<&str> = record["warnings"]
+        .as_array()
+        .expect("run.json lists the warnings")
+        .iter()
+        .map(|w| w.as_str().unwrap())
+        .collect();
+    let skipped = warnings
+        .iter()
+        .find(|w| w.contains("earlier"))
+        .unwrap_or_else(|| panic!("no warning about the skipped run in {warnings:?}"));
+    let page = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(page.contains("warnings while measuring"), "{page}");
+    let shown = orifice::export::report::escape(skipped);
+    assert!(page.contains(&shown), "{shown} is not on the page");
+    // Rebuilt from the folder, the page still shows it.
+    std::fs::remove_file(out.join("report.html")).unwrap();
+    let o = orifice().args(["report", s(&out)]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let page = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(page.contains(&shown));
+}
+
 fn percent_decode(s: &str) -> String {
     let b = s.as_bytes();
     let mut out = Vec::new();

@@ -183,6 +183,9 @@ struct RunRecord<'a> {
     decisions: Option<FileRecord>,
     calibration: Option<CalibrationRecord>,
     counts: BTreeMap<String, usize>,
+    /// What the run warned about so far that its rows do not show: folders skipped, the
+    /// resume, overlays that could not be written.
+    warnings: &'a [String],
     /// Every input the run set out to measure, written before the first frame: what
     /// `--resume` measures when the run is cut short.
     planned: Vec<PlannedInput<'a>>,
@@ -361,27 +364,29 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
         decisions: None,
     };
     let clock = Instant::now();
-    let write_outputs = |results: &[Option<RunRow>], complete: bool, files: &SideFiles| {
-        let rows: Vec<Measurement> = results.iter().flatten().map(|r| r.row.clone()).collect();
-        export::write_measurements(&csv_path, &rows)?;
-        let record = run_record(
-            opts,
-            &inputs,
-            results,
-            complete,
-            started,
-            clock.elapsed(),
-            files.clone(),
-        );
-        let json = serde_json::to_vec_pretty(&record).expect("the run record serialises");
-        export::write_atomic(&run_json_path, |w| {
-            w.write_all(&json)?;
-            w.write_all(b"\n")
-        })
-    };
+    let write_outputs =
+        |results: &[Option<RunRow>], complete: bool, files: &SideFiles, warnings: &[String]| {
+            let rows: Vec<Measurement> = results.iter().flatten().map(|r| r.row.clone()).collect();
+            export::write_measurements(&csv_path, &rows)?;
+            let record = run_record(
+                opts,
+                &inputs,
+                results,
+                complete,
+                started,
+                clock.elapsed(),
+                files.clone(),
+                warnings,
+            );
+            let json = serde_json::to_vec_pretty(&record).expect("the run record serialises");
+            export::write_atomic(&run_json_path, |w| {
+                w.write_all(&json)?;
+                w.write_all(b"\n")
+            })
+        };
     // The plan and the CSV header are on disk before the first frame, so a run killed at
     // any point leaves a folder that `--resume` understands.
-    write_outputs(&saved, false, &undecided)?;
+    write_outputs(&saved, false, &undecided, &warnings)?;
     let todo: Vec<usize> = (0..inputs.len()).filter(|&i| saved[i].is_none()).collect();
     let todo_inputs: Vec<InputFile> = todo.iter().map(|&i| inputs[i].clone()).collect();
     let checkpoint = Mutex::new((saved, Instant::now()));
@@ -410,7 +415,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
             calibration_zoom: out.calibration_zoom.clone(),
         });
         if cp.1.elapsed() >= opts.checkpoint_interval {
-            if let Err(e) = write_outputs(&cp.0, false, &undecided) {
+            if let Err(e) = write_outputs(&cp.0, false, &undecided, &warnings) {
                 checkpoint_errors
                     .lock()
                     .expect("not poisoned")
@@ -433,11 +438,12 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     if let Some(e) = checkpoint_errors.into_inner().expect("not poisoned") {
         return Err(e.into());
     }
+    warnings.extend(overlay_errors.into_inner().expect("not poisoned"));
     let mut results = checkpoint.into_inner().expect("not poisoned").0;
     let saved_count = results.iter().flatten().count();
     if saved_count < results.len() {
         // Only an interrupt leaves a frame unmeasured.
-        write_outputs(&results, false, &undecided)?;
+        write_outputs(&results, false, &undecided, &warnings)?;
         return Err(MeasureError::Interrupted {
             saved: saved_count,
             planned: results.len(),
@@ -445,7 +451,6 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
         });
     }
     let elapsed = clock.elapsed();
-    warnings.extend(overlay_errors.into_inner().expect("not poisoned"));
     let mut applied = None;
     let mut files = undecided.clone();
     if let Some(d) = &decisions {
@@ -458,12 +463,12 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
                 });
             }
             Err(source) => {
-                write_outputs(&results, true, &undecided)?;
+                write_outputs(&results, true, &undecided, &warnings)?;
                 return Err(MeasureError::DecisionsDoNotFit { source, csv_path });
             }
         }
     }
-    write_outputs(&results, true, &files)?;
+    write_outputs(&results, true, &files, &warnings)?;
     let rows: Vec<Measurement> = results.into_iter().flatten().map(|r| r.row).collect();
     let no_scale = rows
         .iter()
@@ -609,6 +614,7 @@ fn run_record<'a>(
     started: SystemTime,
     elapsed: Duration,
     files: SideFiles,
+    warnings: &'a [String],
 ) -> RunRecord<'a> {
     let mut counts = BTreeMap::new();
     for s in STATUSES {
@@ -638,6 +644,7 @@ fn run_record<'a>(
             entries: c.file.zoom.clone(),
         }),
         counts,
+        warnings,
         planned: inputs
             .iter()
             .map(|i| PlannedInput {

@@ -156,6 +156,8 @@ pub struct RunInfo {
     pub planned: Vec<RunInput>,
     /// The inputs measured, with their SHA-256.
     pub inputs: Vec<RunInput>,
+    /// What `measure` warned about while running that the rows do not show.
+    pub warnings: Vec<String>,
 }
 
 /// The settings of a run that the page names.
@@ -416,6 +418,14 @@ fn header(s: &mut String, input: &ReportInput) {
     }
     if let Some(d) = &run.decisions {
         item("decisions applied", escape(&d.path));
+    }
+    if !run.warnings.is_empty() {
+        let list: String = run
+            .warnings
+            .iter()
+            .map(|w| format!("<li>{}</li>", escape(w)))
+            .collect();
+        item("warnings while measuring", format!("<ul>{list}</ul>"));
     }
     let _ = writeln!(s, "</dl>\n</section>\n<!--/run-->");
     let _ = write!(s, "<p id=\"counts\">");
