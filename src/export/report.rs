@@ -52,76 +52,36 @@ pub struct Thumbnail {
 }
 
 /// Reduce a frame to at most [`THUMBNAIL_SIZE`] px on its longest side by averaging blocks of
-/// `factor`×`factor` pixels (`factor` = ⌈longest side / 320⌉; the last row and column of
-/// blocks may be partial), as 8-bit grey JPEG. One pass over the frame, no full-size copy.
+/// `factor`×`factor` pixels (`factor` = ⌈longest side / 320⌉), as 8-bit grey JPEG. The block
+/// average is the segmentation's own ([`crate::segment::background::reduce`]): partial blocks
+/// at the right and bottom edges are dropped, so the thumbnail covers exactly `width`·`factor`
+/// by `height`·`factor` frame pixels and the ellipse drawn over it lands where it belongs.
 pub fn thumbnail(grey: &Grey) -> Thumbnail {
+    use crate::segment::background::reduce;
     let (w, h) = grey.dimensions();
     let factor = w.max(h).div_ceil(THUMBNAIL_SIZE).max(1);
-    let (tw, th) = (w.div_ceil(factor).max(1), h.div_ceil(factor).max(1));
-    let mut sum = vec![0f32; (tw * th) as usize];
-    let mut count = vec![0u32; (tw * th) as usize];
-    match grey {
-        Grey::U8(g) => add_blocks(
-            g.as_raw(),
-            w,
-            factor,
-            tw,
-            |p| p as f32,
-            &mut sum,
-            &mut count,
-        ),
-        Grey::U16(g) => add_blocks(
-            g.as_raw(),
-            w,
-            factor,
-            tw,
-            |p| p as f32 * (255.0 / 65535.0),
-            &mut sum,
-            &mut count,
-        ),
-        Grey::F32(g) => add_blocks(
-            g.as_raw(),
-            w,
-            factor,
-            tw,
-            |p| p.clamp(0.0, 1.0) * 255.0,
-            &mut sum,
-            &mut count,
-        ),
-    }
-    let pixels: Vec<u8> = sum
+    let k = factor as usize;
+    let reduced = match grey {
+        Grey::U8(g) => reduce(g, 0, 0, w, h, k),
+        Grey::U16(g) => reduce(g, 0, 0, w, h, k),
+        Grey::F32(g) => reduce(g, 0, 0, w, h, k),
+    };
+    let pixels: Vec<u8> = reduced
+        .data
         .iter()
-        .zip(&count)
-        .map(|(&s, &n)| (s / n.max(1) as f32).round().clamp(0.0, 255.0) as u8)
+        .map(|&v| (v * 255.0).round().clamp(0.0, 255.0) as u8)
         .collect();
+    let (tw, th) = (reduced.width as u32, reduced.height as u32);
     let mut jpeg = Vec::new();
-    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, THUMBNAIL_QUALITY)
-        .encode(&pixels, tw, th, image::ExtendedColorType::L8)
-        .expect("encoding to memory cannot fail");
+    // A thumbnail is at most THUMBNAIL_SIZE (< 65536) px a side, and a Vec takes any write.
+    jpeg_encoder::Encoder::new(&mut jpeg, THUMBNAIL_QUALITY)
+        .encode(&pixels, tw as u16, th as u16, jpeg_encoder::ColorType::Luma)
+        .expect("encoding a thumbnail to memory cannot fail");
     Thumbnail {
         jpeg,
         width: tw,
         height: th,
         factor,
-    }
-}
-
-/// Add each row of `raw` (width `w`), in runs of `factor` pixels, to its block's sum and count.
-fn add_blocks<P: Copy>(
-    raw: &[P],
-    w: u32,
-    factor: u32,
-    tw: u32,
-    value: impl Fn(P) -> f32,
-    sum: &mut [f32],
-    count: &mut [u32],
-) {
-    for (y, row) in raw.chunks_exact(w.max(1) as usize).enumerate() {
-        let base = (y as u32 / factor * tw) as usize;
-        for (bx, run) in row.chunks(factor as usize).enumerate() {
-            sum[base + bx] += run.iter().map(|&p| value(p)).sum::<f32>();
-            count[base + bx] += run.len() as u32;
-        }
     }
 }
 
@@ -1117,10 +1077,10 @@ mod tests {
             image::Luma([((x / 7 + y / 5) % 256) as u8])
         }));
         let t = thumbnail(&frame);
-        assert_eq!((t.factor, t.width, t.height), (7, 293, 220));
+        assert_eq!((t.factor, t.width, t.height), (7, 292, 219));
         assert!(t.jpeg.starts_with(&[0xFF, 0xD8]) && t.jpeg.len() < 40_000);
         let decoded = image::load_from_memory(&t.jpeg).unwrap();
-        assert_eq!((decoded.width(), decoded.height()), (293, 220));
+        assert_eq!((decoded.width(), decoded.height()), (292, 219));
         // 16-bit and float frames map full scale to 255, as Grey::to_u8 does.
         let white16 = Grey::U16(image::ImageBuffer::from_pixel(
             10,
