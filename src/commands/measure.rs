@@ -373,8 +373,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
                 &inputs,
                 results,
                 complete,
-                started,
-                clock.elapsed(),
+                (started, clock.elapsed()),
                 files.clone(),
                 warnings,
             );
@@ -611,8 +610,7 @@ fn run_record<'a>(
     inputs: &'a [InputFile],
     results: &'a [Option<RunRow>],
     complete: bool,
-    started: SystemTime,
-    elapsed: Duration,
+    (started, elapsed): (SystemTime, Duration),
     files: SideFiles,
     warnings: &'a [String],
 ) -> RunRecord<'a> {
