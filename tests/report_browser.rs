@@ -1,16 +1,20 @@
-//! report.html in a real browser: headless Chromium driven through the DevTools protocol
-//! (tests/common/cdp.rs). On a small `orifice synth` batch it checks that the page loads
+//! report.html in real browsers: headless Chromium driven through the DevTools protocol
+//! (tests/common/cdp.rs) and headless Firefox through WebDriver BiDi (tests/common/bidi.rs),
+//! with the same checks. On a small `orifice synth` batch they check that the page loads
 //! without console errors, has a card per row, that every thumbnail decodes, that the filters
 //! hide and show the right cards, that j/k move between cards, that clicking a plot point
 //! scrolls to its card (clearing a filter that hides it), and that Accept/Reject with notes
 //! and "Download decisions" give the decisions.csv that `--decisions` reads, kept across a
 //! reload.
 //!
-//! It skips, saying so, only when no browser is found (`$ORIFICE_BROWSER`, or chromium,
-//! chromium-browser, google-chrome on PATH); with `ORIFICE_REQUIRE_BROWSER` set (as `.ci/run`
-//! sets it) a missing browser fails the test instead.
+//! Each skips, saying so, only when its browser is not found (`$ORIFICE_BROWSER`, or chromium,
+//! chromium-browser, google-chrome on PATH; `$ORIFICE_FIREFOX`, or firefox-esr, firefox); with
+//! `ORIFICE_REQUIRE_BROWSER` and `ORIFICE_REQUIRE_FIREFOX` set (as `.ci/run` sets them) a
+//! missing browser fails the test instead.
 #![cfg(unix)]
 
+#[path = "common/bidi.rs"]
+mod bidi;
 #[path = "common/cdp.rs"]
 mod cdp;
 
@@ -65,7 +69,45 @@ fn strings(v: Value) -> Vec<String> {
 const VISIBLE: &str =
     "[...document.querySelectorAll('#cards .card')].filter(c => !c.hidden).map(c => c.dataset.file)";
 
-fn set_filter(b: &mut cdp::Browser, id: &str, value: &str) {
+/// What the checks need of a browser page, from Chromium (DevTools protocol) or Firefox
+/// (WebDriver BiDi).
+trait Page {
+    fn navigate(&mut self, url: &str) -> Result<(), String>;
+    fn reload(&mut self) -> Result<(), String>;
+    fn eval(&mut self, expression: &str) -> Result<Value, String>;
+    fn click(&mut self, x: f64, y: f64) -> Result<(), String>;
+    fn key(&mut self, key: &str) -> Result<(), String>;
+    fn errors(&mut self) -> Vec<String>;
+}
+
+macro_rules! page_for {
+    ($t:ty) => {
+        impl Page for $t {
+            fn navigate(&mut self, url: &str) -> Result<(), String> {
+                <$t>::navigate(self, url)
+            }
+            fn reload(&mut self) -> Result<(), String> {
+                <$t>::reload(self)
+            }
+            fn eval(&mut self, expression: &str) -> Result<Value, String> {
+                <$t>::eval(self, expression)
+            }
+            fn click(&mut self, x: f64, y: f64) -> Result<(), String> {
+                <$t>::click(self, x, y)
+            }
+            fn key(&mut self, key: &str) -> Result<(), String> {
+                <$t>::key(self, key)
+            }
+            fn errors(&mut self) -> Vec<String> {
+                <$t>::errors(self)
+            }
+        }
+    };
+}
+page_for!(cdp::Browser);
+page_for!(bidi::Firefox);
+
+fn set_filter(b: &mut dyn Page, id: &str, value: &str) {
     b.eval(&format!(
         "(() => {{ const s = document.getElementById('{id}'); s.value = '{value}'; \
          s.dispatchEvent(new Event('change', {{bubbles: true}})); }})()"
@@ -82,7 +124,7 @@ fn files<'a>(rows: impl Iterator<Item = &'a Measurement>) -> Vec<String> {
     sorted(rows.map(|r| r.file.clone()).collect())
 }
 
-fn wait_ready(b: &mut cdp::Browser) {
+fn wait_ready(b: &mut dyn Page) {
     for _ in 0..200 {
         if b.eval("document.documentElement.dataset.ready").unwrap() == "1" {
             return;
@@ -106,14 +148,37 @@ fn the_report_works_in_headless_chromium() {
         );
         return;
     };
+    let mut b = cdp::Browser::launch(&binary).unwrap();
+    check_the_page(&mut b);
+}
+
+/// The same checks in Firefox (ESR), through WebDriver BiDi. It skips when no Firefox is found
+/// (`$ORIFICE_FIREFOX`, or firefox-esr, firefox on PATH), unless `ORIFICE_REQUIRE_FIREFOX` is
+/// set (as `.ci/run` sets it after installing Debian's firefox-esr).
+#[test]
+fn the_report_works_in_headless_firefox() {
+    let Some(binary) = bidi::find_firefox() else {
+        assert!(
+            std::env::var_os("ORIFICE_REQUIRE_FIREFOX").is_none(),
+            "ORIFICE_REQUIRE_FIREFOX is set, but no Firefox was found (install firefox-esr or \
+             set ORIFICE_FIREFOX)"
+        );
+        eprintln!("report_browser: skipped: no Firefox found (install Debian's firefox-esr)");
+        return;
+    };
+    let mut b = bidi::Firefox::launch(&binary).unwrap();
+    check_the_page(&mut b);
+}
+
+/// Load the review page of a small batch and use it as a person would.
+fn check_the_page(b: &mut dyn Page) {
     let tmp = tempfile::tempdir().unwrap();
     let out = batch(tmp.path());
     let rows = orifice::export::read_measurements(&out.join("measurements.csv")).unwrap();
     assert_eq!(rows.len(), 9);
-    let mut b = cdp::Browser::launch(&binary).unwrap();
     b.navigate(&cdp::file_url(&out.join("report.html")))
         .unwrap();
-    wait_ready(&mut b);
+    wait_ready(b);
 
     // One card per row, every thumbnail decodes, in card order: the error row first.
     let cards = strings(
@@ -148,20 +213,20 @@ fn the_report_works_in_headless_chromium() {
     assert!(widths.iter().all(|&w| w == 320), "{widths:?}");
 
     // The filters hide and show the right cards.
-    set_filter(&mut b, "f-status", "error");
+    set_filter(b, "f-status", "error");
     assert_eq!(strings(b.eval(VISIBLE).unwrap()), [error_file.as_str()]);
-    set_filter(&mut b, "f-status", "");
-    set_filter(&mut b, "f-velocity", "40");
+    set_filter(b, "f-status", "");
+    set_filter(b, "f-velocity", "40");
     let at_40 = files(rows.iter().filter(|r| r.velocity_mm_s == Some(40.0)));
     assert!(at_40.len() >= 2, "{at_40:?}");
     assert_eq!(sorted(strings(b.eval(VISIBLE).unwrap())), at_40);
-    set_filter(&mut b, "f-status", "look");
+    set_filter(b, "f-status", "look");
     let look = files(rows.iter().filter(|r| {
         r.velocity_mm_s == Some(40.0) && (r.status != Status::Ok || !r.flags.is_empty())
     }));
     assert_eq!(sorted(strings(b.eval(VISIBLE).unwrap())), look);
-    set_filter(&mut b, "f-status", "");
-    set_filter(&mut b, "f-velocity", "");
+    set_filter(b, "f-status", "");
+    set_filter(b, "f-velocity", "");
     assert_eq!(strings(b.eval(VISIBLE).unwrap()).len(), rows.len());
     assert_eq!(
         b.eval("document.getElementById('shown').textContent")
@@ -183,7 +248,7 @@ fn the_report_works_in_headless_chromium() {
     // it names the file.
     let last = cards.last().unwrap().clone();
     let last_i = rows.iter().position(|r| r.file == last).unwrap();
-    set_filter(&mut b, "f-status", "error");
+    set_filter(b, "f-status", "error");
     b.eval("document.getElementById('plot-svg').scrollIntoView({block: 'center'})")
         .unwrap();
     let at = b
@@ -220,13 +285,13 @@ fn the_report_works_in_headless_chromium() {
         .filter(|r| matches!(r.status, Status::Ok | Status::Review))
         .collect();
     let (accepted, rejected) = (measured[0].file.clone(), measured[1].file.clone());
-    let click = |b: &mut cdp::Browser, file: &str, what: &str| {
+    let click = |b: &mut dyn Page, file: &str, what: &str| {
         b.eval(&format!(
             "document.querySelector('.card[data-file=\"{file}\"] .{what}').click()"
         ))
         .unwrap();
     };
-    let note = |b: &mut cdp::Browser, file: &str, text: &str| {
+    let note = |b: &mut dyn Page, file: &str, text: &str| {
         b.eval(&format!(
             "(() => {{ const n = document.querySelector('.card[data-file=\"{file}\"] .note'); \
              n.value = {}; n.dispatchEvent(new Event('input', {{bubbles: true}})); }})()",
@@ -234,14 +299,14 @@ fn the_report_works_in_headless_chromium() {
         ))
         .unwrap();
     };
-    click(&mut b, &error_file, "accept"); // disabled: no measurement to accept
-    click(&mut b, &error_file, "reject");
-    click(&mut b, &accepted, "accept");
-    note(&mut b, &accepted, "rim checked");
-    click(&mut b, &rejected, "reject");
-    click(&mut b, &rejected, "accept");
-    click(&mut b, &rejected, "reject");
-    note(&mut b, &rejected, "hair, \"thick\"");
+    click(b, &error_file, "accept"); // disabled: no measurement to accept
+    click(b, &error_file, "reject");
+    click(b, &accepted, "accept");
+    note(b, &accepted, "rim checked");
+    click(b, &rejected, "reject");
+    click(b, &rejected, "accept");
+    click(b, &rejected, "reject");
+    note(b, &rejected, "hair, \"thick\"");
     let undecided = format!("{} of {} undecided", rows.len() - 3, rows.len());
     assert_eq!(
         b.eval("document.getElementById('undecided').textContent")
@@ -283,7 +348,7 @@ fn the_report_works_in_headless_chromium() {
 
     // The decisions survive a reload (localStorage, keyed by the run).
     b.reload().unwrap();
-    wait_ready(&mut b);
+    wait_ready(b);
     assert_eq!(
         b.eval("window.orificeDecisionsCsv()").unwrap(),
         want.as_str()
