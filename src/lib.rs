@@ -20,6 +20,7 @@ pub mod decisions;
 pub mod ellipse;
 pub mod export;
 pub mod image_io;
+pub mod imagej_roi;
 pub mod measurement;
 #[cfg(feature = "opencv")]
 pub mod opencv_backend;

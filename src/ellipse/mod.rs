@@ -33,6 +33,12 @@ use std::f64::consts::PI;
 /// `(cx, cy) + R(angle) · (r1 cos t, r2 sin t)`, so `t = 0` is the end of the major axis in the
 /// direction `angle_rad`, and `t` increases from +x towards +y as well.
 ///
+/// ImageJ and Fiji put the top-left pixel's CENTRE at (0.5, 0.5) (their integer coordinates
+/// are pixel corners), with the same axes and the same y-down sense of angles. So an ImageJ
+/// coordinate is orifice's plus [`IMAGEJ_PIXEL_CENTRE_OFFSET_PX`] on both axes, and lengths and
+/// angles are the same: [`to_imagej_px`] and [`from_imagej_px`] are the only conversion, used by
+/// every reader and writer of ImageJ ROIs ([`crate::imagej_roi`]).
+///
 /// For an exact circle (`r1_px == r2_px`) the angle is meaningless; [`Ellipse::new`] sets it to
 /// 0 so that equal circles compare equal. Near-circles keep whatever (ill-determined) angle they
 /// were given, so compare angles only when the axis ratio is clearly below 1.
@@ -48,6 +54,35 @@ pub struct Ellipse {
     pub r2_px: f64,
     /// Major-axis direction in [0, π), from +x towards +y.
     pub angle_rad: f64,
+}
+
+/// Where ImageJ puts the centre of the top-left pixel, on each axis, in orifice's pixels (see
+/// [`Ellipse`]).
+pub const IMAGEJ_PIXEL_CENTRE_OFFSET_PX: f64 = 0.5;
+
+/// An orifice point (pixel centres at integers) in ImageJ's coordinates (centres at +0.5).
+///
+/// # Examples
+/// ```
+/// use orifice::ellipse::{from_imagej_px, to_imagej_px};
+/// // The centre of the top-left pixel.
+/// assert_eq!(to_imagej_px((0.0, 0.0)), (0.5, 0.5));
+/// assert_eq!(from_imagej_px(to_imagej_px((3.25, 7.0))), (3.25, 7.0));
+/// ```
+pub fn to_imagej_px((x, y): (f64, f64)) -> (f64, f64) {
+    (
+        x + IMAGEJ_PIXEL_CENTRE_OFFSET_PX,
+        y + IMAGEJ_PIXEL_CENTRE_OFFSET_PX,
+    )
+}
+
+/// An ImageJ point (pixel centres at +0.5) in orifice's coordinates; the inverse of
+/// [`to_imagej_px`].
+pub fn from_imagej_px((x, y): (f64, f64)) -> (f64, f64) {
+    (
+        x - IMAGEJ_PIXEL_CENTRE_OFFSET_PX,
+        y - IMAGEJ_PIXEL_CENTRE_OFFSET_PX,
+    )
 }
 
 /// Why a fit (or a conic conversion) failed. The messages are meant for end users.
