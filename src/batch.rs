@@ -615,6 +615,9 @@ pub struct Outcome {
     pub calibration_zoom: Option<String>,
     /// The frame's thumbnail for the review page, when asked for and the row is not `error`.
     pub thumbnail: Option<crate::export::report::Thumbnail>,
+    /// The rim points the fit accepted, in order around the ellipse (px; empty without a fit):
+    /// the outline of `measure --imagej-rois rim`.
+    pub rim_px: Vec<(f64, f64)>,
 }
 
 /// Measure one file: read, decode, find the hole, fill the row. Never panics on bad input;
@@ -635,6 +638,7 @@ pub fn measure_file(
         overlay: None,
         calibration_zoom: None,
         thumbnail: None,
+        rim_px: Vec::new(),
     };
     if let Some(p) = &input.problem {
         return fail(p.clone());
@@ -684,13 +688,31 @@ pub fn measure_file(
     });
     let thumbnail =
         (cfg.report && row.status != Status::Error).then(|| crate::export::report::thumbnail(&img));
+    let rim_px = fit.as_ref().map(accepted_rim).unwrap_or_default();
     Outcome {
         row,
         sha256: sha,
         overlay,
         calibration_zoom,
         thumbnail,
+        rim_px,
     }
+}
+
+/// The accepted rim points of a fit, sorted by their parameter on its ellipse so that they
+/// make a simple closed outline.
+fn accepted_rim(fit: &HoleFit) -> Vec<(f64, f64)> {
+    let mut points: Vec<(f64, (f64, f64))> = fit
+        .rim
+        .iter()
+        .filter(|p| p.accepted)
+        .map(|p| {
+            let xy = (p.point.x, p.point.y);
+            (fit.ellipse.parameter_of(xy.0, xy.1), xy)
+        })
+        .collect();
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    points.into_iter().map(|(_, xy)| xy).collect()
 }
 
 /// Measure one decoded frame into its row; the fit comes back too, for overlays.
@@ -838,6 +860,7 @@ pub fn run(
                     overlay: None,
                     calibration_zoom: None,
                     thumbnail: None,
+                    rim_px: Vec::new(),
                 });
                 done(i, &out);
                 Some(RunRow {

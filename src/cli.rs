@@ -3,7 +3,7 @@
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use orifice::batch::MeasureConfig;
 use orifice::commands::fit::FitMethod;
-use orifice::commands::measure::MeasureOptions;
+use orifice::commands::measure::{MeasureOptions, RoiOutput};
 use orifice::segment::{Polarity, Roi, SegmentOptions};
 use std::path::PathBuf;
 
@@ -51,7 +51,7 @@ pub enum Command {
     /// Write report.html, the review page of a measure run, again from its output folder
     /// (measurements.csv, run.json, overlays/; thumbnails from the photos run.json lists).
     Report(ReportArgs),
-    /// Fit an ellipse to rim points traced by hand (a CSV with columns x,y).
+    /// Fit an ellipse to rim points traced by hand (a CSV with columns x,y, or an ImageJ .roi).
     Fit(FitArgs),
     /// Generate synthetic microscope frames with exact ground truth (truth.csv, manifest.csv).
     Synth(SynthArgs),
@@ -424,10 +424,25 @@ pub struct MeasureArgs {
     /// a CSV with columns file, decision (accept | reject) and an optional note.
     #[arg(long, value_name = "FILE.csv")]
     pub decisions: Option<PathBuf>,
+    /// Write every fitted ellipse as an ImageJ/Fiji ROI: rois/RoiSet.zip for the ROI Manager
+    /// (one rotated-ellipse ROI per frame, named after its `file`) and one .roi per frame under
+    /// rois/, mirroring the inputs (rois/v40/a.jpg.roi). `rim` adds each frame's accepted rim
+    /// points as a second, polygon ROI named `<file>-rim`. Frames without a hole get none.
+    #[arg(long, value_enum, value_name = "WHAT", num_args = 0..=1, default_missing_value = "ellipse")]
+    pub imagej_rois: Option<ImagejRoisArg>,
     /// Do not write report.html, the review page (cards with thumbnails, Table 3, the plot,
     /// accept/reject buttons); `orifice report DIR` can write it later.
     #[arg(long)]
     pub no_report: bool,
+}
+
+/// What `--imagej-rois` writes per frame.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ImagejRoisArg {
+    /// The ellipse (ImageJ's rotated ellipse ROI).
+    Ellipse,
+    /// The ellipse and the rim points (a polygon ROI).
+    Rim,
 }
 
 /// `orifice report`.
@@ -449,7 +464,8 @@ fn review_rows(include_review: bool) -> orifice::stats::ReviewRows {
 /// `orifice fit`.
 #[derive(Debug, Args)]
 pub struct FitArgs {
-    /// CSV with columns x,y (px; other columns are ignored).
+    /// CSV with columns x,y (px; other columns are ignored), or an ImageJ/Fiji `.roi` file:
+    /// an ellipse or oval ROI is printed as it is, a polygon, freehand or traced ROI is fitted.
     pub points: PathBuf,
     /// `geometric` minimises orthogonal distances (Levenberg–Marquardt from the direct fit);
     /// `direct` is the Halir–Flusser algebraic fit (OpenCV's fitEllipseDirect, scikit-image's
@@ -652,6 +668,10 @@ impl MeasureArgs {
             overwrite: self.overwrite,
             resume: self.resume,
             stop: Default::default(),
+            imagej_rois: self.imagej_rois.map(|r| match r {
+                ImagejRoisArg::Ellipse => RoiOutput::Ellipse,
+                ImagejRoisArg::Rim => RoiOutput::Rim,
+            }),
         })
     }
 }

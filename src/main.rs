@@ -100,7 +100,9 @@ fn run_fit(args: cli::FitArgs) -> u8 {
         Err(e) => return fail(USAGE, e),
     };
     match fit::run(&args.points, method) {
-        Err(e @ fit::FitCommandError::Input { .. }) => fail(USAGE, e),
+        Err(e @ (fit::FitCommandError::Input { .. } | fit::FitCommandError::Roi(_))) => {
+            fail(USAGE, e)
+        }
         Ok(report) => {
             if args.json {
                 println!(

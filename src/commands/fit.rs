@@ -1,6 +1,8 @@
-//! `orifice fit`: the ellipse through rim points a person traced by hand.
+//! `orifice fit`: the ellipse through rim points a person traced by hand, as a CSV of points
+//! or as an ImageJ/Fiji `.roi` file.
 
 use crate::ellipse::{fit_direct, fit_geometric, rms_distance, Ellipse, FitError};
+use crate::imagej_roi::RoiShape;
 use serde::Serialize;
 use std::path::Path;
 
@@ -46,6 +48,9 @@ pub enum FitCommandError {
         /// What is wrong.
         message: String,
     },
+    /// The `.roi` file is unreadable, corrupt or of a type that outlines no hole.
+    #[error(transparent)]
+    Roi(#[from] crate::imagej_roi::RoiFileError),
     /// The points do not determine an ellipse.
     #[error("{path}: {source}")]
     Fit {
@@ -116,13 +121,39 @@ pub fn fit_points(points: &[(f64, f64)], method: FitMethod) -> Result<FitReport,
     })
 }
 
-/// Read and fit a points file.
+/// Read and fit a points file: a CSV of `x,y`, or an ImageJ `.roi`. An ellipse or oval ROI is
+/// its own ellipse (no fit: `fit_rms_px` 0 and `n_points` 0); a polygon, freehand or traced
+/// ROI's vertices are fitted like the CSV's points.
 pub fn run(path: &Path, method: FitMethod) -> Result<FitReport, FitCommandError> {
-    let points = read_points(path)?;
+    let is_roi = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case(crate::imagej_roi::ROI_EXTENSION));
+    let points = if is_roi {
+        let roi = crate::imagej_roi::read_rois(path)?.remove(0);
+        match roi.shape {
+            RoiShape::Ellipse(e) => return Ok(exact(&e)),
+            RoiShape::Outline(points) => points,
+        }
+    } else {
+        read_points(path)?
+    };
     fit_points(&points, method).map_err(|source| FitCommandError::Fit {
         path: path.display().to_string(),
         source,
     })
+}
+
+/// The report of an ellipse given exactly.
+fn exact(e: &Ellipse) -> FitReport {
+    FitReport {
+        center_x_px: e.center_x_px,
+        center_y_px: e.center_y_px,
+        r1_px: e.r1_px,
+        r2_px: e.r2_px,
+        angle_deg: e.angle_deg(),
+        fit_rms_px: 0.0,
+        n_points: 0,
+    }
 }
 
 impl FitReport {

@@ -6,6 +6,7 @@ use super::table::TABLE_FILES;
 use crate::batch::{self, InputFile, Manifest, MeasureConfig, Outcome, RunRow};
 use crate::decisions::{Applied, Decisions, DecisionsError};
 use crate::export::{self, WriteError};
+use crate::imagej_roi::{self, RoiError};
 use crate::measurement::{Measurement, Status};
 use crate::stats::ReviewRows;
 use serde::Serialize;
@@ -46,7 +47,29 @@ pub struct MeasureOptions {
     /// Set by an interrupt (SIGINT, SIGTERM): no further frame is started, the finished ones
     /// are saved with `complete: false`, and the run ends with [`MeasureError::Interrupted`].
     pub stop: Arc<AtomicBool>,
+    /// Write the ellipses as ImageJ ROIs (`--imagej-rois`): one `.roi` per frame with an
+    /// ellipse under [`ROI_DIR`], mirroring the inputs, and [`ROI_SET_FILE`] with them all.
+    pub imagej_rois: Option<RoiOutput>,
 }
+
+/// Which ImageJ ROIs a run writes for each frame with an ellipse.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RoiOutput {
+    /// The ellipse, as ImageJ's rotated ellipse (`EllipseRoi`), named after the frame's `file`.
+    Ellipse,
+    /// The ellipse, and the accepted rim points as a polygon named `<file>-rim`.
+    Rim,
+}
+
+/// The folder under the output folder that holds the ImageJ ROIs.
+pub const ROI_DIR: &str = "rois";
+
+/// The ROI Manager's zip of every frame's ROIs, in [`ROI_DIR`].
+pub const ROI_SET_FILE: &str = crate::imagej_roi::ROI_SET_FILE;
+
+/// What the rim polygon of a frame is called: its `file` and this.
+pub const RIM_ROI_SUFFIX: &str = "-rim";
 
 /// The measurement table a run writes into its output folder.
 pub const MEASUREMENTS_FILE: &str = "measurements.csv";
@@ -115,6 +138,15 @@ pub enum MeasureError {
     /// The review page could not be written.
     #[error(transparent)]
     Report(#[from] super::report::ReportError),
+    /// A frame's ImageJ ROI could not be made or read back.
+    #[error("{}: {source}", path.display())]
+    Roi {
+        /// The ROI file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: RoiError,
+    },
     /// The decisions file is malformed or names a file that is not in the batch (found before
     /// anything is measured or written).
     #[error(transparent)]
@@ -218,6 +250,9 @@ pub(crate) struct Parameters {
     /// The OpenCV library's version, when it did.
     #[serde(skip_serializing_if = "Option::is_none")]
     opencv_version: Option<String>,
+    /// The ImageJ ROIs written (`--imagej-rois`), when asked for.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    imagej_rois: Option<RoiOutput>,
 }
 
 #[derive(Serialize, Clone)]
@@ -336,6 +371,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
             &now,
             decisions_sha256,
             opts.config.overlays,
+            opts.imagej_rois.is_some(),
         )?;
         if saved.complete {
             return already_complete(opts, saved.rows, warnings, csv_path, run_json_path);
@@ -389,10 +425,20 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     // The report's thumbnails, by file: small JPEGs, made while each frame was decoded.
     let thumbnails = Mutex::new(std::collections::HashMap::new());
     progress.start(todo.len());
+    let roi_dir = opts.out_dir.join(ROI_DIR);
     let on_done = |i: usize, out: &Outcome| {
         if let Some(img) = &out.overlay {
             let path = overlay_path(&overlay_dir, &out.row.file);
             if let Err(e) = write_png(&path, img) {
+                overlay_errors
+                    .lock()
+                    .expect("not poisoned")
+                    .push(e.to_string());
+            }
+        }
+        if let Some(what) = opts.imagej_rois {
+            // Like an overlay's, a failed ROI is a warning: the row itself is measured.
+            if let Err(e) = write_frame_rois(&roi_dir, out, what) {
                 overlay_errors
                     .lock()
                     .expect("not poisoned")
@@ -512,6 +558,9 @@ fn write_derived(
     } else {
         None
     };
+    if opts.imagej_rois.is_some() {
+        write_roi_set(&opts.out_dir.join(ROI_DIR), rows)?;
+    }
     let mut report_html = None;
     if opts.config.report {
         let written = super::report::write_report(&opts.out_dir, thumbnails)?;
@@ -532,7 +581,9 @@ fn derived_missing(opts: &MeasureOptions, rows: &[Measurement]) -> bool {
             .any(|name| !opts.out_dir.join(name).is_file());
     let report_missing =
         opts.config.report && !opts.out_dir.join(super::report::REPORT_FILE).is_file();
-    tables_missing || report_missing
+    let rois_missing =
+        opts.imagej_rois.is_some() && !opts.out_dir.join(ROI_DIR).join(ROI_SET_FILE).is_file();
+    tables_missing || report_missing || rois_missing
 }
 
 /// The report of a `--resume` that found its run complete and unchanged: the folder already
@@ -598,6 +649,7 @@ pub(crate) fn parameters(opts: &MeasureOptions) -> Parameters {
         max_area_se_pct: opts.config.max_area_se_pct,
         backend: opts.config.backend,
         opencv_version: crate::build_info::backend_library_version(opts.config.backend),
+        imagej_rois: opts.imagej_rois,
     }
 }
 
@@ -665,6 +717,22 @@ fn run_record<'a>(
 /// `overlays/<file>.png`, mirroring the input's relative path; `..` and absolute parts are
 /// dropped so an overlay can never land outside the overlay folder.
 pub fn overlay_path(dir: &Path, file: &str) -> PathBuf {
+    mirrored_path(dir, file, ".png")
+}
+
+/// `rois/<file>.roi`, the frame's ellipse as an ImageJ ROI, mirroring the input's relative
+/// path as [`overlay_path`] does.
+pub fn roi_path(dir: &Path, file: &str) -> PathBuf {
+    mirrored_path(dir, file, ".roi")
+}
+
+/// `rois/<file>-rim.roi`, the frame's accepted rim points as an ImageJ polygon ROI.
+pub fn rim_roi_path(dir: &Path, file: &str) -> PathBuf {
+    mirrored_path(dir, file, &format!("{RIM_ROI_SUFFIX}.roi"))
+}
+
+/// `dir/<file><suffix>`, inside `dir` whatever `file` holds.
+fn mirrored_path(dir: &Path, file: &str, suffix: &str) -> PathBuf {
     let mut p = dir.to_path_buf();
     for part in file.split(['/', '\\']) {
         if part.is_empty() || part == "." || part == ".." || part.contains(':') {
@@ -674,10 +742,66 @@ pub fn overlay_path(dir: &Path, file: &str) -> PathBuf {
     }
     let name = p
         .file_name()
-        .map(|n| format!("{}.png", n.to_string_lossy()))
-        .unwrap_or_else(|| "overlay.png".into());
+        .map(|n| format!("{}{suffix}", n.to_string_lossy()))
+        .unwrap_or_else(|| format!("frame{suffix}"));
     p.set_file_name(name);
     p
+}
+
+/// The frame's ROIs, beside where its overlay would be: the ellipse (none for a frame without
+/// one), and with [`RoiOutput::Rim`] its accepted rim points (none when there are none).
+fn write_frame_rois(dir: &Path, out: &Outcome, what: RoiOutput) -> Result<(), MeasureError> {
+    let Some(ellipse) = out.row.ellipse() else {
+        return Ok(());
+    };
+    let path = roi_path(dir, &out.row.file);
+    let bytes = imagej_roi::encode_ellipse(&ellipse, &out.row.file).map_err(|source| {
+        MeasureError::Roi {
+            path: path.clone(),
+            source,
+        }
+    })?;
+    export::write_atomic(&path, |w| w.write_all(&bytes))?;
+    if what == RoiOutput::Rim && !out.rim_px.is_empty() {
+        let path = rim_roi_path(dir, &out.row.file);
+        let name = format!("{}{RIM_ROI_SUFFIX}", out.row.file);
+        let bytes =
+            imagej_roi::encode_polygon(&out.rim_px, &name).map_err(|source| MeasureError::Roi {
+                path: path.clone(),
+                source,
+            })?;
+        export::write_atomic(&path, |w| w.write_all(&bytes))?;
+    }
+    Ok(())
+}
+
+/// `rois/RoiSet.zip`: every row's ellipse, in row order, each followed by the frame's rim
+/// polygon when one was written. Made from the rows, like the tables, so that a resumed run
+/// writes the same zip as a clean one.
+fn write_roi_set(dir: &Path, rows: &[Measurement]) -> Result<(), MeasureError> {
+    let zip_path = dir.join(ROI_SET_FILE);
+    let fail = |path: &Path, source: RoiError| MeasureError::Roi {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut entries = Vec::new();
+    for row in rows {
+        let Some(ellipse) = row.ellipse() else {
+            continue;
+        };
+        let bytes =
+            imagej_roi::encode_ellipse(&ellipse, &row.file).map_err(|e| fail(&zip_path, e))?;
+        entries.push((row.file.clone(), bytes));
+        let rim = rim_roi_path(dir, &row.file);
+        match std::fs::read(&rim) {
+            Ok(bytes) => entries.push((format!("{}{RIM_ROI_SUFFIX}", row.file), bytes)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(fail(&rim, e.into())),
+        }
+    }
+    let zip = imagej_roi::encode_roi_set(&entries).map_err(|e| fail(&zip_path, e))?;
+    export::write_atomic(&zip_path, |w| w.write_all(&zip))?;
+    Ok(())
 }
 
 fn write_png(path: &Path, img: &image::RgbImage) -> Result<(), WriteError> {
@@ -845,6 +969,7 @@ mod tests {
             overwrite: false,
             resume: false,
             stop: Default::default(),
+            imagej_rois: None,
         };
         let watcher = Watcher {
             csv: out.join(MEASUREMENTS_FILE),

@@ -2,11 +2,14 @@
 //! run is writing, and the removal of a previous run's own files for `measure --overwrite`.
 //!
 //! A previous run is recognised by its run record ([`batch::holds_orifice_run`]); its files are
-//! the fixed outputs of a measure run ([`RUN_FILES`]), the overlays of the inputs its record
-//! lists, and temporary files left by an interrupted atomic write. Nothing else in the folder is
+//! the fixed outputs of a measure run ([`RUN_FILES`]), the overlays and ImageJ ROIs of the
+//! inputs its record lists, its `rois/RoiSet.zip`, and temporary files left by an interrupted
+//! atomic write. Nothing else in the folder is
 //! touched, so notes a person keeps beside the results survive an overwrite.
 
-use super::measure::{overlay_path, MEASUREMENTS_FILE, OVERLAY_DIR};
+use super::measure::{
+    overlay_path, rim_roi_path, roi_path, MEASUREMENTS_FILE, OVERLAY_DIR, ROI_DIR, ROI_SET_FILE,
+};
 use super::table::TABLE_FILES;
 use crate::batch::{self, RUN_RECORD_FILE};
 use crate::export::{self, WriteError};
@@ -166,12 +169,13 @@ pub fn prepare(dir: &Path, overwrite: bool) -> Result<(), OutFolderError> {
     Ok(())
 }
 
-/// Remove the files of the orifice run in `dir`, and only those: [`RUN_FILES`], the overlay of
-/// every input its run record lists (whether or not the input still exists), overlay folders
-/// left empty by that, temporary files of interrupted writes, and the run record itself, last.
+/// Remove the files of the orifice run in `dir`, and only those: [`RUN_FILES`], the overlay and
+/// the ImageJ ROIs of every input its run record lists (whether or not the input still exists),
+/// `rois/RoiSet.zip`, folders left empty by that, temporary files of interrupted writes, and
+/// the run record itself, last.
 ///
-/// An overlay written by a run that was killed before its record listed that input is not
-/// known, and stays.
+/// An overlay or ROI written by a run that was killed before its record listed that input is
+/// not known, and stays.
 pub fn remove_previous_run(dir: &Path) -> Result<(), WriteError> {
     let record_path = dir.join(RUN_RECORD_FILE);
     let record = batch::RecordedRun::read(dir)
@@ -179,22 +183,34 @@ pub fn remove_previous_run(dir: &Path) -> Result<(), WriteError> {
         .flatten()
         .unwrap_or_default();
     let overlay_dir = dir.join(OVERLAY_DIR);
-    let mut folders = Vec::new();
+    let roi_dir = dir.join(ROI_DIR);
+    let mut folders = vec![roi_dir.clone()];
     for input in &record.inputs {
-        let overlay = overlay_path(&overlay_dir, &input.file);
-        remove_if_there(&overlay)?;
-        folders.extend(
-            overlay
-                .ancestors()
-                .skip(1)
-                .take_while(|a| a.starts_with(&overlay_dir))
-                .map(Path::to_path_buf),
-        );
+        for (file, top) in [
+            (overlay_path(&overlay_dir, &input.file), &overlay_dir),
+            (roi_path(&roi_dir, &input.file), &roi_dir),
+            (rim_roi_path(&roi_dir, &input.file), &roi_dir),
+        ] {
+            remove_if_there(&file)?;
+            folders.extend(
+                file.ancestors()
+                    .skip(1)
+                    .take_while(|a| a.starts_with(top))
+                    .map(Path::to_path_buf),
+            );
+        }
     }
+    remove_if_there(&roi_dir.join(ROI_SET_FILE))?;
     remove_temp_files(dir, false)?;
     remove_temp_files(&overlay_dir, true)?;
+    remove_temp_files(&roi_dir, true)?;
     // Deepest first, so a folder emptied by removing its subfolders goes too.
-    folders.sort_by_key(|f| std::cmp::Reverse(f.components().count()));
+    folders.sort_by(|a, b| {
+        b.components()
+            .count()
+            .cmp(&a.components().count())
+            .then_with(|| a.cmp(b))
+    });
     folders.dedup();
     for folder in folders {
         match std::fs::remove_dir(&folder) {
@@ -295,6 +311,11 @@ mod tests {
             ".orifice-x2.tmp",
             "notes.txt",
             "overlays/mine.png",
+            "rois/RoiSet.zip",
+            "rois/v40/a.jpg.roi",
+            "rois/v40/a.jpg-rim.roi",
+            "rois/v40/.orifice-x3.tmp",
+            "rois/b.png.roi",
         ] {
             write(f);
         }
@@ -303,6 +324,10 @@ mod tests {
         left.sort();
         assert_eq!(left, ["notes.txt", "overlays/mine.png"]);
         assert!(!d.join("overlays/v40").exists(), "the emptied folder goes");
+        assert!(
+            !d.join("rois").exists(),
+            "and so does the emptied ROI folder"
+        );
     }
 
     fn walk(root: &Path) -> Vec<String> {

@@ -7,14 +7,18 @@
 //!   manifest and calibration file (otherwise the kept rows would mix two settings);
 //! - run.json lists the input under the same `file` and path, with a SHA-256 that the file on
 //!   disk still has (a photo replaced since is measured again);
-//! - measurements.csv holds its row, and its overlay exists when overlays are asked for.
+//! - measurements.csv holds its row, its overlay exists when overlays are asked for, and its
+//!   ImageJ ROI when ROIs are (and the row has an ellipse).
 //!
 //! Every other planned input is measured again, and what the folder ends with is what a clean
-//! run would have written: the same measurements.csv byte for byte, the overlays and the
-//! tables. Inputs of the earlier run that are not reused lose their overlay (a re-measured one
-//! writes it again), so no picture is left from a frame the CSV no longer describes.
+//! run would have written: the same measurements.csv byte for byte, the overlays, the ROIs and
+//! the tables. Inputs of the earlier run that are not reused lose their overlay and ROIs (a
+//! re-measured one writes them again), so no picture or ROI is left from a frame the CSV no
+//! longer describes; `rois/RoiSet.zip` is made again from the rows at the end.
 
-use super::measure::{overlay_path, MEASUREMENTS_FILE, OVERLAY_DIR};
+use super::measure::{
+    overlay_path, rim_roi_path, roi_path, MEASUREMENTS_FILE, OVERLAY_DIR, ROI_DIR,
+};
 use super::out_folder;
 use crate::batch::{InputFile, RecordedInput, RecordedRun, RunRow, RUN_RECORD_FILE};
 use crate::export::WriteError;
@@ -101,12 +105,14 @@ pub struct Saved {
 /// A folder without a run record (a run killed before it wrote one) resumes as a fresh run. A
 /// complete run (killed, say, after its last write) resumes to itself when nothing has changed:
 /// every input still has its row and `decisions_sha256` is the decisions file it applied.
+/// `overlays` and `imagej_rois` say whether the run writes those per frame.
 pub fn saved_rows(
     dir: &Path,
     inputs: &[InputFile],
     now: &Settings,
     decisions_sha256: Option<&str>,
     overlays: bool,
+    imagej_rois: bool,
 ) -> Result<Saved, ResumeError> {
     let record_path = dir.join(RUN_RECORD_FILE);
     let record = match RecordedRun::read(dir) {
@@ -144,6 +150,7 @@ pub fn saved_rows(
         .map(|i| ((i.file.as_str(), i.path.as_str()), i))
         .collect();
     let overlay_dir = dir.join(OVERLAY_DIR);
+    let roi_dir = dir.join(ROI_DIR);
     let rows: Vec<Option<RunRow>> = inputs
         .iter()
         .map(|input| {
@@ -152,6 +159,10 @@ pub fn saved_rows(
             let row = rows.get(&input.file)?;
             let sha = rec.sha256.as_deref()?;
             if overlays && !overlay_path(&overlay_dir, &input.file).is_file() {
+                return None;
+            }
+            if imagej_rois && row.ellipse().is_some() && !roi_path(&roi_dir, &input.file).is_file()
+            {
                 return None;
             }
             let on_disk = crate::image_io::sha256_of_file(&input.path).ok()?;
@@ -179,6 +190,7 @@ pub fn saved_rows(
             None => {
                 // A run killed while writing its tables or page leaves a temporary file.
                 out_folder::remove_temp_files(dir, false)?;
+                out_folder::remove_temp_files(&roi_dir, true)?;
                 Ok(Saved {
                     rows,
                     complete: true,
@@ -194,9 +206,12 @@ pub fn saved_rows(
         .filter(|i| !kept.contains(&i.file.as_str()))
     {
         out_folder::remove_if_there(&overlay_path(&overlay_dir, &input.file))?;
+        out_folder::remove_if_there(&roi_path(&roi_dir, &input.file))?;
+        out_folder::remove_if_there(&rim_roi_path(&roi_dir, &input.file))?;
     }
     out_folder::remove_temp_files(dir, false)?;
     out_folder::remove_temp_files(&overlay_dir, true)?;
+    out_folder::remove_temp_files(&roi_dir, true)?;
     Ok(Saved {
         rows,
         complete: false,
@@ -302,8 +317,15 @@ mod tests {
             problem: None,
             velocity_hint: PathBuf::new(),
         };
-        let saved =
-            saved_rows(dir.path(), std::slice::from_ref(&input), &now, None, false).unwrap();
+        let saved = saved_rows(
+            dir.path(),
+            std::slice::from_ref(&input),
+            &now,
+            None,
+            false,
+            false,
+        )
+        .unwrap();
         assert!(saved.rows[0].is_none() && !saved.complete);
         std::fs::write(
             dir.path().join(RUN_RECORD_FILE),
@@ -312,7 +334,7 @@ mod tests {
         )
         .unwrap();
         // Its one input has no row.
-        let err = saved_rows(dir.path(), &[input], &now, None, false).unwrap_err();
+        let err = saved_rows(dir.path(), &[input], &now, None, false, false).unwrap_err();
         assert!(matches!(err, ResumeError::Complete { .. }), "{err}");
         assert!(err.to_string().contains("its inputs have changed"), "{err}");
     }
