@@ -1,6 +1,7 @@
 //! The batch: which files to measure, with which velocity and scale, and the parallel run.
 
 use crate::calibrate::Scale;
+use crate::ellipse::Ellipse;
 use crate::export::overlay;
 use crate::image_io;
 use crate::measurement::{Measurement, Status};
@@ -570,6 +571,21 @@ pub struct MeasureConfig {
     /// Make each decoded frame's thumbnail for the review page (`report.html`), which the run
     /// then writes. Not a setting of the rows: run.json does not record it.
     pub report: bool,
+    /// Ellipses a person gave, by `file` (`measure --rois`): those frames are measured from
+    /// them instead of by segmentation. run.json records the ROI file, not these.
+    pub manual: HashMap<String, ManualEllipse>,
+}
+
+/// A frame's ellipse as a person outlined it (an ImageJ ROI).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ManualEllipse {
+    /// The ellipse (px).
+    pub ellipse: Ellipse,
+    /// RMS distance of the outline's vertices from the ellipse fitted to them (px); none for
+    /// an ellipse or oval ROI, which is the ellipse itself.
+    pub fit_rms_px: Option<f64>,
+    /// What the person drew, for the row's message (`ellipse ROI`, `polygon ROI`, …).
+    pub what: String,
 }
 
 /// The paper's biopsy needle (mm).
@@ -589,6 +605,7 @@ impl Default for MeasureConfig {
             backend: crate::backend::BackendKind::default(),
             max_area_se_pct: DEFAULT_MAX_AREA_SE_PCT,
             report: false,
+            manual: HashMap::new(),
         }
     }
 }
@@ -681,7 +698,10 @@ pub fn measure_file(
             return out;
         }
     };
-    let (row, fit) = measure_image(&img, &input.file, velocity_mm_s, scale, cfg);
+    let (row, fit) = match cfg.manual.get(&input.file) {
+        Some(m) => (manual_row(m, &input.file, velocity_mm_s, scale), None),
+        None => measure_image(&img, &input.file, velocity_mm_s, scale, cfg),
+    };
     let overlay = cfg.overlays.then(|| {
         let lines = overlay_text(&row);
         overlay::render(&img.to_rgb8(), fit.as_ref(), &lines)
@@ -713,6 +733,21 @@ fn accepted_rim(fit: &HoleFit) -> Vec<(f64, f64)> {
         .collect();
     points.sort_by(|a, b| a.0.total_cmp(&b.0));
     points.into_iter().map(|(_, xy)| xy).collect()
+}
+
+/// The row of a frame measured from a person's ellipse: `ok`, source `manual`.
+fn manual_row(
+    m: &ManualEllipse,
+    file: &str,
+    velocity_mm_s: Option<f64>,
+    scale: Option<Scale>,
+) -> Measurement {
+    let mut row = Measurement::empty(file, velocity_mm_s, Status::Ok);
+    row.set_ellipse(&m.ellipse, scale.map(|s| s.px_per_mm));
+    row.fit_rms_px = m.fit_rms_px;
+    row.source = crate::measurement::Source::Manual;
+    row.message = format!("measured from a manual {}", m.what);
+    row
 }
 
 /// Measure one decoded frame into its row; the fit comes back too, for overlays.

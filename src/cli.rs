@@ -430,6 +430,13 @@ pub struct MeasureArgs {
     /// points as a second, polygon ROI named `<file>-rim`. Frames without a hole get none.
     #[arg(long, value_enum, value_name = "WHAT", num_args = 0..=1, default_missing_value = "ellipse")]
     pub imagej_rois: Option<ImagejRoisArg>,
+    /// A person's ImageJ/Fiji ROIs: a RoiSet.zip, a folder of .roi files (searched
+    /// recursively) or one .roi. A frame with an ROI named after its `file` is measured from
+    /// it instead of by segmentation (status ok, source `manual`): an ellipse or oval ROI as it
+    /// is, a polygon, freehand or traced ROI by the geometric fit. An ROI that names no frame
+    /// is an error; `<file>-rim` ROIs (from --imagej-rois rim) are skipped.
+    #[arg(long, value_name = "ZIP|DIR|ROI")]
+    pub rois: Option<PathBuf>,
     /// Do not write report.html, the review page (cards with thumbnails, Table 3, the plot,
     /// accept/reject buttons); `orifice report DIR` can write it later.
     #[arg(long)]
@@ -659,6 +666,7 @@ impl MeasureArgs {
                 backend,
                 max_area_se_pct: self.max_area_se_pct,
                 report: !self.no_report,
+                manual: Default::default(),
             },
             command_line,
             checkpoint_interval: std::time::Duration::try_from_secs_f64(self.checkpoint_interval_s)
@@ -672,6 +680,7 @@ impl MeasureArgs {
                 ImagejRoisArg::Ellipse => RoiOutput::Ellipse,
                 ImagejRoisArg::Rim => RoiOutput::Rim,
             }),
+            manual_rois: self.rois,
         })
     }
 }

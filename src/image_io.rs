@@ -165,7 +165,7 @@ pub fn sha256_of_file(path: &Path) -> std::io::Result<String> {
     Ok(hex(&hasher.finalize()))
 }
 
-fn hex(digest: &[u8]) -> String {
+pub(crate) fn hex(digest: &[u8]) -> String {
     let mut s = String::with_capacity(2 * digest.len());
     for b in digest {
         use std::fmt::Write;

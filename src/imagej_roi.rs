@@ -96,6 +96,18 @@ pub enum RoiKind {
     Traced,
 }
 
+impl std::fmt::Display for RoiKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            RoiKind::Ellipse => "ellipse",
+            RoiKind::Oval => "oval",
+            RoiKind::Polygon => "polygon",
+            RoiKind::Freehand => "freehand",
+            RoiKind::Traced => "traced",
+        })
+    }
+}
+
 /// What an ROI outlines, in orifice's pixel coordinates.
 #[derive(Debug, Clone, PartialEq)]
 pub enum RoiShape {

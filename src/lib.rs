@@ -31,4 +31,4 @@ pub mod synth;
 pub mod validation;
 
 pub use ellipse::Ellipse;
-pub use measurement::{Measurement, Status};
+pub use measurement::{Measurement, Source, Status};

@@ -67,6 +67,10 @@ fn run_measure(args: cli::MeasureArgs, command_line: Vec<String>) -> u8 {
             )
             | measure::MeasureError::Decisions(_)
             | measure::MeasureError::DecisionsDoNotFit { .. }
+            | measure::MeasureError::RoiFile(_)
+            | measure::MeasureError::RoiMatchesNoFrame { .. }
+            | measure::MeasureError::DuplicateRoi { .. }
+            | measure::MeasureError::RoiFit { .. }
             | measure::MeasureError::OutFolder(
                 OutFolderError::HoldsRun { .. } | OutFolderError::Locked { .. },
             )),

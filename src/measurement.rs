@@ -9,7 +9,7 @@ use std::fmt;
 use crate::ellipse::Ellipse;
 
 /// The columns of `measurements.csv`, in order.
-pub const COLUMNS: [&str; 25] = [
+pub const COLUMNS: [&str; 26] = [
     "file",
     "velocity_mm_s",
     "status",
@@ -35,6 +35,7 @@ pub const COLUMNS: [&str; 25] = [
     "r1_se_mm",
     "r2_se_mm",
     "area_se_mm2",
+    "source",
 ];
 
 /// Outcome of measuring one image.
@@ -62,6 +63,26 @@ impl fmt::Display for Status {
             Status::NoHole => "no_hole",
             Status::Rejected => "rejected",
             Status::Error => "error",
+        })
+    }
+}
+
+/// Who found a row's ellipse.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Source {
+    /// orifice, by segmentation.
+    #[default]
+    Auto,
+    /// A person, as an ImageJ ROI (`measure --rois`).
+    Manual,
+}
+
+impl fmt::Display for Source {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Source::Auto => "auto",
+            Source::Manual => "manual",
         })
     }
 }
@@ -134,6 +155,10 @@ pub struct Measurement {
     /// Standard error of `area_mm2` (mm²).
     #[serde(default)]
     pub area_se_mm2: Option<f64>,
+    /// `auto` (found by orifice) or `manual` (from a person's ImageJ ROI); tables written
+    /// before this column read as `auto`.
+    #[serde(default)]
+    pub source: Source,
 }
 
 impl Measurement {
@@ -165,6 +190,7 @@ impl Measurement {
             r1_se_mm: None,
             r2_se_mm: None,
             area_se_mm2: None,
+            source: Source::Auto,
         }
     }
 
@@ -274,7 +300,7 @@ mod tests {
         assert_eq!(header, COLUMNS.join(","));
         assert_eq!(
             text.lines().nth(1).unwrap(),
-            "a.jpg,,no_hole,,,,,,,,,,,,,,,,,,,,,,"
+            "a.jpg,,no_hole,,,,,,,,,,,,,,,,,,,,,,,auto"
         );
     }
 

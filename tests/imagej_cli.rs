@@ -1,12 +1,15 @@
 //! ImageJ/Fiji ROIs through the binary: `measure --imagej-rois` writes them, `fit` reads them,
-//! `--overwrite` and `--resume` treat them as the run's own files.
+//! `measure --rois` measures the frames they name from them, and `--overwrite` and `--resume`
+//! treat them as the run's own files.
 //!
 //! The frames are small `orifice synth` frames (with a blank one that has no hole), made once
 //! per test in a temporary folder. The ROIs are read back with the library's decoder, whose
 //! byte layout the unit tests check against ImageJ's RoiDecoder/RoiEncoder.
 
-use orifice::imagej_roi::{decode_roi_set, read_rois, RoiKind, RoiShape};
-use orifice::{Ellipse, Measurement, Status};
+use orifice::imagej_roi::{
+    decode_roi_set, encode_ellipse, encode_polygon, encode_roi_set, read_rois, RoiKind, RoiShape,
+};
+use orifice::{Ellipse, Measurement, Source, Status};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -269,4 +272,114 @@ fn the_rois_are_the_runs_own_files_for_overwrite_and_resume() {
     assert_eq!(o.code, 0, "{}", o.stderr);
     assert!(!out.join("rois").exists());
     assert!(out.join("notes.txt").is_file());
+}
+
+#[test]
+fn measure_takes_a_persons_rois_for_the_frames_they_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let set = frames(tmp.path());
+    let auto_out = tmp.path().join("auto");
+    assert_eq!(measure(&set, &auto_out, &[]).code, 0);
+    let auto = rows(&auto_out);
+    let holes: Vec<&Measurement> = auto.iter().filter(|r| r.ellipse().is_some()).collect();
+    // A person moves one ellipse, outlines another as a polygon, and gives the blank frame
+    // (no hole found) an oval-like ellipse of their own.
+    let moved = holes[0].ellipse().unwrap().translated(3.0, -2.0);
+    let outlined = Ellipse::new(150.0, 120.0, 40.0, 25.0, 0.4);
+    let outline: Vec<(f64, f64)> = (0..36)
+        .map(|i| outlined.point_at(i as f64 * std::f64::consts::TAU / 36.0))
+        .collect();
+    let drawn = Ellipse::new(100.0, 75.0, 20.0, 12.0, 1.0);
+    let zip = tmp.path().join("RoiSet.zip");
+    let roi_set = encode_roi_set(&[
+        (
+            holes[0].file.clone(),
+            encode_ellipse(&moved, &holes[0].file).unwrap(),
+        ),
+        (
+            holes[1].file.clone(),
+            encode_polygon(&outline, &holes[1].file).unwrap(),
+        ),
+        (
+            "v004/blank.png".into(),
+            encode_ellipse(&drawn, "v004/blank.png").unwrap(),
+        ),
+        // orifice's own rim outline, handed back with the ellipses, is skipped.
+        (
+            format!("{}-rim", holes[2].file),
+            encode_polygon(&outline, &format!("{}-rim", holes[2].file)).unwrap(),
+        ),
+    ])
+    .unwrap();
+    std::fs::write(&zip, &roi_set).unwrap();
+
+    let out = tmp.path().join("manual");
+    let o = measure(&set, &out, &["--rois", s(&zip)]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let manual = rows(&out);
+    assert_eq!(manual.len(), auto.len());
+    for (m, a) in manual.iter().zip(&auto) {
+        let want = if m.file == holes[0].file {
+            Some(moved)
+        } else if m.file == holes[1].file {
+            Some(outlined)
+        } else if m.file == "v004/blank.png" {
+            Some(drawn)
+        } else {
+            None
+        };
+        match want {
+            Some(e) => {
+                assert_eq!((m.status, m.source), (Status::Ok, Source::Manual), "{m:?}");
+                assert_same(&m.ellipse().unwrap(), &e, 1e-3, &m.file);
+                // The scale still comes from the manifest.
+                assert_eq!(m.px_per_mm, a.px_per_mm);
+            }
+            None => assert_eq!(m, a, "a frame without an ROI is measured as before"),
+        }
+    }
+    let text = std::fs::read_to_string(out.join("measurements.csv")).unwrap();
+    assert!(text
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with(",area_se_mm2,source"));
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
+    let rois = &record["parameters"]["rois"];
+    assert_eq!(rois["path"], s(&zip));
+    let sha = orifice::image_io::sha256_of_file(&zip).unwrap();
+    assert_eq!(rois["sha256"], sha.as_str());
+
+    // A folder of .roi files does the same; an ROI that names no frame is refused, by name,
+    // before anything is written.
+    let dir = tmp.path().join("rois");
+    std::fs::create_dir(&dir).unwrap();
+    std::fs::write(
+        dir.join("a.roi"),
+        encode_ellipse(&moved, &holes[0].file).unwrap(),
+    )
+    .unwrap();
+    let out2 = tmp.path().join("folder");
+    assert_eq!(measure(&set, &out2, &["--rois", s(&dir)]).code, 0);
+    let from_folder = rows(&out2);
+    let row = from_folder
+        .iter()
+        .find(|r| r.file == holes[0].file)
+        .unwrap();
+    assert_eq!(row.source, Source::Manual);
+    std::fs::write(
+        dir.join("b.roi"),
+        encode_ellipse(&drawn, "v999/missing.jpg").unwrap(),
+    )
+    .unwrap();
+    let out3 = tmp.path().join("refused");
+    let o = measure(&set, &out3, &["--rois", s(&dir)]);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    assert!(
+        o.stderr.contains("`v999/missing.jpg` names no frame"),
+        "{}",
+        o.stderr
+    );
+    assert!(!out3.join("measurements.csv").exists());
 }

@@ -257,6 +257,7 @@ fn the_rust_backend_is_at_least_as_accurate_as_opencv() {
                 resume: false,
                 stop: Default::default(),
                 imagej_rois: None,
+                manual_rois: None,
             };
             let report =
                 orifice::commands::measure::run(&opts, &orifice::commands::measure::NoProgress)

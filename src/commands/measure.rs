@@ -50,6 +50,10 @@ pub struct MeasureOptions {
     /// Write the ellipses as ImageJ ROIs (`--imagej-rois`): one `.roi` per frame with an
     /// ellipse under [`ROI_DIR`], mirroring the inputs, and [`ROI_SET_FILE`] with them all.
     pub imagej_rois: Option<RoiOutput>,
+    /// A person's ImageJ ROIs (`--rois`: a RoiSet.zip, a folder of `.roi` files or one
+    /// `.roi`): a frame with an ROI of its `file`'s name is measured from it (see
+    /// [`manual_ellipses`]).
+    pub manual_rois: Option<PathBuf>,
 }
 
 /// Which ImageJ ROIs a run writes for each frame with an ellipse.
@@ -138,6 +142,40 @@ pub enum MeasureError {
     /// The review page could not be written.
     #[error(transparent)]
     Report(#[from] super::report::ReportError),
+    /// The `--rois` file could not be read.
+    #[error(transparent)]
+    RoiFile(#[from] imagej_roi::RoiFileError),
+    /// An ROI of `--rois` is named after no frame of the batch.
+    #[error(
+        "{}: the ROI `{name}` names no frame of this batch (an ROI is named after its frame's \
+         `file`, as in measurements.csv)",
+        path.display()
+    )]
+    RoiMatchesNoFrame {
+        /// The ROI's name.
+        name: String,
+        /// The `--rois` file or folder.
+        path: PathBuf,
+    },
+    /// Two ROIs of `--rois` name the same frame.
+    #[error("{}: two ROIs name the frame `{name}`", path.display())]
+    DuplicateRoi {
+        /// The frame's `file`.
+        name: String,
+        /// The `--rois` file or folder.
+        path: PathBuf,
+    },
+    /// An outline ROI of `--rois` gives no ellipse.
+    #[error("{}: the ROI `{name}`: {source}", path.display())]
+    RoiFit {
+        /// The ROI's name.
+        name: String,
+        /// The `--rois` file or folder.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: crate::ellipse::FitError,
+    },
     /// A frame's ImageJ ROI could not be made or read back.
     #[error("{}: {source}", path.display())]
     Roi {
@@ -253,6 +291,10 @@ pub(crate) struct Parameters {
     /// The ImageJ ROIs written (`--imagej-rois`), when asked for.
     #[serde(skip_serializing_if = "Option::is_none")]
     imagej_rois: Option<RoiOutput>,
+    /// The person's ROIs the frames they name were measured from (`--rois`), with the
+    /// SHA-256 of the file (of a folder: of its `.roi` files' paths and hashes).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rois: Option<FileRecord>,
 }
 
 #[derive(Serialize, Clone)]
@@ -343,6 +385,10 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     }
     if let Some(d) = &decisions {
         d.check_files(inputs.iter().map(|i| i.file.as_str()))?;
+    }
+    let mut config = opts.config.clone();
+    if let Some(path) = &opts.manual_rois {
+        config.manual = manual_ellipses(path, &inputs)?;
     }
     let csv_path = opts.out_dir.join(MEASUREMENTS_FILE);
     let run_json_path = opts.out_dir.join(batch::RUN_RECORD_FILE);
@@ -470,7 +516,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     batch::run(
         &todo_inputs,
         manifest.as_ref(),
-        &opts.config,
+        &config,
         opts.jobs,
         &opts.stop,
         &on_done,
@@ -627,6 +673,78 @@ fn already_complete(
     })
 }
 
+/// The ellipses of a person's ROIs at `path` (see [`imagej_roi::read_rois`]), by the frame each
+/// names: an ellipse or oval ROI as it is, an outline by the geometric fit. Every ROI must name
+/// a frame of `inputs`, once; an ROI named `<file>-rim` after a frame is skipped (the rim
+/// outline `--imagej-rois rim` wrote, handed back with the ellipses).
+pub fn manual_ellipses(
+    path: &Path,
+    inputs: &[InputFile],
+) -> Result<std::collections::HashMap<String, batch::ManualEllipse>, MeasureError> {
+    let files: std::collections::HashSet<&str> = inputs.iter().map(|i| i.file.as_str()).collect();
+    let mut manual = std::collections::HashMap::new();
+    for roi in imagej_roi::read_rois(path)? {
+        let name = roi.name.clone().unwrap_or_default();
+        if !files.contains(name.as_str()) {
+            let rim_of_a_frame = name
+                .strip_suffix(RIM_ROI_SUFFIX)
+                .is_some_and(|f| files.contains(f));
+            if rim_of_a_frame {
+                continue;
+            }
+            return Err(MeasureError::RoiMatchesNoFrame {
+                name,
+                path: path.to_path_buf(),
+            });
+        }
+        let (ellipse, fit_rms_px) = roi.ellipse().map_err(|source| MeasureError::RoiFit {
+            name: name.clone(),
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let found = batch::ManualEllipse {
+            ellipse,
+            fit_rms_px,
+            what: format!("{} ROI", roi.kind),
+        };
+        if manual.insert(name.clone(), found).is_some() {
+            return Err(MeasureError::DuplicateRoi {
+                name,
+                path: path.to_path_buf(),
+            });
+        }
+    }
+    Ok(manual)
+}
+
+/// The SHA-256 of a `--rois` file, or of a folder's `.roi` files: of their relative paths and
+/// hashes, one `path sha256` line each in path order.
+fn rois_sha256(path: &Path) -> std::io::Result<String> {
+    if !path.is_dir() {
+        return crate::image_io::sha256_of_file(path);
+    }
+    let mut lines = Vec::new();
+    let mut todo = vec![path.to_path_buf()];
+    while let Some(dir) = todo.pop() {
+        for entry in std::fs::read_dir(&dir)? {
+            let p = entry?.path();
+            if p.is_dir() {
+                todo.push(p);
+            } else if p
+                .extension()
+                .is_some_and(|e| e == imagej_roi::ROI_EXTENSION)
+            {
+                let rel = p.strip_prefix(path).unwrap_or(&p).display().to_string();
+                lines.push(format!("{rel} {}\n", crate::image_io::sha256_of_file(&p)?));
+            }
+        }
+    }
+    lines.sort();
+    use sha2::Digest;
+    let digest = sha2::Sha256::digest(lines.concat().as_bytes());
+    Ok(crate::image_io::hex(&digest))
+}
+
 /// The settings that shape every row, as run.json records them.
 pub(crate) fn parameters(opts: &MeasureOptions) -> Parameters {
     Parameters {
@@ -650,6 +768,10 @@ pub(crate) fn parameters(opts: &MeasureOptions) -> Parameters {
         backend: opts.config.backend,
         opencv_version: crate::build_info::backend_library_version(opts.config.backend),
         imagej_rois: opts.imagej_rois,
+        rois: opts.manual_rois.as_ref().map(|p| FileRecord {
+            path: p.display().to_string(),
+            sha256: rois_sha256(p).ok(),
+        }),
     }
 }
 
@@ -970,6 +1092,7 @@ mod tests {
             resume: false,
             stop: Default::default(),
             imagej_rois: None,
+            manual_rois: None,
         };
         let watcher = Watcher {
             csv: out.join(MEASUREMENTS_FILE),
