@@ -362,13 +362,14 @@ pub struct MeasureArgs {
     /// component such as v40, v040, 40mm_s, 40mmps or 40mm-s.
     #[arg(long, value_name = "MM_S", allow_negative_numbers = true)]
     pub velocity: Option<f64>,
-    /// Output folder for measurements.csv, run.json, table.*, report.html and overlays/. It
+    /// Output folder for measurements.csv, run.json, table.*, report.html, overlays/ and rois/. It
     /// holds one run: a folder with a previous run is refused unless --overwrite, and so is a
     /// folder another run is writing into (its .orifice.lock is held).
     #[arg(long, value_name = "DIR", default_value = "orifice-out")]
     pub out: PathBuf,
     /// Replace the previous run in --out: first remove its files (measurements.csv, run.json,
-    /// table.*, report.html, its overlays, temporary files), and only those; other files stay.
+    /// table.*, report.html, its overlays and ROIs, temporary files), and only those; other
+    /// files stay.
     #[arg(long, conflicts_with = "resume")]
     pub overwrite: bool,
     /// Finish the interrupted run in --out: keep the rows it saved for inputs that are
