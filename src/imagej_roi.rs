@@ -919,6 +919,19 @@ mod tests {
     }
 
     #[test]
+    fn an_ellipse_partly_outside_the_frame_and_a_one_pixel_oval_are_read() {
+        // Bounds below zero are stored as ImageJ stores them, as negative shorts.
+        let e = Ellipse::new(3.0, -2.0, 20.0, 8.0, 0.3);
+        let bytes = encode_ellipse(&e, "edge").unwrap();
+        assert!(Bytes(&bytes).short(LEFT).unwrap() < 0);
+        assert_ellipse_close(&the_ellipse(&decode(&bytes).unwrap()), &e, 1e-4);
+        let mut one = header(2, 0, 0, 0);
+        set_bounds(&mut one, 7, 4, 8, 5);
+        let e = the_ellipse(&decode(&one).unwrap());
+        assert_ellipse_close(&e, &Ellipse::new(7.0, 4.0, 0.5, 0.5, 0.0), 1e-12);
+    }
+
+    #[test]
     fn a_roi_set_round_trips_with_its_names() {
         let a = Ellipse::new(10.0, 20.0, 8.0, 4.0, 0.2);
         let b = Ellipse::new(30.0, 40.0, 6.0, 5.0, 1.2);

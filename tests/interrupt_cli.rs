@@ -48,6 +48,8 @@ fn measure_cmd(set: &Path, out: &Path, extra: &[&str]) -> Command {
         .arg(set)
         .args(["--manifest", s(&set.join("manifest.csv"))])
         .args(["--overlays", "--jobs", "1", "--checkpoint-interval-s", "0"])
+        // The ROIs too are the run's own files: a resumed run ends with the same ones.
+        .args(["--imagej-rois", "rim"])
         .args(["--out", s(out)])
         .args(extra)
         .stdout(Stdio::null())
