@@ -699,7 +699,10 @@ pub fn measure_file(
         }
     };
     let (row, fit) = match cfg.manual.get(&input.file) {
-        Some(m) => (manual_row(m, &input.file, velocity_mm_s, scale), None),
+        Some(m) => (
+            manual_row(m, &input.file, velocity_mm_s, scale),
+            Some(m.as_drawn()),
+        ),
         None => measure_image(&img, &input.file, velocity_mm_s, scale, cfg),
     };
     let overlay = cfg.overlays.then(|| {
@@ -733,6 +736,26 @@ fn accepted_rim(fit: &HoleFit) -> Vec<(f64, f64)> {
         .collect();
     points.sort_by(|a, b| a.0.total_cmp(&b.0));
     points.into_iter().map(|(_, xy)| xy).collect()
+}
+
+impl ManualEllipse {
+    /// The ellipse as the overlay draws it: with no rim point of orifice's, so all of it in
+    /// the colour of arcs that no rim point supports.
+    fn as_drawn(&self) -> HoleFit {
+        HoleFit {
+            ellipse: self.ellipse,
+            fit_rms_px: self.fit_rms_px.unwrap_or(0.0),
+            rim_coverage: 0.0,
+            flags: Vec::new(),
+            polarity: Default::default(),
+            rim: Vec::new(),
+            area_rim_px2: self.ellipse.area_px2(),
+            irregularity_pct: 0.0,
+            rim_evidence: 0.0,
+            uncertainty: Default::default(),
+            rival: None,
+        }
+    }
 }
 
 /// The row of a frame measured from a person's ellipse: `ok`, source `manual`.
@@ -814,12 +837,16 @@ fn overlay_text(row: &Measurement) -> Vec<String> {
                 }
                 _ => format!("r1 = {r1:.2} px  r2 = {r2:.2} px  (no scale)"),
             });
-            lines.push(format!(
-                "rms {:.2} px  rim {:.0} %  {}",
-                row.fit_rms_px.unwrap_or(f64::NAN),
-                100.0 * row.rim_coverage.unwrap_or(0.0),
-                row.flags
-            ));
+            if row.source == crate::measurement::Source::Manual {
+                lines.push(row.message.clone());
+            } else {
+                lines.push(format!(
+                    "rms {:.2} px  rim {:.0} %  {}",
+                    row.fit_rms_px.unwrap_or(f64::NAN),
+                    100.0 * row.rim_coverage.unwrap_or(0.0),
+                    row.flags
+                ));
+            }
             if let Some(se) = row.area_se_pct() {
                 lines.push(format!("area SE {se:.2} %"));
             }

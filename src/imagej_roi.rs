@@ -188,8 +188,8 @@ pub enum RoiError {
     /// The zip archive itself is unreadable or could not be written.
     #[error("RoiSet zip: {0}")]
     Zip(#[from] zip::result::ZipError),
-    /// Reading or writing a zip entry failed.
-    #[error("RoiSet zip: {0}")]
+    /// Reading an ROI file, or reading or writing a zip entry, failed.
+    #[error("{0}")]
     Io(#[from] std::io::Error),
     /// One entry of a zip is not a readable ROI.
     #[error("{entry}: {source}")]
