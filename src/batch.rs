@@ -1,6 +1,7 @@
 //! The batch: which files to measure, with which velocity and scale, and the parallel run.
 
 use crate::calibrate::Scale;
+use crate::ellipse::Ellipse;
 use crate::export::overlay;
 use crate::image_io;
 use crate::measurement::{Measurement, Status};
@@ -570,6 +571,21 @@ pub struct MeasureConfig {
     /// Make each decoded frame's thumbnail for the review page (`report.html`), which the run
     /// then writes. Not a setting of the rows: run.json does not record it.
     pub report: bool,
+    /// Ellipses a person gave, by `file` (`measure --rois`): those frames are measured from
+    /// them instead of by segmentation. run.json records the ROI file, not these.
+    pub manual: HashMap<String, ManualEllipse>,
+}
+
+/// A frame's ellipse as a person outlined it (an ImageJ ROI).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ManualEllipse {
+    /// The ellipse (px).
+    pub ellipse: Ellipse,
+    /// RMS distance of the outline's vertices from the ellipse fitted to them (px); none for
+    /// an ellipse or oval ROI, which is the ellipse itself.
+    pub fit_rms_px: Option<f64>,
+    /// What the person drew, for the row's message (`ellipse ROI`, `polygon ROI`, …).
+    pub what: String,
 }
 
 /// The paper's biopsy needle (mm).
@@ -589,6 +605,7 @@ impl Default for MeasureConfig {
             backend: crate::backend::BackendKind::default(),
             max_area_se_pct: DEFAULT_MAX_AREA_SE_PCT,
             report: false,
+            manual: HashMap::new(),
         }
     }
 }
@@ -615,6 +632,9 @@ pub struct Outcome {
     pub calibration_zoom: Option<String>,
     /// The frame's thumbnail for the review page, when asked for and the row is not `error`.
     pub thumbnail: Option<crate::export::report::Thumbnail>,
+    /// The rim points the fit accepted, in order around the ellipse (px; empty without a fit):
+    /// the outline of `measure --imagej-rois rim`.
+    pub rim_px: Vec<(f64, f64)>,
 }
 
 /// Measure one file: read, decode, find the hole, fill the row. Never panics on bad input;
@@ -635,6 +655,7 @@ pub fn measure_file(
         overlay: None,
         calibration_zoom: None,
         thumbnail: None,
+        rim_px: Vec::new(),
     };
     if let Some(p) = &input.problem {
         return fail(p.clone());
@@ -677,20 +698,79 @@ pub fn measure_file(
             return out;
         }
     };
-    let (row, fit) = measure_image(&img, &input.file, velocity_mm_s, scale, cfg);
+    let (row, fit) = match cfg.manual.get(&input.file) {
+        Some(m) => (
+            manual_row(m, &input.file, velocity_mm_s, scale),
+            Some(m.as_drawn()),
+        ),
+        None => measure_image(&img, &input.file, velocity_mm_s, scale, cfg),
+    };
     let overlay = cfg.overlays.then(|| {
         let lines = overlay_text(&row);
         overlay::render(&img.to_rgb8(), fit.as_ref(), &lines)
     });
     let thumbnail =
         (cfg.report && row.status != Status::Error).then(|| crate::export::report::thumbnail(&img));
+    let rim_px = fit.as_ref().map(accepted_rim).unwrap_or_default();
     Outcome {
         row,
         sha256: sha,
         overlay,
         calibration_zoom,
         thumbnail,
+        rim_px,
     }
+}
+
+/// The accepted rim points of a fit, sorted by their parameter on its ellipse so that they
+/// make a simple closed outline.
+fn accepted_rim(fit: &HoleFit) -> Vec<(f64, f64)> {
+    let mut points: Vec<(f64, (f64, f64))> = fit
+        .rim
+        .iter()
+        .filter(|p| p.accepted)
+        .map(|p| {
+            let xy = (p.point.x, p.point.y);
+            (fit.ellipse.parameter_of(xy.0, xy.1), xy)
+        })
+        .collect();
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    points.into_iter().map(|(_, xy)| xy).collect()
+}
+
+impl ManualEllipse {
+    /// The ellipse as the overlay draws it: with no rim point of orifice's, so all of it in
+    /// the colour of arcs that no rim point supports.
+    fn as_drawn(&self) -> HoleFit {
+        HoleFit {
+            ellipse: self.ellipse,
+            fit_rms_px: self.fit_rms_px.unwrap_or(0.0),
+            rim_coverage: 0.0,
+            flags: Vec::new(),
+            polarity: Default::default(),
+            rim: Vec::new(),
+            area_rim_px2: self.ellipse.area_px2(),
+            irregularity_pct: 0.0,
+            rim_evidence: 0.0,
+            uncertainty: Default::default(),
+            rival: None,
+        }
+    }
+}
+
+/// The row of a frame measured from a person's ellipse: `ok`, source `manual`.
+fn manual_row(
+    m: &ManualEllipse,
+    file: &str,
+    velocity_mm_s: Option<f64>,
+    scale: Option<Scale>,
+) -> Measurement {
+    let mut row = Measurement::empty(file, velocity_mm_s, Status::Ok);
+    row.set_ellipse(&m.ellipse, scale.map(|s| s.px_per_mm));
+    row.fit_rms_px = m.fit_rms_px;
+    row.source = crate::measurement::Source::Manual;
+    row.message = format!("measured from a manual {}", m.what);
+    row
 }
 
 /// Measure one decoded frame into its row; the fit comes back too, for overlays.
@@ -757,12 +837,16 @@ fn overlay_text(row: &Measurement) -> Vec<String> {
                 }
                 _ => format!("r1 = {r1:.2} px  r2 = {r2:.2} px  (no scale)"),
             });
-            lines.push(format!(
-                "rms {:.2} px  rim {:.0} %  {}",
-                row.fit_rms_px.unwrap_or(f64::NAN),
-                100.0 * row.rim_coverage.unwrap_or(0.0),
-                row.flags
-            ));
+            if row.source == crate::measurement::Source::Manual {
+                lines.push(row.message.clone());
+            } else {
+                lines.push(format!(
+                    "rms {:.2} px  rim {:.0} %  {}",
+                    row.fit_rms_px.unwrap_or(f64::NAN),
+                    100.0 * row.rim_coverage.unwrap_or(0.0),
+                    row.flags
+                ));
+            }
             if let Some(se) = row.area_se_pct() {
                 lines.push(format!("area SE {se:.2} %"));
             }
@@ -838,6 +922,7 @@ pub fn run(
                     overlay: None,
                     calibration_zoom: None,
                     thumbnail: None,
+                    rim_px: Vec::new(),
                 });
                 done(i, &out);
                 Some(RunRow {

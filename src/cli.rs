@@ -3,7 +3,7 @@
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use orifice::batch::MeasureConfig;
 use orifice::commands::fit::FitMethod;
-use orifice::commands::measure::MeasureOptions;
+use orifice::commands::measure::{MeasureOptions, RoiOutput};
 use orifice::segment::{Polarity, Roi, SegmentOptions};
 use std::path::PathBuf;
 
@@ -51,7 +51,7 @@ pub enum Command {
     /// Write report.html, the review page of a measure run, again from its output folder
     /// (measurements.csv, run.json, overlays/; thumbnails from the photos run.json lists).
     Report(ReportArgs),
-    /// Fit an ellipse to rim points traced by hand (a CSV with columns x,y).
+    /// Fit an ellipse to rim points traced by hand (a CSV with columns x,y, or an ImageJ .roi).
     Fit(FitArgs),
     /// Generate synthetic microscope frames with exact ground truth (truth.csv, manifest.csv).
     Synth(SynthArgs),
@@ -362,13 +362,14 @@ pub struct MeasureArgs {
     /// component such as v40, v040, 40mm_s, 40mmps or 40mm-s.
     #[arg(long, value_name = "MM_S", allow_negative_numbers = true)]
     pub velocity: Option<f64>,
-    /// Output folder for measurements.csv, run.json, table.*, report.html and overlays/. It
+    /// Output folder for measurements.csv, run.json, table.*, report.html, overlays/ and rois/. It
     /// holds one run: a folder with a previous run is refused unless --overwrite, and so is a
     /// folder another run is writing into (its .orifice.lock is held).
     #[arg(long, value_name = "DIR", default_value = "orifice-out")]
     pub out: PathBuf,
     /// Replace the previous run in --out: first remove its files (measurements.csv, run.json,
-    /// table.*, report.html, its overlays, temporary files), and only those; other files stay.
+    /// table.*, report.html, its overlays and ROIs, temporary files), and only those; other
+    /// files stay.
     #[arg(long, conflicts_with = "resume")]
     pub overwrite: bool,
     /// Finish the interrupted run in --out: keep the rows it saved for inputs that are
@@ -424,10 +425,32 @@ pub struct MeasureArgs {
     /// a CSV with columns file, decision (accept | reject) and an optional note.
     #[arg(long, value_name = "FILE.csv")]
     pub decisions: Option<PathBuf>,
+    /// Write every fitted ellipse as an ImageJ/Fiji ROI: rois/RoiSet.zip for the ROI Manager
+    /// (one rotated-ellipse ROI per frame, named after its `file`) and one .roi per frame under
+    /// rois/, mirroring the inputs (rois/v40/a.jpg.roi). `rim` adds each frame's accepted rim
+    /// points as a second, polygon ROI named `<file>-rim`. Frames without a hole get none.
+    #[arg(long, value_enum, value_name = "WHAT", num_args = 0..=1, default_missing_value = "ellipse")]
+    pub imagej_rois: Option<ImagejRoisArg>,
+    /// A person's ImageJ/Fiji ROIs: a RoiSet.zip, a folder of .roi files (searched
+    /// recursively) or one .roi. A frame with an ROI named after its `file` is measured from
+    /// it instead of by segmentation (status ok, source `manual`): an ellipse or oval ROI as it
+    /// is, a polygon, freehand or traced ROI by the geometric fit. An ROI that names no frame
+    /// is an error; `<file>-rim` ROIs (from --imagej-rois rim) are skipped.
+    #[arg(long, value_name = "ZIP|DIR|ROI")]
+    pub rois: Option<PathBuf>,
     /// Do not write report.html, the review page (cards with thumbnails, Table 3, the plot,
     /// accept/reject buttons); `orifice report DIR` can write it later.
     #[arg(long)]
     pub no_report: bool,
+}
+
+/// What `--imagej-rois` writes per frame.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ImagejRoisArg {
+    /// The ellipse (ImageJ's rotated ellipse ROI).
+    Ellipse,
+    /// The ellipse and the rim points (a polygon ROI).
+    Rim,
 }
 
 /// `orifice report`.
@@ -449,7 +472,8 @@ fn review_rows(include_review: bool) -> orifice::stats::ReviewRows {
 /// `orifice fit`.
 #[derive(Debug, Args)]
 pub struct FitArgs {
-    /// CSV with columns x,y (px; other columns are ignored).
+    /// CSV with columns x,y (px; other columns are ignored), or an ImageJ/Fiji `.roi` file:
+    /// an ellipse or oval ROI is printed as it is, a polygon, freehand or traced ROI is fitted.
     pub points: PathBuf,
     /// `geometric` minimises orthogonal distances (Levenberg–Marquardt from the direct fit);
     /// `direct` is the Halir–Flusser algebraic fit (OpenCV's fitEllipseDirect, scikit-image's
@@ -643,6 +667,7 @@ impl MeasureArgs {
                 backend,
                 max_area_se_pct: self.max_area_se_pct,
                 report: !self.no_report,
+                manual: Default::default(),
             },
             command_line,
             checkpoint_interval: std::time::Duration::try_from_secs_f64(self.checkpoint_interval_s)
@@ -652,6 +677,11 @@ impl MeasureArgs {
             overwrite: self.overwrite,
             resume: self.resume,
             stop: Default::default(),
+            imagej_rois: self.imagej_rois.map(|r| match r {
+                ImagejRoisArg::Ellipse => RoiOutput::Ellipse,
+                ImagejRoisArg::Rim => RoiOutput::Rim,
+            }),
+            manual_rois: self.rois,
         })
     }
 }

@@ -67,6 +67,10 @@ fn run_measure(args: cli::MeasureArgs, command_line: Vec<String>) -> u8 {
             )
             | measure::MeasureError::Decisions(_)
             | measure::MeasureError::DecisionsDoNotFit { .. }
+            | measure::MeasureError::RoiFile(_)
+            | measure::MeasureError::RoiMatchesNoFrame { .. }
+            | measure::MeasureError::DuplicateRoi { .. }
+            | measure::MeasureError::RoiFit { .. }
             | measure::MeasureError::OutFolder(
                 OutFolderError::HoldsRun { .. } | OutFolderError::Locked { .. },
             )),
@@ -100,7 +104,9 @@ fn run_fit(args: cli::FitArgs) -> u8 {
         Err(e) => return fail(USAGE, e),
     };
     match fit::run(&args.points, method) {
-        Err(e @ fit::FitCommandError::Input { .. }) => fail(USAGE, e),
+        Err(e @ (fit::FitCommandError::Input { .. } | fit::FitCommandError::Roi(_))) => {
+            fail(USAGE, e)
+        }
         Ok(report) => {
             if args.json {
                 println!(

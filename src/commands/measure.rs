@@ -6,6 +6,7 @@ use super::table::TABLE_FILES;
 use crate::batch::{self, InputFile, Manifest, MeasureConfig, Outcome, RunRow};
 use crate::decisions::{Applied, Decisions, DecisionsError};
 use crate::export::{self, WriteError};
+use crate::imagej_roi::{self, RoiError};
 use crate::measurement::{Measurement, Status};
 use crate::stats::ReviewRows;
 use serde::Serialize;
@@ -46,7 +47,33 @@ pub struct MeasureOptions {
     /// Set by an interrupt (SIGINT, SIGTERM): no further frame is started, the finished ones
     /// are saved with `complete: false`, and the run ends with [`MeasureError::Interrupted`].
     pub stop: Arc<AtomicBool>,
+    /// Write the ellipses as ImageJ ROIs (`--imagej-rois`): one `.roi` per frame with an
+    /// ellipse under [`ROI_DIR`], mirroring the inputs, and [`ROI_SET_FILE`] with them all.
+    pub imagej_rois: Option<RoiOutput>,
+    /// A person's ImageJ ROIs (`--rois`: a RoiSet.zip, a folder of `.roi` files or one
+    /// `.roi`): a frame with an ROI of its `file`'s name is measured from it (see
+    /// [`manual_ellipses`]).
+    pub manual_rois: Option<PathBuf>,
 }
+
+/// Which ImageJ ROIs a run writes for each frame with an ellipse.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RoiOutput {
+    /// The ellipse, as ImageJ's rotated ellipse (`EllipseRoi`), named after the frame's `file`.
+    Ellipse,
+    /// The ellipse, and the accepted rim points as a polygon named `<file>-rim`.
+    Rim,
+}
+
+/// The folder under the output folder that holds the ImageJ ROIs.
+pub const ROI_DIR: &str = "rois";
+
+/// The ROI Manager's zip of every frame's ROIs, in [`ROI_DIR`].
+pub const ROI_SET_FILE: &str = crate::imagej_roi::ROI_SET_FILE;
+
+/// What the rim polygon of a frame is called: its `file` and this.
+pub const RIM_ROI_SUFFIX: &str = "-rim";
 
 /// The measurement table a run writes into its output folder.
 pub const MEASUREMENTS_FILE: &str = "measurements.csv";
@@ -115,6 +142,49 @@ pub enum MeasureError {
     /// The review page could not be written.
     #[error(transparent)]
     Report(#[from] super::report::ReportError),
+    /// The `--rois` file could not be read.
+    #[error(transparent)]
+    RoiFile(#[from] imagej_roi::RoiFileError),
+    /// An ROI of `--rois` is named after no frame of the batch.
+    #[error(
+        "{}: the ROI `{name}` names no frame of this batch (an ROI is named after its frame's \
+         `file`, as in measurements.csv)",
+        path.display()
+    )]
+    RoiMatchesNoFrame {
+        /// The ROI's name.
+        name: String,
+        /// The `--rois` file or folder.
+        path: PathBuf,
+    },
+    /// Two ROIs of `--rois` name the same frame.
+    #[error("{}: two ROIs name the frame `{name}`", path.display())]
+    DuplicateRoi {
+        /// The frame's `file`.
+        name: String,
+        /// The `--rois` file or folder.
+        path: PathBuf,
+    },
+    /// An outline ROI of `--rois` gives no ellipse.
+    #[error("{}: the ROI `{name}`: {source}", path.display())]
+    RoiFit {
+        /// The ROI's name.
+        name: String,
+        /// The `--rois` file or folder.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: crate::ellipse::FitError,
+    },
+    /// A frame's ImageJ ROI could not be made or read back.
+    #[error("{}: {source}", path.display())]
+    Roi {
+        /// The ROI file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: RoiError,
+    },
     /// The decisions file is malformed or names a file that is not in the batch (found before
     /// anything is measured or written).
     #[error(transparent)]
@@ -221,6 +291,13 @@ pub(crate) struct Parameters {
     /// The OpenCV library's version, when it did.
     #[serde(skip_serializing_if = "Option::is_none")]
     opencv_version: Option<String>,
+    /// The ImageJ ROIs written (`--imagej-rois`), when asked for.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    imagej_rois: Option<RoiOutput>,
+    /// The person's ROIs the frames they name were measured from (`--rois`), with the
+    /// SHA-256 of the file (of a folder: of its `.roi` files' paths and hashes).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rois: Option<FileRecord>,
 }
 
 #[derive(Serialize, Clone)]
@@ -312,6 +389,10 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     if let Some(d) = &decisions {
         d.check_files(inputs.iter().map(|i| i.file.as_str()))?;
     }
+    let mut config = opts.config.clone();
+    if let Some(path) = &opts.manual_rois {
+        config.manual = manual_ellipses(path, &inputs)?;
+    }
     let csv_path = opts.out_dir.join(MEASUREMENTS_FILE);
     let run_json_path = opts.out_dir.join(batch::RUN_RECORD_FILE);
     // Fail on an unwritable output folder before spending minutes measuring: creating the lock
@@ -339,6 +420,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
             &now,
             decisions_sha256,
             opts.config.overlays,
+            opts.imagej_rois.is_some(),
         )?;
         if saved.complete {
             return already_complete(opts, saved.rows, warnings, csv_path, run_json_path);
@@ -393,10 +475,20 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     // The report's thumbnails, by file: small JPEGs, made while each frame was decoded.
     let thumbnails = Mutex::new(std::collections::HashMap::new());
     progress.start(todo.len());
+    let roi_dir = opts.out_dir.join(ROI_DIR);
     let on_done = |i: usize, out: &Outcome| {
         if let Some(img) = &out.overlay {
             let path = overlay_path(&overlay_dir, &out.row.file);
             if let Err(e) = write_png(&path, img) {
+                overlay_errors
+                    .lock()
+                    .expect("not poisoned")
+                    .push(e.to_string());
+            }
+        }
+        if let Some(what) = opts.imagej_rois {
+            // Like an overlay's, a failed ROI is a warning: the row itself is measured.
+            if let Err(e) = write_frame_rois(&roi_dir, out, what) {
                 overlay_errors
                     .lock()
                     .expect("not poisoned")
@@ -428,7 +520,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     batch::run(
         &todo_inputs,
         manifest.as_ref(),
-        &opts.config,
+        &config,
         opts.jobs,
         &opts.stop,
         &on_done,
@@ -516,6 +608,9 @@ fn write_derived(
     } else {
         None
     };
+    if opts.imagej_rois.is_some() {
+        write_roi_set(&opts.out_dir.join(ROI_DIR), rows)?;
+    }
     let mut report_html = None;
     if opts.config.report {
         let written = super::report::write_report(&opts.out_dir, thumbnails)?;
@@ -536,7 +631,9 @@ fn derived_missing(opts: &MeasureOptions, rows: &[Measurement]) -> bool {
             .any(|name| !opts.out_dir.join(name).is_file());
     let report_missing =
         opts.config.report && !opts.out_dir.join(super::report::REPORT_FILE).is_file();
-    tables_missing || report_missing
+    let rois_missing =
+        opts.imagej_rois.is_some() && !opts.out_dir.join(ROI_DIR).join(ROI_SET_FILE).is_file();
+    tables_missing || report_missing || rois_missing
 }
 
 /// The report of a `--resume` that found its run complete and unchanged: the folder already
@@ -580,6 +677,78 @@ fn already_complete(
     })
 }
 
+/// The ellipses of a person's ROIs at `path` (see [`imagej_roi::read_rois`]), by the frame each
+/// names: an ellipse or oval ROI as it is, an outline by the geometric fit. Every ROI must name
+/// a frame of `inputs`, once; an ROI named `<file>-rim` after a frame is skipped (the rim
+/// outline `--imagej-rois rim` wrote, handed back with the ellipses).
+pub fn manual_ellipses(
+    path: &Path,
+    inputs: &[InputFile],
+) -> Result<std::collections::HashMap<String, batch::ManualEllipse>, MeasureError> {
+    let files: std::collections::HashSet<&str> = inputs.iter().map(|i| i.file.as_str()).collect();
+    let mut manual = std::collections::HashMap::new();
+    for roi in imagej_roi::read_rois(path)? {
+        let name = roi.name.clone().unwrap_or_default();
+        if !files.contains(name.as_str()) {
+            let rim_of_a_frame = name
+                .strip_suffix(RIM_ROI_SUFFIX)
+                .is_some_and(|f| files.contains(f));
+            if rim_of_a_frame {
+                continue;
+            }
+            return Err(MeasureError::RoiMatchesNoFrame {
+                name,
+                path: path.to_path_buf(),
+            });
+        }
+        let (ellipse, fit_rms_px) = roi.ellipse().map_err(|source| MeasureError::RoiFit {
+            name: name.clone(),
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let found = batch::ManualEllipse {
+            ellipse,
+            fit_rms_px,
+            what: format!("{} ROI", roi.kind),
+        };
+        if manual.insert(name.clone(), found).is_some() {
+            return Err(MeasureError::DuplicateRoi {
+                name,
+                path: path.to_path_buf(),
+            });
+        }
+    }
+    Ok(manual)
+}
+
+/// The SHA-256 of a `--rois` file, or of a folder's `.roi` files: of their relative paths and
+/// hashes, one `path sha256` line each in path order.
+fn rois_sha256(path: &Path) -> std::io::Result<String> {
+    if !path.is_dir() {
+        return crate::image_io::sha256_of_file(path);
+    }
+    let mut lines = Vec::new();
+    let mut todo = vec![path.to_path_buf()];
+    while let Some(dir) = todo.pop() {
+        for entry in std::fs::read_dir(&dir)? {
+            let p = entry?.path();
+            if p.is_dir() {
+                todo.push(p);
+            } else if p
+                .extension()
+                .is_some_and(|e| e == imagej_roi::ROI_EXTENSION)
+            {
+                let rel = p.strip_prefix(path).unwrap_or(&p).display().to_string();
+                lines.push(format!("{rel} {}\n", crate::image_io::sha256_of_file(&p)?));
+            }
+        }
+    }
+    lines.sort();
+    use sha2::Digest;
+    let digest = sha2::Sha256::digest(lines.concat().as_bytes());
+    Ok(crate::image_io::hex(&digest))
+}
+
 /// The settings that shape every row, as run.json records them.
 pub(crate) fn parameters(opts: &MeasureOptions) -> Parameters {
     Parameters {
@@ -602,6 +771,11 @@ pub(crate) fn parameters(opts: &MeasureOptions) -> Parameters {
         max_area_se_pct: opts.config.max_area_se_pct,
         backend: opts.config.backend,
         opencv_version: crate::build_info::backend_library_version(opts.config.backend),
+        imagej_rois: opts.imagej_rois,
+        rois: opts.manual_rois.as_ref().map(|p| FileRecord {
+            path: p.display().to_string(),
+            sha256: rois_sha256(p).ok(),
+        }),
     }
 }
 
@@ -670,6 +844,22 @@ fn run_record<'a>(
 /// `overlays/<file>.png`, mirroring the input's relative path; `..` and absolute parts are
 /// dropped so an overlay can never land outside the overlay folder.
 pub fn overlay_path(dir: &Path, file: &str) -> PathBuf {
+    mirrored_path(dir, file, ".png")
+}
+
+/// `rois/<file>.roi`, the frame's ellipse as an ImageJ ROI, mirroring the input's relative
+/// path as [`overlay_path`] does.
+pub fn roi_path(dir: &Path, file: &str) -> PathBuf {
+    mirrored_path(dir, file, ".roi")
+}
+
+/// `rois/<file>-rim.roi`, the frame's accepted rim points as an ImageJ polygon ROI.
+pub fn rim_roi_path(dir: &Path, file: &str) -> PathBuf {
+    mirrored_path(dir, file, &format!("{RIM_ROI_SUFFIX}.roi"))
+}
+
+/// `dir/<file><suffix>`, inside `dir` whatever `file` holds.
+fn mirrored_path(dir: &Path, file: &str, suffix: &str) -> PathBuf {
     let mut p = dir.to_path_buf();
     for part in file.split(['/', '\\']) {
         if part.is_empty() || part == "." || part == ".." || part.contains(':') {
@@ -679,10 +869,66 @@ pub fn overlay_path(dir: &Path, file: &str) -> PathBuf {
     }
     let name = p
         .file_name()
-        .map(|n| format!("{}.png", n.to_string_lossy()))
-        .unwrap_or_else(|| "overlay.png".into());
+        .map(|n| format!("{}{suffix}", n.to_string_lossy()))
+        .unwrap_or_else(|| format!("frame{suffix}"));
     p.set_file_name(name);
     p
+}
+
+/// The frame's ROIs, beside where its overlay would be: the ellipse (none for a frame without
+/// one), and with [`RoiOutput::Rim`] its accepted rim points (none when there are none).
+fn write_frame_rois(dir: &Path, out: &Outcome, what: RoiOutput) -> Result<(), MeasureError> {
+    let Some(ellipse) = out.row.ellipse() else {
+        return Ok(());
+    };
+    let path = roi_path(dir, &out.row.file);
+    let bytes = imagej_roi::encode_ellipse(&ellipse, &out.row.file).map_err(|source| {
+        MeasureError::Roi {
+            path: path.clone(),
+            source,
+        }
+    })?;
+    export::write_atomic(&path, |w| w.write_all(&bytes))?;
+    if what == RoiOutput::Rim && !out.rim_px.is_empty() {
+        let path = rim_roi_path(dir, &out.row.file);
+        let name = format!("{}{RIM_ROI_SUFFIX}", out.row.file);
+        let bytes =
+            imagej_roi::encode_polygon(&out.rim_px, &name).map_err(|source| MeasureError::Roi {
+                path: path.clone(),
+                source,
+            })?;
+        export::write_atomic(&path, |w| w.write_all(&bytes))?;
+    }
+    Ok(())
+}
+
+/// `rois/RoiSet.zip`: every row's ellipse, in row order, each followed by the frame's rim
+/// polygon when one was written. Made from the rows, like the tables, so that a resumed run
+/// writes the same zip as a clean one.
+fn write_roi_set(dir: &Path, rows: &[Measurement]) -> Result<(), MeasureError> {
+    let zip_path = dir.join(ROI_SET_FILE);
+    let fail = |path: &Path, source: RoiError| MeasureError::Roi {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut entries = Vec::new();
+    for row in rows {
+        let Some(ellipse) = row.ellipse() else {
+            continue;
+        };
+        let bytes =
+            imagej_roi::encode_ellipse(&ellipse, &row.file).map_err(|e| fail(&zip_path, e))?;
+        entries.push((row.file.clone(), bytes));
+        let rim = rim_roi_path(dir, &row.file);
+        match std::fs::read(&rim) {
+            Ok(bytes) => entries.push((format!("{}{RIM_ROI_SUFFIX}", row.file), bytes)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(fail(&rim, e.into())),
+        }
+    }
+    let zip = imagej_roi::encode_roi_set(&entries).map_err(|e| fail(&zip_path, e))?;
+    export::write_atomic(&zip_path, |w| w.write_all(&zip))?;
+    Ok(())
 }
 
 fn write_png(path: &Path, img: &image::RgbImage) -> Result<(), WriteError> {
@@ -850,6 +1096,8 @@ mod tests {
             overwrite: false,
             resume: false,
             stop: Default::default(),
+            imagej_rois: None,
+            manual_rois: None,
         };
         let watcher = Watcher {
             csv: out.join(MEASUREMENTS_FILE),
