@@ -977,8 +977,10 @@ mod tests {
         ) {
             let e = Ellipse::new(cx, cy, r1, r1 * ratio, angle);
             let back = the_ellipse(&decode(&encode_ellipse(&e, "p").unwrap()).unwrap());
-            // f32 storage of coordinates up to ~4500 px: about 2.5e-4 px.
-            let tol = 1e-3;
+            // The format stores the axis end points as f32: half an ulp is under 1e-4 px below
+            // 2,048 px and 1.2e-4 px below 4,096 (then 2.4e-4 up to the 4,500 tried here).
+            let extent = cx.max(cy) + r1;
+            let tol = if extent < 2048.0 { 1e-4 } else { 2.5e-4 };
             prop_assert!((back.center_x_px - e.center_x_px).abs() < tol);
             prop_assert!((back.center_y_px - e.center_y_px).abs() < tol);
             prop_assert!((back.r1_px - e.r1_px).abs() < tol);
