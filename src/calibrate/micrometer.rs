@@ -33,7 +33,8 @@
 //!    ticks without showing them (unresolved divisions whose long ticks were
 //!    found).
 
-use super::{median, norm_angle_180, sample, CalibrationError, GrayF32, Polarity, TickMark};
+use super::{norm_angle_180, sample, CalibrationError, GrayF32, Polarity, TickMark};
+use crate::stats::median;
 use rustfft::{num_complex::Complex, FftPlanner};
 
 /// Options for [`measure_micrometer`].
@@ -828,7 +829,7 @@ fn comb_fit(us: &[f64], s: &[f64], p: f64, phase: f64) -> Option<CombFit> {
     }
     amps.sort_by(|a, b| b.total_cmp(a));
     let top = amps.len().div_ceil(2);
-    let ref_amp = median(&mut amps[..top]);
+    let ref_amp = median(&amps[..top]);
     let thr = 0.35 * ref_amp;
     for t in ticks.iter_mut() {
         t.used = t.found && t.amp >= thr;
@@ -837,12 +838,12 @@ fn comb_fit(us: &[f64], s: &[f64], p: f64, phase: f64) -> Option<CombFit> {
     for _ in 0..8 {
         fit = lsq(&ticks)?;
         let (a, b, _, _) = fit;
-        let mut res: Vec<f64> = ticks
+        let res: Vec<f64> = ticks
             .iter()
             .filter(|t| t.used)
             .map(|t| (t.u - a - b * t.index as f64).abs())
             .collect();
-        let mad = median(&mut res) * 1.4826;
+        let mad = median(&res) * 1.4826;
         let lim = (4.0 * mad).max(0.02).min(0.3 * p);
         let mut changed = false;
         for t in ticks.iter_mut().filter(|t| t.found) {
@@ -970,13 +971,12 @@ fn folded_submultiple(
             continue;
         }
         let fold: Vec<f64> = sum.iter().zip(&cnt).map(|(s, &c)| s / c as f64).collect();
-        let mut sorted = fold.clone();
-        let floor = median(&mut sorted);
+        let floor = median(&fold);
         let main = at(&fold, 0.0, (0.04 * nb as f64).max(1.0)) - floor;
-        let mut diffs: Vec<f64> = (0..nb)
+        let diffs: Vec<f64> = (0..nb)
             .map(|i| (fold[(i + 1) % nb] - fold[i]).abs())
             .collect();
-        let noise = median(&mut diffs) * 1.4826 / std::f64::consts::SQRT_2;
+        let noise = median(&diffs) * 1.4826 / std::f64::consts::SQRT_2;
         stats.push(Slab {
             level,
             main,
@@ -1105,8 +1105,8 @@ fn analyse_candidate(
     // around it (image median); if that is unclear, narrow ticks are the
     // minority excursions (skewness sign).
     let field = {
-        let mut v: Vec<f64> = img.as_raw().iter().step_by(5).map(|&x| x as f64).collect();
-        median(&mut v)
+        let v: Vec<f64> = img.as_raw().iter().step_by(5).map(|&x| x as f64).collect();
+        median(&v)
     };
     let band_mean = prof.iter().sum::<f64>() / prof.len() as f64;
     let m3: f64 = d0.iter().map(|v| v.powi(3)).sum::<f64>() / d0.len() as f64;
@@ -1187,8 +1187,8 @@ fn analyse_candidate(
         // Mean, absent peaks counted as 0: noise gives about half the
         // positions a peak as tall as the "ticks".
         let half = half.iter().sum::<f64>() / half.len().max(1) as f64;
-        let mut amps: Vec<f64> = fit.ticks.iter().filter(|t| t.used).map(|t| t.amp).collect();
-        let amp = median(&mut amps);
+        let amps: Vec<f64> = fit.ticks.iter().filter(|t| t.used).map(|t| t.amp).collect();
+        let amp = median(&amps);
         let contrast = if half > 0.0 {
             amp / half
         } else {
@@ -1266,8 +1266,8 @@ fn analyse_candidate(
         _ => best.fit.clone(),
     };
     let tick_amp = {
-        let mut a: Vec<f64> = fit.ticks.iter().filter(|t| t.used).map(|t| t.amp).collect();
-        median(&mut a)
+        let a: Vec<f64> = fit.ticks.iter().filter(|t| t.used).map(|t| t.amp).collect();
+        median(&a)
     };
     // The ticks must be straight lines across the whole band: each tick must
     // also be found, at the same place, in the band's first and last thirds

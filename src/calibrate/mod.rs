@@ -152,19 +152,6 @@ pub(crate) fn sanitized(img: &GrayF32) -> GrayF32 {
     GrayF32::from_raw(w, h, data).expect("buffer size matches")
 }
 
-pub(crate) fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 pub(crate) fn norm_angle_180(a: f64) -> f64 {
     let r = a.rem_euclid(180.0);
     if r >= 180.0 {

@@ -9,7 +9,8 @@
 //! of cross-profiles, and its ends are located at the 50 % crossings of end
 //! profiles sampled on every line across the bar's thickness.
 
-use super::{median, norm_angle_180, sample, CalibrationError, GrayF32, Polarity};
+use super::{norm_angle_180, sample, CalibrationError, GrayF32, Polarity};
+use crate::stats::median;
 
 /// Result of [`measure_scale_bar`].
 #[derive(Debug, Clone, PartialEq)]
@@ -105,8 +106,8 @@ fn find_candidates(img: &GrayF32) -> Vec<Candidate> {
     let (w, h) = img.dimensions();
     let (w, h) = (w as usize, h as usize);
     let data = img.as_raw();
-    let mut sub: Vec<f64> = data.iter().step_by(3).map(|&v| v as f64).collect();
-    let med = median(&mut sub);
+    let sub: Vec<f64> = data.iter().step_by(3).map(|&v| v as f64).collect();
+    let med = median(&sub);
     // Extremes of a 3x3-smoothed copy (robust to single hot pixels).
     let mut lo = f64::MAX;
     let mut hi = f64::MIN;
@@ -243,8 +244,8 @@ fn describe_component(
         let u = dx * ux + dy * uy;
         cols[((u - umin) as usize).min(nb - 1)] += 1;
     }
-    let mut cf: Vec<f64> = cols.iter().map(|&c| c as f64).collect();
-    let thick = median(&mut cf);
+    let cf: Vec<f64> = cols.iter().map(|&c| c as f64).collect();
+    let thick = median(&cf);
     let tol = (0.2 * thick).max(1.5);
     let straight = cols
         .iter()
@@ -283,7 +284,7 @@ fn describe_component(
         }
     }
     let bg = if ring.len() >= 8 {
-        median(&mut ring)
+        median(&ring)
     } else {
         global_bg
     };
@@ -343,7 +344,7 @@ fn measure(img: &GrayF32, c: &Candidate) -> Option<ScaleBarResult> {
         inner.push(at(centre, theta, u, 0.0));
         u += 1.0;
     }
-    let level_in = median(&mut inner);
+    let level_in = median(&inner);
     let contrast = sgn * (level_in - c.bg);
     if contrast.partial_cmp(&0.02) != Some(std::cmp::Ordering::Greater) {
         return None;
@@ -374,7 +375,7 @@ fn measure(img: &GrayF32, c: &Candidate) -> Option<ScaleBarResult> {
             pts.push((u, vc));
             widths.push(wdt);
         }
-        thickness = median(&mut widths);
+        thickness = median(&widths);
         let n = pts.len() as f64;
         let mu = pts.iter().map(|p| p.0).sum::<f64>() / n;
         let mv = pts.iter().map(|p| p.1).sum::<f64>() / n;
@@ -408,7 +409,7 @@ fn measure(img: &GrayF32, c: &Candidate) -> Option<ScaleBarResult> {
             line.push(at(centre, theta, u, v));
             u += 1.0;
         }
-        let half = 0.5 * (median(&mut line) + c.bg);
+        let half = 0.5 * (median(&line) + c.bg);
         // Walk outward from inside the bar.
         let step = 0.25;
         let start = half_l - half_t.max(2.0) - 2.0;
