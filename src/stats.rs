@@ -459,6 +459,39 @@ pub fn sample_sd(xs: &[f64], mean: f64) -> f64 {
     (sum(&d) / (xs.len() as f64 - 1.0)).sqrt()
 }
 
+/// Floats ordered by IEEE 754 `totalOrder` (`total_cmp`), so a NaN has a rank like any value.
+pub trait TotalOrder: Copy {
+    /// `total_cmp` of the float type.
+    fn total_order(&self, other: &Self) -> std::cmp::Ordering;
+}
+
+impl TotalOrder for f32 {
+    fn total_order(&self, other: &Self) -> std::cmp::Ordering {
+        self.total_cmp(other)
+    }
+}
+
+impl TotalOrder for f64 {
+    fn total_order(&self, other: &Self) -> std::cmp::Ordering {
+        self.total_cmp(other)
+    }
+}
+
+/// The value of rank `k` (0-based, ascending) of `v`, by selection in O(n), not by sorting;
+/// `v` is reordered. The one implementation behind every median and percentile of the crate.
+///
+/// Panics if `k >= v.len()`.
+pub fn select_rank<T: TotalOrder>(v: &mut [T], k: usize) -> T {
+    *v.select_nth_unstable_by(k, T::total_order).1
+}
+
+/// The upper median of `v` (rank n/2: the middle value, or the upper of the two), by
+/// selection; `v` is reordered. Panics on an empty slice.
+pub fn upper_median<T: TotalOrder>(v: &mut [T]) -> T {
+    let mid = v.len() / 2;
+    select_rank(v, mid)
+}
+
 /// Median (mean of the two middle values for even n); NaN for an empty slice.
 pub fn median(xs: &[f64]) -> f64 {
     if xs.is_empty() {
@@ -468,7 +501,8 @@ pub fn median(xs: &[f64]) -> f64 {
     // this runs on every pixel of the reduced image.
     let mut s = xs.to_vec();
     let m = s.len() / 2;
-    let (left, &mut upper, _) = s.select_nth_unstable_by(m, f64::total_cmp);
+    let upper = select_rank(&mut s, m);
+    let left = &s[..m];
     if xs.len() % 2 == 1 {
         upper
     } else {
@@ -1521,6 +1555,20 @@ mod tests {
                 0.5 * (sorted[m - 1] + sorted[m])
             };
             prop_assert_eq!(median(&xs).to_bits(), expected.to_bits());
+        }
+
+        /// Every rank by selection is the sorted list's element at that rank, in f32 as in f64.
+        #[test]
+        fn select_rank_is_the_sorted_lists_element(xs in proptest::collection::vec(
+            prop_oneof![-1e6f32..1e6, (0i16..5).prop_map(f32::from)], 1..60), pick in 0.0f64..1.0) {
+            let mut sorted = xs.clone();
+            sorted.sort_by(f32::total_cmp);
+            let k = ((xs.len() - 1) as f64 * pick) as usize;
+            prop_assert_eq!(select_rank(&mut xs.clone(), k).to_bits(), sorted[k].to_bits());
+            prop_assert_eq!(
+                upper_median(&mut xs.clone()).to_bits(),
+                sorted[xs.len() / 2].to_bits()
+            );
         }
 
         #[test]

@@ -1036,8 +1036,7 @@ fn running_median(x: &[f64], win: usize) -> Vec<f64> {
             let b = (i + h + 1).min(n);
             buf.clear();
             buf.extend_from_slice(&x[a..b]);
-            let m = buf.len() / 2;
-            *buf.select_nth_unstable_by(m, |p, q| p.total_cmp(q)).1
+            crate::stats::upper_median(&mut buf)
         })
         .collect()
 }

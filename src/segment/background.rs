@@ -145,12 +145,11 @@ impl Illumination {
                 for y in by * block..(by + 1) * block {
                     scratch.extend_from_slice(&img.data[y * img.width + bx * block..][..block]);
                 }
-                let mid = scratch.len() / 2;
-                let (_, m, _) = scratch.select_nth_unstable_by(mid, f32::total_cmp);
+                let m = crate::stats::upper_median(&mut scratch);
                 let cx = (bx as f64 + 0.5) * block as f64;
                 let cy = (by as f64 + 0.5) * block as f64;
                 xs.push((cx * sx - 1.0, cy * sy - 1.0));
-                vals.push(*m as f64);
+                vals.push(m as f64);
             }
         }
         let n = xs.len();
@@ -336,9 +335,7 @@ fn lmeds_inliers(design: &[Row], vals: &[f64], terms: usize) -> Vec<f64> {
             let fit: f64 = (0..terms).map(|j| design[i][j] * coef[j]).sum();
             *s = (vals[i] - fit).powi(2);
         }
-        let mut sorted = sq.clone();
-        let (_, med, _) = sorted.select_nth_unstable_by(n / 2, f64::total_cmp);
-        let med = *med;
+        let med = crate::stats::select_rank(&mut sq.clone(), n / 2);
         if best.as_ref().is_none_or(|(m, _)| med < *m) {
             best = Some((med, sq.clone()));
         }

@@ -329,8 +329,7 @@ fn percentile(values: &[f32], q: f64) -> f32 {
     }
     let mut v = values.to_vec();
     let k = ((v.len() - 1) as f64 * q) as usize;
-    let (_, x, _) = v.select_nth_unstable_by(k, f32::total_cmp);
-    *x
+    crate::stats::select_rank(&mut v, k)
 }
 
 /// Otsu's threshold (Otsu 1979) of contrast values in [0, 1.5], if the histogram is not flat.

@@ -861,9 +861,7 @@ fn strong_points(found: &[Option<rim::RimPoint>]) -> Vec<(usize, rim::RimPoint)>
     if strengths.is_empty() {
         return Vec::new();
     }
-    let mid = strengths.len() / 2;
-    let (_, median, _) = strengths.select_nth_unstable_by(mid, f32::total_cmp);
-    let floor = 0.2 * *median;
+    let floor = 0.2 * crate::stats::upper_median(&mut strengths);
     found
         .iter()
         .enumerate()

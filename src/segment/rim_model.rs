@@ -417,9 +417,7 @@ fn robust_sigma(values: impl Iterator<Item = f64>, floor: f64) -> f64 {
         return floor;
     }
     // The upper median by selection: this runs for every lobe fit, on a thousand points.
-    let mid = abs.len() / 2;
-    let (_, m, _) = abs.select_nth_unstable_by(mid, f64::total_cmp);
-    (1.4826 * *m).max(floor)
+    (1.4826 * crate::stats::upper_median(&mut abs)).max(floor)
 }
 
 /// Area enclosed by the rim, px²: the ellipse's area plus what the rim's offsets d(s) from it
