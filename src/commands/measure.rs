@@ -320,6 +320,9 @@ struct FileRecord {
 struct SideFiles {
     manifest: Option<FileRecord>,
     decisions: Option<FileRecord>,
+    /// The `--rois` file, hashed once per run (recorded among the parameters, so that
+    /// `--resume` compares it with them).
+    rois: Option<FileRecord>,
 }
 
 #[derive(Serialize)]
@@ -406,9 +409,14 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
         path: p.display().to_string(),
         sha256: crate::image_io::sha256_of_file(p).ok(),
     });
+    let rois_record = opts.manual_rois.as_ref().map(|p| FileRecord {
+        path: p.display().to_string(),
+        sha256: rois_sha256(p).ok(),
+    });
     let saved: Vec<Option<RunRow>> = if opts.resume {
         let now = Settings {
-            parameters: serde_json::to_value(parameters(opts)).expect("parameters serialise"),
+            parameters: serde_json::to_value(parameters(opts, rois_record.clone()))
+                .expect("parameters serialise"),
             manifest_sha256: manifest_record.as_ref().and_then(|m| m.sha256.clone()),
             calibration_sha256: opts.config.calibration.as_ref().map(|c| c.sha256.clone()),
             tool: format!("{} ({GIT_COMMIT})", env!("CARGO_PKG_VERSION")),
@@ -444,6 +452,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     let undecided = SideFiles {
         manifest: manifest_record.clone(),
         decisions: None,
+        rois: rois_record,
     };
     let clock = Instant::now();
     let write_outputs =
@@ -594,10 +603,7 @@ fn write_derived(
     thumbnails: std::collections::HashMap<String, crate::export::report::Thumbnail>,
     warnings: &mut Vec<String>,
 ) -> Result<(Option<String>, Option<PathBuf>), MeasureError> {
-    // A table also when only review rows have velocities: it lists them as left out.
-    let with_velocity = rows
-        .iter()
-        .any(|r| matches!(r.status, Status::Ok | Status::Review) && r.velocity_mm_s.is_some());
+    let with_velocity = has_table(rows);
     let table_markdown = if with_velocity {
         Some(super::table::write_tables(
             &opts.out_dir,
@@ -620,11 +626,16 @@ fn write_derived(
     Ok((table_markdown, report_html))
 }
 
+/// Whether the rows make a Table 3: a measured row with a velocity. A table is written also
+/// when only review rows have velocities: it lists them as left out.
+fn has_table(rows: &[Measurement]) -> bool {
+    rows.iter()
+        .any(|r| matches!(r.status, Status::Ok | Status::Review) && r.velocity_mm_s.is_some())
+}
+
 /// Whether the folder of a complete run lacks one of the files [`write_derived`] makes.
 fn derived_missing(opts: &MeasureOptions, rows: &[Measurement]) -> bool {
-    let with_velocity = rows
-        .iter()
-        .any(|r| matches!(r.status, Status::Ok | Status::Review) && r.velocity_mm_s.is_some());
+    let with_velocity = has_table(rows);
     let tables_missing = with_velocity
         && TABLE_FILES
             .iter()
@@ -750,7 +761,7 @@ fn rois_sha256(path: &Path) -> std::io::Result<String> {
 }
 
 /// The settings that shape every row, as run.json records them.
-pub(crate) fn parameters(opts: &MeasureOptions) -> Parameters {
+fn parameters(opts: &MeasureOptions, rois: Option<FileRecord>) -> Parameters {
     Parameters {
         inputs: opts
             .inputs
@@ -772,10 +783,7 @@ pub(crate) fn parameters(opts: &MeasureOptions) -> Parameters {
         backend: opts.config.backend,
         opencv_version: crate::build_info::backend_library_version(opts.config.backend),
         imagej_rois: opts.imagej_rois,
-        rois: opts.manual_rois.as_ref().map(|p| FileRecord {
-            path: p.display().to_string(),
-            sha256: rois_sha256(p).ok(),
-        }),
+        rois,
     }
 }
 
@@ -806,7 +814,7 @@ fn run_record<'a>(
         started_utc: utc(started),
         finished_utc: complete.then(|| utc(SystemTime::now())),
         elapsed_s: elapsed.as_secs_f64(),
-        parameters: parameters(opts),
+        parameters: parameters(opts, files.rois.clone()),
         manifest: files.manifest,
         decisions: files.decisions,
         calibration: opts.config.calibration.as_ref().map(|c| CalibrationRecord {
