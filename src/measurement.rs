@@ -7,9 +7,10 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 
 use crate::ellipse::Ellipse;
+use crate::segment::cracks::{self, Crack};
 
 /// The columns of `measurements.csv`, in order.
-pub const COLUMNS: [&str; 26] = [
+pub const COLUMNS: [&str; 32] = [
     "file",
     "velocity_mm_s",
     "status",
@@ -36,6 +37,12 @@ pub const COLUMNS: [&str; 26] = [
     "r2_se_mm",
     "area_se_mm2",
     "source",
+    "crack_count",
+    "crack_length_px",
+    "crack_length_mm",
+    "crack_span_px",
+    "crack_span_mm",
+    "cracks",
 ];
 
 /// Outcome of measuring one image.
@@ -159,6 +166,28 @@ pub struct Measurement {
     /// before this column read as `auto`.
     #[serde(default)]
     pub source: Source,
+    /// How many radial cracks leave the rim; empty when the search was off (`--no-cracks`),
+    /// for a manual ellipse, or without a hole.
+    #[serde(default)]
+    pub crack_count: Option<u32>,
+    /// Sum of the cracks' lengths from the rim to their tips (px); 0 with no crack.
+    #[serde(default)]
+    pub crack_length_px: Option<f64>,
+    /// [`Measurement::crack_length_px`] in mm (with a scale).
+    #[serde(default)]
+    pub crack_length_mm: Option<f64>,
+    /// The damage's largest extent through the hole, cracks and hole together (px); the major
+    /// axis 2·r1 with no crack. See [`crate::segment::cracks::span_px`].
+    #[serde(default)]
+    pub crack_span_px: Option<f64>,
+    /// [`Measurement::crack_span_px`] in mm (with a scale).
+    #[serde(default)]
+    pub crack_span_mm: Option<f64>,
+    /// Every crack: `x0 y0 x1 y1 length_px width_px` (start on the rim, tip, length, mean
+    /// width), `;` between cracks; see [`crate::segment::cracks::encode`]. `cracks.csv` lists
+    /// them one per line.
+    #[serde(default)]
+    pub cracks: String,
 }
 
 impl Measurement {
@@ -191,6 +220,12 @@ impl Measurement {
             r2_se_mm: None,
             area_se_mm2: None,
             source: Source::Auto,
+            crack_count: None,
+            crack_length_px: None,
+            crack_length_mm: None,
+            crack_span_px: None,
+            crack_span_mm: None,
+            cracks: String::new(),
         }
     }
 
@@ -264,6 +299,23 @@ impl Measurement {
         self.area_se_mm2 = Some(area_px2 / (s * s) * rel);
     }
 
+    /// Fill the crack columns from the cracks found around `hole`.
+    pub fn set_cracks(&mut self, hole: &Ellipse, found: &[Crack], px_per_mm: Option<f64>) {
+        let length_px = cracks::total_length_px(found);
+        let span_px = cracks::span_px(hole, found);
+        self.crack_count = Some(found.len() as u32);
+        self.crack_length_px = Some(length_px);
+        self.crack_span_px = Some(span_px);
+        self.crack_length_mm = px_per_mm.map(|s| length_px / s);
+        self.crack_span_mm = px_per_mm.map(|s| span_px / s);
+        self.cracks = cracks::encode(found);
+    }
+
+    /// The row's cracks, from its `cracks` column.
+    pub fn crack_list(&self) -> Result<Vec<Crack>, cracks::CrackCellError> {
+        cracks::decode(&self.cracks)
+    }
+
     /// The relative standard error of the area from the rim evidence alone, in %.
     pub fn area_se_pct(&self) -> Option<f64> {
         Some(100.0 * self.area_se_px2? / (std::f64::consts::PI * self.r1_px? * self.r2_px?))
@@ -300,7 +352,7 @@ mod tests {
         assert_eq!(header, COLUMNS.join(","));
         assert_eq!(
             text.lines().nth(1).unwrap(),
-            "a.jpg,,no_hole,,,,,,,,,,,,,,,,,,,,,,,auto"
+            "a.jpg,,no_hole,,,,,,,,,,,,,,,,,,,,,,,auto,,,,,,"
         );
     }
 
@@ -329,6 +381,36 @@ mod tests {
         assert!((m.area_se_mm2.unwrap() / want - 1.0).abs() < 1e-12);
         let want = 2.0 * (0.3f64 / 200.0).hypot(0.01);
         assert!((m.r1_se_mm.unwrap() / want - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn crack_columns_sum_the_lengths_and_convert_with_the_scale() {
+        let hole = Ellipse::new(0.0, 0.0, 100.0, 60.0, 0.0);
+        let found = [
+            Crack {
+                start_px: (100.0, 0.0),
+                tip_px: (160.0, 0.0),
+                length_px: 62.0,
+                width_px: 2.0,
+            },
+            Crack {
+                start_px: (-100.0, 0.0),
+                tip_px: (-130.0, 0.0),
+                length_px: 30.0,
+                width_px: 1.0,
+            },
+        ];
+        let mut m = Measurement::empty("a.jpg", None, Status::Ok);
+        m.set_cracks(&hole, &found, Some(100.0));
+        assert_eq!(m.crack_count, Some(2));
+        assert_eq!(m.crack_length_px, Some(92.0));
+        assert!((m.crack_length_mm.unwrap() - 0.92).abs() < 1e-12);
+        assert!((m.crack_span_mm.unwrap() - 2.9).abs() < 1e-12);
+        assert_eq!(m.crack_list().unwrap(), found);
+        m.set_cracks(&hole, &[], None);
+        assert_eq!((m.crack_count, m.crack_length_px), (Some(0), Some(0.0)));
+        assert_eq!((m.crack_span_px, m.crack_span_mm), (Some(200.0), None));
+        assert_eq!(m.cracks, "");
     }
 
     #[test]

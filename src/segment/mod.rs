@@ -12,6 +12,7 @@
 
 pub mod background;
 pub mod candidates;
+pub mod cracks;
 pub mod labelling;
 pub mod morphology;
 pub mod rim;
