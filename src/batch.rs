@@ -568,6 +568,9 @@ pub struct MeasureConfig {
     /// A hole whose area has a relative standard error (from the rim evidence) above this, in
     /// %, is put to `review`.
     pub max_area_se_pct: f64,
+    /// Look for radial cracks around each measured hole (`--no-cracks` turns it off; the crack
+    /// columns are then empty).
+    pub cracks: bool,
     /// Make each decoded frame's thumbnail for the review page (`report.html`), which the run
     /// then writes. Not a setting of the rows: run.json does not record it.
     pub report: bool,
@@ -604,6 +607,7 @@ impl Default for MeasureConfig {
             zoom: None,
             backend: crate::backend::BackendKind::default(),
             max_area_se_pct: DEFAULT_MAX_AREA_SE_PCT,
+            cracks: true,
             report: false,
             manual: HashMap::new(),
         }
@@ -754,6 +758,7 @@ impl ManualEllipse {
             rim_evidence: 0.0,
             uncertainty: Default::default(),
             rival: None,
+            cracks: Vec::new(),
         }
     }
 }
@@ -792,7 +797,11 @@ pub fn measure_image(
         .backend()
         .and_then(|backend| backend.find_hole(grey, &seg));
     match found {
-        Ok(Detection::Found(fit)) => {
+        Ok(Detection::Found(mut fit)) => {
+            if cfg.cracks {
+                fit.cracks = segment::find_cracks(grey, &fit);
+                row.set_cracks(&fit.ellipse, &fit.cracks, px_per_mm);
+            }
             row.set_ellipse(&fit.ellipse, px_per_mm);
             row.fit_rms_px = Some(fit.fit_rms_px);
             row.rim_coverage = Some(fit.rim_coverage);
@@ -850,6 +859,9 @@ fn overlay_text(row: &Measurement) -> Vec<String> {
             if let Some(se) = row.area_se_pct() {
                 lines.push(format!("area SE {se:.2} %"));
             }
+            if let Some(line) = crack_text(row) {
+                lines.push(line);
+            }
             if row.status == Status::Review {
                 lines.push(format!("review: {}", row.message));
             }
@@ -857,6 +869,19 @@ fn overlay_text(row: &Measurement) -> Vec<String> {
         _ => lines.push(format!("{}: {}", row.status, row.message)),
     }
     lines
+}
+
+/// The overlay's line on the cracks: how many, their total length and the span.
+fn crack_text(row: &Measurement) -> Option<String> {
+    let n = row.crack_count?;
+    Some(match (row.crack_length_mm, row.crack_span_mm) {
+        (Some(l), Some(s)) => format!("cracks {n}  length {l:.3} mm  span {s:.3} mm"),
+        _ => format!(
+            "cracks {n}  length {:.1} px  span {:.1} px",
+            row.crack_length_px.unwrap_or(0.0),
+            row.crack_span_px.unwrap_or(0.0)
+        ),
+    })
 }
 
 /// What a finished file leaves for the run record.

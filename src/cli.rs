@@ -442,6 +442,9 @@ pub struct MeasureArgs {
     /// accept/reject buttons); `orifice report DIR` can write it later.
     #[arg(long)]
     pub no_report: bool,
+    /// Do not look for radial cracks around the holes: the crack columns stay empty.
+    #[arg(long)]
+    pub no_cracks: bool,
 }
 
 /// What `--imagej-rois` writes per frame.
@@ -666,6 +669,7 @@ impl MeasureArgs {
                 zoom: self.zoom,
                 backend,
                 max_area_se_pct: self.max_area_se_pct,
+                cracks: !self.no_cracks,
                 report: !self.no_report,
                 manual: Default::default(),
             },

@@ -433,6 +433,7 @@ fn measure(best: &Candidate, cands: &[Candidate], roi: Roi, opts: &SegmentOption
         rim_evidence: 0.0,
         uncertainty: contour_uncertainty(&e, &best.points),
         rival: None,
+        cracks: Vec::new(),
     })
 }
 

@@ -515,6 +515,14 @@ pub fn median(xs: &[f64]) -> f64 {
     }
 }
 
+/// Robust standard deviation: 1.4826 × the median absolute deviation from the median, which is
+/// the SD for Gaussian scatter and ignores a minority of outliers. NaN for an empty slice.
+pub fn mad_sigma(xs: &[f64]) -> f64 {
+    let m = median(xs);
+    let deviations: Vec<f64> = xs.iter().map(|x| (x - m).abs()).collect();
+    1.4826 * median(&deviations)
+}
+
 // ---------------------------------------------------------------------------------------------
 // Special functions
 // ---------------------------------------------------------------------------------------------
@@ -1120,6 +1128,33 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
     use serde_json::Value;
+
+    #[test]
+    fn mad_sigma_is_the_sd_of_gaussian_scatter_and_ignores_outliers() {
+        // Quantiles of a unit Gaussian at (k + 0.5)/n: their MAD-SD is 1 to within the grid.
+        let n = 2001;
+        let mut xs: Vec<f64> = (0..n)
+            .map(|k| normal_quantile_for_test((k as f64 + 0.5) / n as f64))
+            .collect();
+        assert!((mad_sigma(&xs) - 1.0).abs() < 0.01, "{}", mad_sigma(&xs));
+        xs.extend([1e6; 100]);
+        assert!((mad_sigma(&xs) - 1.0).abs() < 0.1);
+        assert!(mad_sigma(&[]).is_nan());
+    }
+
+    /// The Gaussian quantile by bisection of [`normal_cdf`].
+    fn normal_quantile_for_test(p: f64) -> f64 {
+        let (mut lo, mut hi) = (-10.0, 10.0);
+        for _ in 0..100 {
+            let mid = 0.5 * (lo + hi);
+            if normal_cdf(mid) < p {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        0.5 * (lo + hi)
+    }
 
     fn reference() -> Value {
         serde_json::from_str(include_str!("../tests/fixtures/stats_reference.json")).unwrap()

@@ -12,7 +12,8 @@ use std::path::{Path, PathBuf};
 
 const HEADER: &str = "file,velocity_mm_s,status,center_x_px,center_y_px,r1_px,r2_px,angle_deg,\
 px_per_mm,r1_mm,r2_mm,area_mm2,fit_rms_px,rim_coverage,flags,message,area_rim_px2,area_rim_mm2,\
-irregularity_pct,r1_se_px,r2_se_px,area_se_px2,r1_se_mm,r2_se_mm,area_se_mm2,source";
+irregularity_pct,r1_se_px,r2_se_px,area_se_px2,r1_se_mm,r2_se_mm,area_se_mm2,source,\
+crack_count,crack_length_px,crack_length_mm,crack_span_px,crack_span_mm,cracks";
 
 type Row = BTreeMap<String, String>;
 
@@ -342,11 +343,12 @@ fn measures_the_samples_with_their_manifest() {
         assert_eq!(rec["status"], "ok");
     }
 
-    // Nothing else in the output folder but the tables of a run with velocities and the
-    // review page: no temporary files, no overlays unasked.
+    // Nothing else in the output folder but the tables of a run with velocities, the cracks
+    // and the review page: no temporary files, no overlays unasked.
     assert_eq!(
         files_under(&out),
         [
+            "cracks.csv",
             "measurements.csv",
             "report.html",
             "run.json",
@@ -410,6 +412,7 @@ fn overlays_mirror_the_inputs_and_show_the_fitted_ellipse() {
         .collect();
     expected.extend(
         [
+            "cracks.csv",
             "measurements.csv",
             "report.html",
             "run.json",
@@ -736,6 +739,7 @@ fn overwrite_removes_the_previous_runs_files_and_only_those() {
     assert_eq!(
         files_under(&out),
         [
+            "cracks.csv",
             "measurements.csv",
             "notes.txt",
             "run.json",
@@ -749,7 +753,7 @@ fn overwrite_removes_the_previous_runs_files_and_only_those() {
     assert_eq!(o.code, 0, "{}", o.stderr);
     assert_eq!(
         files_under(&out),
-        ["measurements.csv", "notes.txt", "run.json"],
+        ["cracks.csv", "measurements.csv", "notes.txt", "run.json"],
         "the old tables go even when the new run writes none"
     );
     assert_eq!(
@@ -1832,4 +1836,80 @@ fn fit_with_the_opencv_methods_recovers_an_exact_ellipse() {
         );
         assert_eq!(json["n_points"], 40);
     }
+}
+
+/// A 320×320 frame: a dark elliptic hole and one wedge-shaped crack of `crack_px` beyond the rim
+/// along +x, 4×4 supersampled.
+fn cracked_frame(path: &Path, crack_px: f64) {
+    let (cx, cy, a, b) = (150.0, 160.0, 80.0, 65.0);
+    let img = image::GrayImage::from_fn(320, 320, |x, y| {
+        let mut acc = 0.0;
+        for i in 0..4 {
+            for j in 0..4 {
+                let sx = x as f64 - 0.375 + 0.25 * i as f64;
+                let sy = y as f64 - 0.375 + 0.25 * j as f64;
+                let in_hole = ((sx - cx) / a).powi(2) + ((sy - cy) / b).powi(2) < 1.0;
+                // The wedge: 6 px wide at the rim (x = cx + a), none at its tip.
+                let f = (sx - (cx + a)) / crack_px;
+                let in_crack = (-0.05..1.0).contains(&f) && (sy - cy).abs() < 3.0 * (1.0 - f);
+                acc += if in_hole || in_crack { 40.0 } else { 190.0 };
+            }
+        }
+        image::Luma([(acc / 16.0) as u8])
+    });
+    img.save(path).unwrap();
+}
+
+#[test]
+fn measure_finds_a_crack_writes_cracks_csv_and_no_cracks_turns_it_off() {
+    let tmp = tempfile::tempdir().unwrap();
+    let photos = tmp.path().join("photos");
+    std::fs::create_dir(&photos).unwrap();
+    cracked_frame(&photos.join("hole.png"), 50.0);
+    let out = tmp.path().join("out");
+    let o = measure(&[
+        s(&photos),
+        "--scale",
+        "100",
+        "--no-report",
+        "--out",
+        s(&out),
+    ]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let rows = rows_of(&out);
+    assert_eq!(rows[0]["status"], "ok");
+    assert_eq!(rows[0]["crack_count"], "1", "{:?}", rows[0]);
+    let length_mm: f64 = rows[0]["crack_length_mm"].parse().unwrap();
+    assert!((length_mm - 0.5).abs() < 0.025, "{length_mm}");
+    // The span: from the tip at x = 280 to the far side of the hole at x = 70.
+    let span_mm: f64 = rows[0]["crack_span_mm"].parse().unwrap();
+    assert!((span_mm - 2.1).abs() < 0.05, "{span_mm}");
+    let (header, cracks) = read_csv(&out.join("cracks.csv"));
+    assert_eq!(header.split(',').next(), Some("file"));
+    assert_eq!(cracks.len(), 1);
+    assert_eq!(cracks[0]["file"], "hole.png");
+    let direction: f64 = cracks[0]["direction_deg"].parse().unwrap();
+    assert!(direction.min(360.0 - direction) < 3.0, "{direction}");
+    let start_x: f64 = cracks[0]["start_x_px"].parse().unwrap();
+    assert!((start_x - 230.0).abs() < 2.0, "{start_x}");
+
+    let off = tmp.path().join("off");
+    let o = measure(&[
+        s(&photos),
+        "--scale",
+        "100",
+        "--no-report",
+        "--no-cracks",
+        "--out",
+        s(&off),
+    ]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let rows_off = rows_of(&off);
+    assert_eq!(rows_off[0]["crack_count"], "");
+    assert_eq!(rows_off[0]["cracks"], "");
+    assert_eq!(
+        rows_off[0]["area_mm2"], rows[0]["area_mm2"],
+        "the search leaves the hole alone"
+    );
+    assert!(!off.join("cracks.csv").exists());
 }

@@ -343,7 +343,7 @@ fn measure_takes_a_persons_rois_for_the_frames_they_name() {
         .lines()
         .next()
         .unwrap()
-        .ends_with(",area_se_mm2,source"));
+        .contains(",area_se_mm2,source,"));
     let record: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
     let rois = &record["parameters"]["rois"];

@@ -286,6 +286,8 @@ pub(crate) struct Parameters {
     jobs: usize,
     /// Holes with a larger relative area SE (%) are put to `review`.
     max_area_se_pct: f64,
+    /// Whether the crack search ran (`--no-cracks` turns it off).
+    cracks: bool,
     /// Who decoded and measured the frames (`rust` or `opencv`).
     backend: crate::backend::BackendKind,
     /// The OpenCV library's version, when it did.
@@ -617,6 +619,9 @@ fn write_derived(
     if opts.imagej_rois.is_some() {
         write_roi_set(&opts.out_dir.join(ROI_DIR), rows)?;
     }
+    if opts.config.cracks {
+        write_cracks(&opts.out_dir, rows, warnings)?;
+    }
     let mut report_html = None;
     if opts.config.report {
         let written = super::report::write_report(&opts.out_dir, thumbnails)?;
@@ -624,6 +629,23 @@ fn write_derived(
         report_html = Some(written.path);
     }
     Ok((table_markdown, report_html))
+}
+
+/// `cracks.csv`: every crack of the rows, one per line. A row whose cell does not read (only a
+/// hand-edited file could have one) is a warning, not a lost run.
+fn write_cracks(
+    out_dir: &std::path::Path,
+    rows: &[Measurement],
+    warnings: &mut Vec<String>,
+) -> Result<(), MeasureError> {
+    match crate::export::cracks_csv(rows) {
+        Ok(bytes) => {
+            let path = out_dir.join(crate::export::CRACKS_FILE);
+            crate::export::write_atomic(&path, |w| std::io::Write::write_all(w, &bytes))?;
+        }
+        Err(e) => warnings.push(format!("cracks.csv not written: {e}")),
+    }
+    Ok(())
 }
 
 /// Whether the rows make a Table 3: a measured row with a velocity. A table is written also
@@ -644,7 +666,9 @@ fn derived_missing(opts: &MeasureOptions, rows: &[Measurement]) -> bool {
         opts.config.report && !opts.out_dir.join(super::report::REPORT_FILE).is_file();
     let rois_missing =
         opts.imagej_rois.is_some() && !opts.out_dir.join(ROI_DIR).join(ROI_SET_FILE).is_file();
-    tables_missing || report_missing || rois_missing
+    let cracks_missing =
+        opts.config.cracks && !opts.out_dir.join(crate::export::CRACKS_FILE).is_file();
+    tables_missing || report_missing || rois_missing || cracks_missing
 }
 
 /// The report of a `--resume` that found its run complete and unchanged: the folder already
@@ -780,6 +804,7 @@ fn parameters(opts: &MeasureOptions, rois: Option<FileRecord>) -> Parameters {
         overlays: opts.config.overlays,
         jobs: opts.jobs,
         max_area_se_pct: opts.config.max_area_se_pct,
+        cracks: opts.config.cracks,
         backend: opts.config.backend,
         opencv_version: crate::build_info::backend_library_version(opts.config.backend),
         imagej_rois: opts.imagej_rois,

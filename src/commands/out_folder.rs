@@ -52,8 +52,9 @@ pub enum OutFolderError {
 /// The files every measure run may write at the top of its output folder besides
 /// [`RUN_RECORD_FILE`] (which an overwrite removes last, so a folder whose cleaning failed
 /// half-way is still recognised as a run).
-pub const RUN_FILES: [&str; 5] = [
+pub const RUN_FILES: [&str; 6] = [
     MEASUREMENTS_FILE,
+    crate::export::CRACKS_FILE,
     TABLE_FILES[0],
     TABLE_FILES[1],
     TABLE_FILES[2],

@@ -113,6 +113,121 @@ pub fn measurements_csv(rows: &[Measurement]) -> Vec<u8> {
     w.into_inner().expect("writing to memory cannot fail")
 }
 
+/// The name of the per-crack table a `measure` run writes beside `measurements.csv`.
+pub const CRACKS_FILE: &str = "cracks.csv";
+
+/// One crack as `cracks.csv` lists it: the rows' `cracks` cells, one crack per line, with the
+/// millimetre and direction columns worked out.
+#[derive(Debug, serde::Serialize)]
+struct CrackLine<'a> {
+    file: &'a str,
+    velocity_mm_s: Option<f64>,
+    /// 1-based, in the order of the row's cell.
+    crack: usize,
+    start_x_px: f64,
+    start_y_px: f64,
+    tip_x_px: f64,
+    tip_y_px: f64,
+    length_px: f64,
+    length_mm: Option<f64>,
+    direction_deg: f64,
+    width_px: f64,
+    width_mm: Option<f64>,
+}
+
+/// The columns of `cracks.csv`.
+pub const CRACK_COLUMNS: [&str; 12] = [
+    "file",
+    "velocity_mm_s",
+    "crack",
+    "start_x_px",
+    "start_y_px",
+    "tip_x_px",
+    "tip_y_px",
+    "length_px",
+    "length_mm",
+    "direction_deg",
+    "width_px",
+    "width_mm",
+];
+
+/// Serialise every crack of the rows as `cracks.csv`; an error names the row whose `cracks`
+/// cell does not read.
+pub fn cracks_csv(rows: &[Measurement]) -> Result<Vec<u8>, String> {
+    // The header is written once, also for a run without cracks; serialize must not add its own.
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
+    w.write_record(CRACK_COLUMNS)
+        .expect("writing to memory cannot fail");
+    for r in rows {
+        let cracks = r
+            .crack_list()
+            .map_err(|e| format!("{}: cracks column: {e}", r.file))?;
+        for (k, c) in cracks.iter().enumerate() {
+            let mm = |px: f64| r.px_per_mm.map(|s| px / s);
+            w.serialize(CrackLine {
+                file: &r.file,
+                velocity_mm_s: r.velocity_mm_s,
+                crack: k + 1,
+                start_x_px: c.start_px.0,
+                start_y_px: c.start_px.1,
+                tip_x_px: c.tip_px.0,
+                tip_y_px: c.tip_px.1,
+                length_px: c.length_px,
+                length_mm: mm(c.length_px),
+                direction_deg: c.direction_deg(),
+                width_px: c.width_px,
+                width_mm: mm(c.width_px),
+            })
+            .expect("writing to memory cannot fail");
+        }
+    }
+    w.flush().expect("writing to memory cannot fail");
+    Ok(w.into_inner().expect("writing to memory cannot fail"))
+}
+
+#[cfg(test)]
+mod crack_csv_tests {
+    use super::*;
+    use crate::measurement::Status;
+    use crate::segment::cracks::Crack;
+
+    #[test]
+    fn cracks_csv_has_one_header_and_a_line_per_crack_in_mm_with_a_scale() {
+        let hole = crate::ellipse::Ellipse::new(0.0, 0.0, 100.0, 60.0, 0.0);
+        let crack = |x0: f64, x1: f64| Crack {
+            start_px: (x0, 0.0),
+            tip_px: (x1, 0.0),
+            length_px: (x1 - x0).abs(),
+            width_px: 2.0,
+        };
+        let mut a = Measurement::empty("a.jpg", Some(4.0), Status::Ok);
+        a.px_per_mm = Some(100.0);
+        a.set_cracks(
+            &hole,
+            &[crack(100.0, 150.0), crack(-100.0, -120.0)],
+            Some(100.0),
+        );
+        let mut b = Measurement::empty("b.jpg", None, Status::Ok);
+        b.set_cracks(&hole, &[], None);
+        let text = String::from_utf8(cracks_csv(&[a, b]).unwrap()).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], CRACK_COLUMNS.join(","));
+        assert_eq!(lines.len(), 3, "{text}");
+        assert_eq!(
+            lines[1],
+            "a.jpg,4.0,1,100.0,0.0,150.0,0.0,50.0,0.5,0.0,2.0,0.02"
+        );
+        assert!(lines[2].starts_with("a.jpg,4.0,2,") && lines[2].contains(",180.0,"));
+        let mut bad = Measurement::empty("c.jpg", None, Status::Ok);
+        bad.cracks = "1 2 3".into();
+        assert!(cracks_csv(&[bad])
+            .unwrap_err()
+            .starts_with("c.jpg: cracks column"));
+    }
+}
+
 /// Write `measurements.csv` atomically.
 pub fn write_measurements(path: &Path, rows: &[Measurement]) -> Result<(), WriteError> {
     let bytes = measurements_csv(rows);

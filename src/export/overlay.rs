@@ -20,6 +20,8 @@ const MINOR: Rgb<u8> = Rgb([0, 200, 255]);
 const MISSING: Rgb<u8> = Rgb([255, 0, 255]);
 /// A rival hole's ellipse.
 const RIVAL: Rgb<u8> = Rgb([0, 255, 255]);
+/// A crack, from where it leaves the rim to its tip.
+const CRACK: Rgb<u8> = Rgb([170, 0, 255]);
 
 /// A frame whose shorter side is below this is enlarged for its overlay (by a whole factor, each
 /// pixel a block), so that the ellipse, the rim points and the text can be told apart on a crop
@@ -35,7 +37,8 @@ const MAX_LABEL_SHARE: f32 = 0.25;
 
 /// Draw the fitted ellipse (yellow, magenta where no rim point supports it: extrapolated), accepted
 /// (green) and rejected (red) rim points, the centre, the major (orange) and minor (blue)
-/// semi-axes, a rival hole's ellipse (cyan), and the text lines top left.
+/// semi-axes, a rival hole's ellipse (cyan), each crack from the rim to its tip (violet, a dot
+/// at the tip), and the text lines top left.
 ///
 /// A frame with a side below [`MIN_OVERLAY_SIDE_PX`] is drawn enlarged (see [`enlargement`]),
 /// and a text that would cover more than [`MAX_LABEL_SHARE`] of the picture goes into a band
@@ -74,6 +77,10 @@ pub fn render(base: &RgbImage, fit: Option<&HoleFit>, lines: &[String]) -> RgbIm
         }
         if let Some(r) = &fit.rival {
             draw_ellipse(&mut img, &r.ellipse, thick, RIVAL);
+        }
+        for c in &fit.cracks {
+            thick_line(&mut img, c.start_px, c.tip_px, thick, CRACK);
+            dot(&mut img, c.tip_px.0, c.tip_px.1, 2 * thick, CRACK);
         }
         let centre = (e.center_x_px, e.center_y_px);
         let (s, c) = e.angle_rad.sin_cos();
@@ -133,6 +140,12 @@ fn scaled(fit: &HoleFit, k: u32) -> HoleFit {
     for p in &mut fit.rim {
         p.point.x = to(p.point.x);
         p.point.y = to(p.point.y);
+    }
+    for c in &mut fit.cracks {
+        c.start_px = (to(c.start_px.0), to(c.start_px.1));
+        c.tip_px = (to(c.tip_px.0), to(c.tip_px.1));
+        c.length_px *= k;
+        c.width_px *= k;
     }
     fit
 }
@@ -295,6 +308,7 @@ mod tests {
             rim_evidence: 1.0,
             uncertainty: Default::default(),
             rival: None,
+            cracks: Vec::new(),
             flags: vec![],
             polarity: Polarity::Dark,
             rim: vec![

@@ -862,7 +862,7 @@ fn card(s: &mut String, i: usize, r: &Measurement, input: &ReportInput) {
                     "<svg viewBox=\"-0.5 -0.5 {} {}\" preserveAspectRatio=\"none\" \
                      aria-hidden=\"true\"><ellipse cx=\"{:.2}\" cy=\"{:.2}\" rx=\"{:.2}\" \
                      ry=\"{:.2}\" transform=\"rotate({:.2} {:.2} {:.2})\" \
-                     stroke-width=\"{:.2}\"/></svg>",
+                     stroke-width=\"{:.2}\"/>",
                     t.width as f64 * f,
                     t.height as f64 * f,
                     e.center_x_px,
@@ -874,6 +874,21 @@ fn card(s: &mut String, i: usize, r: &Measurement, input: &ReportInput) {
                     e.center_y_px,
                     1.5 * f
                 );
+                // A cell this run did not write could fail to read: its cracks are then not
+                // drawn, and the row's own columns still say how many there are.
+                for c in r.crack_list().unwrap_or_default() {
+                    let _ = write!(
+                        s,
+                        "<line class=\"crack\" x1=\"{:.2}\" y1=\"{:.2}\" x2=\"{:.2}\" \
+                         y2=\"{:.2}\" stroke-width=\"{:.2}\"/>",
+                        c.start_px.0,
+                        c.start_px.1,
+                        c.tip_px.0,
+                        c.tip_px.1,
+                        1.5 * f
+                    );
+                }
+                let _ = write!(s, "</svg>");
             }
             let _ = writeln!(s, "</div>");
         }
@@ -927,6 +942,7 @@ fn card(s: &mut String, i: usize, r: &Measurement, input: &ReportInput) {
             .map(|c| format!("{:.0} %", 100.0 * c))
             .unwrap_or_default(),
     );
+    item("cracks", crack_text(r));
     item("flags", escape(&r.flags.replace(';', ", ")));
     item("message", escape(&r.message));
     let _ = writeln!(s, "</dl>");
@@ -950,6 +966,21 @@ fn card(s: &mut String, i: usize, r: &Measurement, input: &ReportInput) {
             " disabled title=\"only a measured hole (ok or review) can be accepted\""
         }
     );
+}
+
+/// A card's line on the cracks: their number, total length and the span, in mm with a scale.
+fn crack_text(r: &Measurement) -> String {
+    let Some(n) = r.crack_count else {
+        return String::new();
+    };
+    match (r.crack_length_mm, r.crack_span_mm) {
+        (Some(l), Some(s)) => format!("{n}, total {l:.3} mm, span {s:.3} mm"),
+        _ => format!(
+            "{n}, total {} px, span {} px",
+            num(r.crack_length_px, 1),
+            num(r.crack_span_px, 1)
+        ),
+    }
 }
 
 #[cfg(test)]

@@ -140,7 +140,8 @@ fn decode_one(index: usize, part: &str) -> Result<Crack, CrackCellError> {
 
 /// Sum of the cracks' lengths (px).
 pub fn total_length_px(cracks: &[Crack]) -> f64 {
-    cracks.iter().map(|c| c.length_px).sum()
+    // A fold from +0, not `sum`, whose empty sum is −0 and would print as "-0".
+    cracks.iter().fold(0.0, |acc, c| acc + c.length_px)
 }
 
 /// Points on the ellipse used to find its farthest point from a crack tip.
@@ -254,7 +255,10 @@ mod tests {
         // A long one does: from its tip to the farthest point of the hole.
         let long = [crack((0.0, 60.0), (0.0, 240.0))];
         let s = span_px(&hole, &long);
-        assert!((s - far(&hole, (0.0, 240.0))).abs() < 0.05 && s > 299.0, "{s}");
+        assert!(
+            (s - far(&hole, (0.0, 240.0))).abs() < 0.05 && s > 299.0,
+            "{s}"
+        );
         // Two cracks along the major axis: tip to tip.
         let two = [
             crack((100.0, 0.0), (160.0, 0.0)),

@@ -12,6 +12,8 @@
 
 pub mod background;
 pub mod candidates;
+pub(crate) mod crack_search;
+pub use crack_search::find_cracks;
 pub mod cracks;
 pub mod labelling;
 pub mod morphology;
@@ -166,6 +168,9 @@ pub struct HoleFit {
     pub uncertainty: Uncertainty,
     /// A distinct hole, elsewhere in the frame, whose rim is nearly as convincing.
     pub rival: Option<Rival>,
+    /// The radial cracks leaving the rim: filled by `measure`'s crack search
+    /// ([`find_cracks`]) after the hole is measured, empty until then or when it is off.
+    pub cracks: Vec<cracks::Crack>,
 }
 
 /// A second hole whose rim was confirmed as well: which of the two is the insertion is for a
@@ -277,6 +282,8 @@ pub struct Uncertainty {
 }
 
 /// The outcome of looking for a hole.
+// One per frame, moved once: boxing the fit would buy nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum Detection {
     /// A hole was measured.
@@ -797,6 +804,7 @@ fn refine<P: GreyPixel>(
         rim_evidence,
         uncertainty,
         rival: None,
+        cracks: Vec::new(),
     })
 }
 
@@ -805,7 +813,7 @@ fn refine<P: GreyPixel>(
 /// C/(σ√(2π)), so σ = C/(√(2π)·slope), with C the difference of the levels either side; the
 /// median over the points. The rim search's own smoothing, interpolation and difference
 /// stencil ([`rim::SEARCH_BLUR_VARIANCE_PX2`]) are taken out in quadrature.
-fn blur_px<'a>(points: impl Iterator<Item = &'a rim::RimPoint>) -> f64 {
+pub(crate) fn blur_px<'a>(points: impl Iterator<Item = &'a rim::RimPoint>) -> f64 {
     let widths: Vec<f64> = points
         .filter(|p| p.strength > 0.0)
         .map(|p| {
@@ -982,6 +990,7 @@ mod tests {
                 area_se_px2: 0.001 * ellipse.area_px2(),
             },
             rival: None,
+            cracks: Vec::new(),
         };
         assert!(review_reasons(&clean, 1.0).is_empty());
         let doubtful = HoleFit {

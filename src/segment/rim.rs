@@ -236,7 +236,7 @@ fn in_bounds(x: f64, y: f64, (bx0, by0, bx1, by1): (f64, f64, f64, f64)) -> bool
 /// Bilinear sample at a point known to be inside the image with x, y ≥ 0 (clamped to the last
 /// pixel pair beyond it).
 #[inline]
-fn bilinear<P: GreyPixel>(gray: &GreyImage<P>, x: f64, y: f64) -> f32 {
+pub(crate) fn bilinear<P: GreyPixel>(gray: &GreyImage<P>, x: f64, y: f64) -> f32 {
     let w = gray.width() as usize;
     let h = gray.height() as usize;
     // Truncation is the floor: callers keep x and y non-negative.

@@ -1,0 +1,936 @@
+//! Finding the radial cracks that leave a measured hole's rim.
+//!
+//! A crack is a thin tear that starts at the rim, runs out into the tissue roughly along the
+//! rim's normal, and ends there, darker than the tissue because it opens towards the hole. The
+//! search follows that definition step by step, each step on the grey levels themselves:
+//!
+//! 1. **Seeds.** The grey levels are read on a ring just outside the located rim (it follows
+//!    the rim's own lobes, not only the ellipse), one sample per pixel of perimeter. A crack
+//!    crosses that ring as a narrow valley, darker than the tissue on both sides; the tissue's
+//!    level is a running median along the ring and the noise its robust scatter about it.
+//! 2. **Tracing.** From each seed the valley is followed outwards one pixel at a time: a
+//!    profile across the path finds the valley's bottom to sub-pixel precision, and its depth is
+//!    measured against the tissue on both sides of it at that point, so shading does not matter.
+//!    The path may curve, but not turn back or run along the rim.
+//! 3. **The tip.** Cracks taper: their blurred depth falls towards the tip, and a fixed depth
+//!    threshold would end each one early by a share of its length. The tip is where a line
+//!    through the falling depth reaches zero, or, for a blunt end that the blur alone rounds
+//!    off, where the depth halves.
+//! 4. **What is not a crack.** A valley that continues inside the hole is a hair lying across
+//!    the rim; one that runs on for more than a hole's radius is a hair or a furrow; one that
+//!    runs along the rim is a wrinkle; a shallow one (less than [`MIN_DEPTH_FRACTION`] of the
+//!    hole's contrast) is a skin furrow, which the tissue has everywhere.
+//!
+//! Every length scales with the edge's optical blur and the hole's size; depths are in units
+//! of the hole's contrast and the image's own noise.
+
+use super::cracks::Crack;
+use super::{HoleFit, Polarity};
+use crate::ellipse::Ellipse;
+use crate::image_io::{Grey, GreyImage, GreyPixel};
+
+/// A seed or a step is a valley when it is at least this many noise SDs deep…
+const NOISE_SIGMAS: f64 = 4.0;
+/// … and a crack's depth where it leaves the rim is at least this fraction of the hole's
+/// contrast (tissue minus hole): the tissue's own furrows are shallower.
+pub const MIN_DEPTH_FRACTION: f64 = 0.12;
+/// A traced step still belongs to the crack while it is at least this fraction of the crack's
+/// depth at the rim deep: the tail of a tapering crack is followed down to a fifth.
+const TRACK_FRACTION: f64 = 0.2;
+/// Consecutive failed steps that end a trace (px).
+const MAX_GAP_STEPS: usize = 3;
+/// Length of one tracing step (px).
+const STEP_PX: f64 = 1.0;
+/// The valley's bottom may move sideways by at most this much per step (px): a crack curves
+/// gently.
+const MAX_LATERAL_PX: f64 = 1.5;
+/// A crack's overall direction is within this angle of the rim's normal where it starts (°).
+const MAX_OBLIQUITY_DEG: f64 = 55.0;
+/// Longer than this multiple of the hole's semi-major axis, a dark line is a hair or a furrow
+/// that passes the rim, not a crack that ends in the tissue.
+const MAX_LENGTH_R1: f64 = 1.2;
+/// The shortest crack reported, in units of the edge blur σ (and never under 5 px): shorter
+/// valleys are notches of the rim.
+const MIN_LENGTH_BLURS: f64 = 3.0;
+const MIN_LENGTH_PX: f64 = 5.0;
+/// The widest valley on the seed ring that can be a crack (px, plus 3 blur σ); wider dark
+/// stretches are lobes of the hole, flaps or shadows.
+const MAX_SEED_WIDTH_PX: f64 = 14.0;
+/// Half-window of the running median that gives the tissue's level along the seed ring (px).
+const TISSUE_WINDOW_PX: usize = 30;
+/// Seeds closer than this along the ring are one crack (px).
+const SEED_SEPARATION_PX: f64 = 6.0;
+
+/// Find the cracks that leave the rim of `fit` in the frame it was measured on.
+pub fn find_cracks(grey: &Grey, fit: &HoleFit) -> Vec<Crack> {
+    match grey {
+        Grey::U8(g) => find(g, fit),
+        Grey::U16(g) => find(g, fit),
+        Grey::F32(g) => find(g, fit),
+    }
+}
+
+/// The frame as the search reads it: grey levels with the hole dark, whatever the light.
+struct View<'a, P: GreyPixel> {
+    gray: &'a GreyImage<P>,
+    /// +1 for a dark hole, −1 for a bright one: `level` is then low in the hole and cracks.
+    sign: f32,
+    /// The edge's optical blur σ (px).
+    blur_px: f64,
+}
+
+impl<P: GreyPixel> View<'_, P> {
+    /// The grey level at (x, y), signed so that the tissue is high; `None` outside the frame.
+    fn level(&self, x: f64, y: f64) -> Option<f64> {
+        let (w, h) = self.gray.dimensions();
+        let inside = x >= 0.0 && y >= 0.0 && x <= f64::from(w) - 1.0 && y <= f64::from(h) - 1.0;
+        inside.then(|| f64::from(self.sign * super::rim::bilinear(self.gray, x, y)))
+    }
+}
+
+/// The statistics of the ring just outside the rim that set every threshold.
+#[derive(Debug, Clone, Copy)]
+struct RingStats {
+    /// Tissue minus hole, in grey levels.
+    contrast: f64,
+    /// Robust SD of the ring's samples about the tissue's running level.
+    noise: f64,
+}
+
+fn find<P: GreyPixel>(gray: &GreyImage<P>, fit: &HoleFit) -> Vec<Crack> {
+    let view = View {
+        gray,
+        sign: if fit.polarity == Polarity::Bright {
+            -1.0
+        } else {
+            1.0
+        },
+        blur_px: super::blur_px(fit.rim.iter().filter(|p| p.accepted).map(|p| &p.point)).max(0.7),
+    };
+    let rim = RimOffsets::of(fit);
+    let ring = seed_ring(&view, &fit.ellipse, &rim);
+    let Some(stats) = ring_stats(&view, fit, &ring) else {
+        return Vec::new();
+    };
+    let seeds = seeds(&ring, &stats, view.blur_px);
+    let mut cracks: Vec<Crack> = seeds
+        .iter()
+        .filter_map(|seed| trace(&view, fit, &rim, &stats, seed))
+        .collect();
+    drop_duplicates(&mut cracks, view.blur_px);
+    cracks
+}
+
+/// The located rim's distance outside the ellipse (px) around the perimeter, smoothed over
+/// neighbouring points so that a crack's own notch does not move it.
+struct RimOffsets {
+    /// (parameter on the ellipse, offset), sorted by parameter.
+    table: Vec<(f64, f64)>,
+}
+
+/// Rim points on either side whose offsets a smoothed offset is the median of.
+const RIM_OFFSET_NEIGHBOURS: usize = 4;
+
+impl RimOffsets {
+    fn of(fit: &HoleFit) -> RimOffsets {
+        let mut raw: Vec<(f64, f64)> = fit
+            .rim
+            .iter()
+            .filter(|p| p.accepted)
+            .map(|p| {
+                let (x, y) = (p.point.x, p.point.y);
+                (
+                    fit.ellipse.parameter_of(x, y),
+                    fit.ellipse.signed_distance(x, y),
+                )
+            })
+            .collect();
+        raw.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let n = raw.len();
+        let table = (0..n)
+            .map(|i| {
+                let window: Vec<f64> = (0..=2 * RIM_OFFSET_NEIGHBOURS)
+                    .filter(|&k| k < n)
+                    .map(|k| raw[(i + n + k - RIM_OFFSET_NEIGHBOURS.min(n)) % n].1)
+                    .collect();
+                (raw[i].0, crate::stats::median(&window))
+            })
+            .collect();
+        RimOffsets { table }
+    }
+
+    /// The rim's offset at parameter `t` (the nearest point's; 0 with no located rim).
+    fn at(&self, t: f64) -> f64 {
+        if self.table.is_empty() {
+            return 0.0;
+        }
+        let i = self.table.partition_point(|p| p.0 < t);
+        let n = self.table.len();
+        let (a, b) = (self.table[(i + n - 1) % n], self.table[i % n]);
+        let da = angular_gap(a.0, t);
+        let db = angular_gap(b.0, t);
+        if da < db {
+            a.1
+        } else {
+            b.1
+        }
+    }
+}
+
+fn angular_gap(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(std::f64::consts::TAU);
+    d.min(std::f64::consts::TAU - d)
+}
+
+/// One sample of the seed ring.
+#[derive(Debug, Clone, Copy)]
+struct RingSample {
+    /// Where the rim is at this parameter (px).
+    rim_xy: (f64, f64),
+    /// The outward normal there.
+    normal: (f64, f64),
+    /// The sample's position on the ring (px).
+    xy: (f64, f64),
+    /// Its level, averaged over a short stretch along the normal; `None` outside the frame.
+    level: Option<f64>,
+}
+
+/// How far outside the rim the seed ring runs, in blur σ and px: clear of the rim's own blurred
+/// edge, close enough that every crack still crosses it.
+const RING_OFFSET_BLURS: f64 = 2.5;
+const RING_OFFSET_PX: f64 = 2.0;
+/// The ring's levels average samples this far apart along the normal (px).
+const RING_DEPTH_PX: [f64; 3] = [0.0, 1.5, 3.0];
+
+fn seed_ring<P: GreyPixel>(view: &View<P>, e: &Ellipse, rim: &RimOffsets) -> Vec<RingSample> {
+    let n = (e.perimeter_px().ceil() as usize).max(64);
+    let offset = RING_OFFSET_BLURS * view.blur_px + RING_OFFSET_PX;
+    super::rim::arc_length_parameters(e, n)
+        .into_iter()
+        .map(|t| {
+            let (px, py) = e.point_at(t);
+            let normal = e.outward_normal_at(t);
+            let r = rim.at(t);
+            let rim_xy = (px + r * normal.0, py + r * normal.1);
+            let xy = (rim_xy.0 + offset * normal.0, rim_xy.1 + offset * normal.1);
+            let level = mean_along(view, xy, normal, &RING_DEPTH_PX);
+            RingSample {
+                rim_xy,
+                normal,
+                xy,
+                level,
+            }
+        })
+        .collect()
+}
+
+/// The mean level at `xy + d·dir` over the offsets `d`; `None` if any is outside the frame.
+fn mean_along<P: GreyPixel>(
+    view: &View<P>,
+    xy: (f64, f64),
+    dir: (f64, f64),
+    offsets: &[f64],
+) -> Option<f64> {
+    let mut sum = 0.0;
+    for d in offsets {
+        sum += view.level(xy.0 + d * dir.0, xy.1 + d * dir.1)?;
+    }
+    Some(sum / offsets.len() as f64)
+}
+
+/// The hole's contrast (from the rim points' levels, or by sampling when there are none) and
+/// the ring's noise.
+fn ring_stats<P: GreyPixel>(
+    view: &View<P>,
+    fit: &HoleFit,
+    ring: &[RingSample],
+) -> Option<RingStats> {
+    let tissue = running_tissue(ring);
+    let residuals: Vec<f64> = ring
+        .iter()
+        .zip(&tissue)
+        .filter_map(|(s, t)| Some(s.level? - (*t)?))
+        .collect();
+    if residuals.len() < ring.len() / 4 || residuals.len() < 16 {
+        return None;
+    }
+    let noise = crate::stats::mad_sigma(&residuals);
+    let from_rim: Vec<f64> = fit
+        .rim
+        .iter()
+        .filter(|p| p.accepted)
+        .map(|p| f64::from(view.sign * (p.point.outer - p.point.inner)))
+        .collect();
+    let contrast = if from_rim.len() >= 8 {
+        crate::stats::median(&from_rim)
+    } else {
+        let tissue: Vec<f64> = tissue.iter().flatten().copied().collect();
+        let e = fit.ellipse;
+        let hole = view.level(e.center_x_px, e.center_y_px)?;
+        crate::stats::median(&tissue) - hole
+    };
+    (contrast > 0.0 && noise.is_finite()).then_some(RingStats {
+        contrast,
+        noise: noise.max(1e-4),
+    })
+}
+
+/// The tissue's level along the ring: a running median, blind to a crack's narrow valley.
+fn running_tissue(ring: &[RingSample]) -> Vec<Option<f64>> {
+    let n = ring.len();
+    let half = TISSUE_WINDOW_PX.min(n / 2);
+    (0..n)
+        .map(|i| {
+            ring[i].level?;
+            let window: Vec<f64> = (0..=2 * half)
+                .filter_map(|k| ring[(i + n + k - half) % n].level)
+                .collect();
+            (window.len() > half).then(|| crate::stats::median(&window))
+        })
+        .collect()
+}
+
+/// A place where a crack may cross the seed ring.
+#[derive(Debug, Clone, Copy)]
+struct Seed {
+    /// Index into the ring.
+    index: usize,
+    /// Depth below the tissue's running level.
+    depth: f64,
+    sample: RingSample,
+}
+
+fn seeds(ring: &[RingSample], stats: &RingStats, blur_px: f64) -> Vec<Seed> {
+    let tissue = running_tissue(ring);
+    let n = ring.len();
+    let depth: Vec<f64> = ring
+        .iter()
+        .zip(&tissue)
+        .map(|(s, t)| match (s.level, t) {
+            (Some(v), Some(t)) => t - v,
+            _ => f64::NEG_INFINITY,
+        })
+        .collect();
+    let floor = (NOISE_SIGMAS * stats.noise).max(MIN_DEPTH_FRACTION * stats.contrast);
+    let max_width = MAX_SEED_WIDTH_PX + 3.0 * blur_px;
+    let mut found: Vec<Seed> = (0..n)
+        .filter(|&i| {
+            let d = depth[i];
+            d >= floor && d >= depth[(i + n - 1) % n] && d > depth[(i + 1) % n]
+        })
+        .filter(|&i| valley_width(&depth, i) <= max_width)
+        .map(|i| Seed {
+            index: i,
+            depth: depth[i],
+            sample: ring[i],
+        })
+        .collect();
+    // The deepest of seeds that lie close together along the ring.
+    found.sort_by(|a, b| b.depth.total_cmp(&a.depth));
+    let mut kept: Vec<Seed> = Vec::new();
+    for s in found {
+        let near = kept.iter().any(|k| {
+            let d = s.index.abs_diff(k.index);
+            (d.min(n - d) as f64) < SEED_SEPARATION_PX
+        });
+        if !near {
+            kept.push(s);
+        }
+    }
+    kept
+}
+
+/// Full width (samples) of the valley at `i` where it is deeper than half its depth there.
+fn valley_width(depth: &[f64], i: usize) -> f64 {
+    let n = depth.len();
+    let half = 0.5 * depth[i];
+    let mut width = 1usize;
+    for dir in [1isize, -1] {
+        let mut k = 1usize;
+        while k < n / 2 {
+            let j = (i as isize + dir * k as isize).rem_euclid(n as isize) as usize;
+            if depth[j] < half {
+                break;
+            }
+            k += 1;
+        }
+        width += k - 1;
+    }
+    width as f64
+}
+
+/// One step of a trace.
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    /// Arc length from the start (px).
+    s: f64,
+    /// The valley's bottom.
+    xy: (f64, f64),
+    /// Its depth below the tissue on both sides.
+    depth: f64,
+    /// The valley's dark area across the path (depth × px).
+    dark_area: f64,
+}
+
+/// The outcome of following a valley outwards.
+struct Trace {
+    steps: Vec<Step>,
+    /// The trace left the frame before the valley ended.
+    truncated: bool,
+}
+
+fn trace<P: GreyPixel>(
+    view: &View<P>,
+    fit: &HoleFit,
+    rim: &RimOffsets,
+    stats: &RingStats,
+    seed: &Seed,
+) -> Option<Crack> {
+    let max_len = MAX_LENGTH_R1 * fit.ellipse.r1_px;
+    let path = follow(view, stats, seed, max_len)?;
+    if path.truncated || path.steps.last()?.s >= max_len {
+        return None;
+    }
+    let start = start_on_rim(&fit.ellipse, rim, &path.steps[0]);
+    let crack = crack_of(start, &path.steps, stats, view.blur_px)?;
+    let min_len = (MIN_LENGTH_BLURS * view.blur_px).max(MIN_LENGTH_PX);
+    let normal = seed.sample.normal;
+    let chord = (
+        crack.tip_px.0 - crack.start_px.0,
+        crack.tip_px.1 - crack.start_px.1,
+    );
+    let cos = (chord.0 * normal.0 + chord.1 * normal.1) / chord.0.hypot(chord.1).max(1e-9);
+    let radial = cos >= MAX_OBLIQUITY_DEG.to_radians().cos();
+    (crack.length_px >= min_len && radial && !continues_inside(view, stats, seed, &path))
+        .then_some(crack)
+}
+
+/// Half-width of the profile read across the path (px, plus 2 blur σ): a crack's valley and the
+/// tissue on both sides of it.
+const PROFILE_HALF_WIDTH_PX: f64 = 6.0;
+/// Spacing of the samples across the path (px).
+const PROFILE_SPACING_PX: f64 = 0.5;
+/// Offsets along the path averaged into each profile sample (px).
+const ALONG_PX: [f64; 3] = [-1.0, 0.0, 1.0];
+/// How much of each step's direction comes from where the valley moved, the rest from the
+/// direction so far.
+const DIRECTION_GAIN: f64 = 0.35;
+
+fn follow<P: GreyPixel>(
+    view: &View<P>,
+    stats: &RingStats,
+    seed: &Seed,
+    max_len: f64,
+) -> Option<Trace> {
+    let mut dir = seed.sample.normal;
+    let mut at = seed.sample.xy;
+    // The ring sits this far from the rim: the trace's arc length counts from the rim.
+    let mut s = (at.0 - seed.sample.rim_xy.0).hypot(at.1 - seed.sample.rim_xy.1);
+    let first = profile_valley(view, at, dir)?;
+    let rim_depth = first.depth;
+    let mut steps = vec![Step {
+        s,
+        xy: first.xy,
+        depth: first.depth,
+        dark_area: first.dark_area,
+    }];
+    at = first.xy;
+    let track_floor = (TRACK_FRACTION * rim_depth).max(NOISE_SIGMAS * stats.noise / 3f64.sqrt());
+    let mut gap = 0;
+    let mut pending: Vec<Step> = Vec::new();
+    loop {
+        let next = (at.0 + STEP_PX * dir.0, at.1 + STEP_PX * dir.1);
+        s += STEP_PX;
+        if s > max_len {
+            steps.append(&mut pending);
+            return Some(Trace {
+                steps,
+                truncated: false,
+            });
+        }
+        let Some(v) = profile_valley(view, next, dir) else {
+            return Some(Trace {
+                steps,
+                truncated: true,
+            });
+        };
+        let moved = (v.xy.0 - at.0, v.xy.1 - at.1);
+        let step = Step {
+            s,
+            xy: v.xy,
+            depth: v.depth,
+            dark_area: v.dark_area,
+        };
+        if v.depth >= track_floor {
+            steps.append(&mut pending);
+            steps.push(step);
+            gap = 0;
+            let len = moved.0.hypot(moved.1).max(1e-9);
+            dir = unit((
+                (1.0 - DIRECTION_GAIN) * dir.0 + DIRECTION_GAIN * moved.0 / len,
+                (1.0 - DIRECTION_GAIN) * dir.1 + DIRECTION_GAIN * moved.1 / len,
+            ));
+            at = v.xy;
+        } else {
+            gap += 1;
+            if gap >= MAX_GAP_STEPS {
+                return Some(Trace {
+                    steps,
+                    truncated: false,
+                });
+            }
+            pending.push(step);
+            at = next;
+        }
+    }
+}
+
+fn unit(v: (f64, f64)) -> (f64, f64) {
+    let n = v.0.hypot(v.1).max(1e-12);
+    (v.0 / n, v.1 / n)
+}
+
+/// The valley found across the path at one step.
+#[derive(Debug, Clone, Copy)]
+struct Valley {
+    xy: (f64, f64),
+    depth: f64,
+    dark_area: f64,
+}
+
+/// Read a profile across the path at `xy`, find its bottom within [`MAX_LATERAL_PX`], and
+/// measure it against the tissue on both sides. `None` when the profile leaves the frame.
+fn profile_valley<P: GreyPixel>(view: &View<P>, xy: (f64, f64), dir: (f64, f64)) -> Option<Valley> {
+    let across = (-dir.1, dir.0);
+    let half = PROFILE_HALF_WIDTH_PX + 2.0 * view.blur_px;
+    let k_max = (half / PROFILE_SPACING_PX).round() as isize;
+    let mut levels = Vec::with_capacity(2 * k_max as usize + 1);
+    for k in -k_max..=k_max {
+        let o = k as f64 * PROFILE_SPACING_PX;
+        let p = (xy.0 + o * across.0, xy.1 + o * across.1);
+        levels.push(mean_along(view, p, dir, &ALONG_PX)?);
+    }
+    let centre = k_max as usize;
+    let reach = (MAX_LATERAL_PX / PROFILE_SPACING_PX).round() as usize;
+    let (best, _) = (centre - reach..=centre + reach)
+        .map(|i| (i, levels[i]))
+        .min_by(|a, b| a.1.total_cmp(&b.1))?;
+    let offset =
+        (best as f64 - centre as f64 + parabola_vertex(&levels, best)) * PROFILE_SPACING_PX;
+    // The tissue: the brighter of the two sides' outer thirds, so that a neighbouring dark
+    // structure on one side does not make the valley look shallow.
+    let third = levels.len() / 3;
+    let left = crate::stats::median(&levels[..third]);
+    let right = crate::stats::median(&levels[levels.len() - third..]);
+    let tissue = 0.5 * (left + right);
+    let depth = tissue - levels[best];
+    let dark_area: f64 = levels[third..levels.len() - third]
+        .iter()
+        .map(|v| (tissue - v).max(0.0))
+        .sum::<f64>()
+        * PROFILE_SPACING_PX;
+    Some(Valley {
+        xy: (xy.0 + offset * across.0, xy.1 + offset * across.1),
+        depth,
+        dark_area,
+    })
+}
+
+/// The sub-sample offset of a parabola's vertex through three neighbours, in (−0.5, 0.5).
+fn parabola_vertex(v: &[f64], i: usize) -> f64 {
+    if i == 0 || i + 1 >= v.len() {
+        return 0.0;
+    }
+    let (a, b, c) = (v[i - 1], v[i], v[i + 1]);
+    let den = a - 2.0 * b + c;
+    if den <= 0.0 {
+        0.0
+    } else {
+        (0.5 * (a - c) / den).clamp(-0.5, 0.5)
+    }
+}
+
+/// Where the crack's path, traced back from its first step, meets the rim.
+fn start_on_rim(e: &Ellipse, rim: &RimOffsets, first: &Step) -> (f64, f64) {
+    let t = e.parameter_of(first.xy.0, first.xy.1);
+    let (px, py) = e.point_at(t);
+    let (nx, ny) = e.outward_normal_at(t);
+    let r = rim.at(t);
+    (px + r * nx, py + r * ny)
+}
+
+/// Points of the falling tail a line is fitted through, as fractions of the depth at the rim.
+const TAIL_FIT_DEPTHS: (f64, f64) = (0.15, 0.75);
+/// A tail shorter than this many blur σ fell because of the blur alone: a blunt end.
+const BLUNT_TAIL_BLURS: f64 = 3.0;
+
+/// The crack of a traced path: its tip from the falling depth, its length along the path, and
+/// its mean width from the dark area across the path.
+fn crack_of(start: (f64, f64), steps: &[Step], stats: &RingStats, blur_px: f64) -> Option<Crack> {
+    let head = &steps[..(steps.len() / 3).max(1)];
+    let rim_depth = crate::stats::median(&head.iter().map(|s| s.depth).collect::<Vec<_>>());
+    if rim_depth < MIN_DEPTH_FRACTION * stats.contrast || rim_depth < NOISE_SIGMAS * stats.noise {
+        return None;
+    }
+    let tip_s = tip_arc_length(steps, rim_depth, blur_px);
+    let tip = point_at_arc(start, steps, tip_s);
+    let length_px = path_length(start, steps, tip_s);
+    // Dark area per unit length, integrated, over the crack's full depth: the width of a crack
+    // as dark as its darkest part, which the blur conserves.
+    let full_depth = steps.iter().map(|s| s.depth).fold(0.0, f64::max);
+    let dark: f64 = steps
+        .iter()
+        .filter(|s| s.s <= tip_s)
+        .map(|s| s.dark_area * STEP_PX)
+        .sum();
+    let width_px = dark / (full_depth * length_px.max(1.0));
+    Some(Crack {
+        start_px: start,
+        tip_px: tip,
+        length_px,
+        width_px,
+    })
+}
+
+/// The tip's arc length: the falling depth's zero crossing, or its half-depth point for a
+/// blunt end.
+fn tip_arc_length(steps: &[Step], rim_depth: f64, blur_px: f64) -> f64 {
+    let last_deep = steps
+        .iter()
+        .rposition(|s| s.depth >= TAIL_FIT_DEPTHS.1 * rim_depth)
+        .unwrap_or(0);
+    let tail: Vec<&Step> = steps[last_deep..]
+        .iter()
+        .filter(|s| s.depth >= TAIL_FIT_DEPTHS.0 * rim_depth)
+        .collect();
+    let end = steps.last().map_or(0.0, |s| s.s);
+    let half = half_depth_arc(&steps[last_deep..], 0.5 * rim_depth).unwrap_or(end);
+    let span = tail.last().map_or(0.0, |s| s.s) - tail.first().map_or(0.0, |s| s.s);
+    if tail.len() < 4 || span < BLUNT_TAIL_BLURS * blur_px {
+        return half;
+    }
+    match line_zero(&tail) {
+        Some(z) if z >= half => z.min(end + span),
+        _ => half,
+    }
+}
+
+/// The arc length where the depth first falls below `level` after the start of `steps`.
+fn half_depth_arc(steps: &[Step], level: f64) -> Option<f64> {
+    steps.windows(2).find_map(|w| {
+        (w[0].depth >= level && w[1].depth < level).then(|| {
+            let f = (w[0].depth - level) / (w[0].depth - w[1].depth);
+            w[0].s + f * (w[1].s - w[0].s)
+        })
+    })
+}
+
+/// The zero crossing of the least-squares line of depth against arc length.
+fn line_zero(points: &[&Step]) -> Option<f64> {
+    let n = points.len() as f64;
+    let ms = points.iter().map(|p| p.s).sum::<f64>() / n;
+    let md = points.iter().map(|p| p.depth).sum::<f64>() / n;
+    let sxx: f64 = points.iter().map(|p| (p.s - ms).powi(2)).sum();
+    let sxy: f64 = points.iter().map(|p| (p.s - ms) * (p.depth - md)).sum();
+    let slope = sxy / sxx;
+    (slope < 0.0).then(|| ms - md / slope)
+}
+
+/// The point at arc length `s` along start → steps, extrapolated along the last step's
+/// direction beyond the end.
+fn point_at_arc(start: (f64, f64), steps: &[Step], s: f64) -> (f64, f64) {
+    let mut prev = (start, 0.0);
+    for st in steps {
+        if st.s >= s {
+            let f = ((s - prev.1) / (st.s - prev.1).max(1e-9)).clamp(0.0, 1.0);
+            return (
+                prev.0 .0 + f * (st.xy.0 - prev.0 .0),
+                prev.0 .1 + f * (st.xy.1 - prev.0 .1),
+            );
+        }
+        prev = (st.xy, st.s);
+    }
+    let n = steps.len();
+    let dir = if n >= 2 {
+        unit((
+            steps[n - 1].xy.0 - steps[n - 2].xy.0,
+            steps[n - 1].xy.1 - steps[n - 2].xy.1,
+        ))
+    } else {
+        unit((prev.0 .0 - start.0, prev.0 .1 - start.1))
+    };
+    let extra = s - prev.1;
+    (prev.0 .0 + extra * dir.0, prev.0 .1 + extra * dir.1)
+}
+
+/// The length of the polyline start → steps up to arc length `s` (its own, sub-pixel
+/// wiggles smoothed over 5 steps so that the noise of the valley's bottom does not add
+/// length).
+fn path_length(start: (f64, f64), steps: &[Step], s: f64) -> f64 {
+    let tip = point_at_arc(start, steps, s);
+    let mut pts = vec![start];
+    pts.extend(
+        steps
+            .iter()
+            .filter(|st| st.s < s)
+            .map(|st| st.xy)
+            .step_by(5),
+    );
+    pts.push(tip);
+    pts.windows(2)
+        .map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1))
+        .sum()
+}
+
+/// How far inside the hole a hair lying across the rim is looked for (px, beyond 3 blur σ).
+const INSIDE_PROBE_PX: [f64; 6] = [4.0, 7.0, 10.0, 13.0, 16.0, 19.0];
+/// A hair is dark against the hole: by this many noise SDs of a profile sample (which
+/// averages [`ALONG_PX`])…
+const HAIR_NOISE_SIGMAS: f64 = 3.0;
+/// … and by this fraction of the hole's contrast.
+const HAIR_DEPTH_FRACTION: f64 = 0.05;
+
+/// Whether the valley goes on inside the hole, darker than the hole around it: a hair that
+/// lies across the rim, not a crack that ends there.
+fn continues_inside<P: GreyPixel>(
+    view: &View<P>,
+    stats: &RingStats,
+    seed: &Seed,
+    path: &Trace,
+) -> bool {
+    let first = path.steps[0].xy;
+    let dir = unit((
+        path.steps
+            .get(3)
+            .map_or(seed.sample.normal.0, |s| s.xy.0 - first.0),
+        path.steps
+            .get(3)
+            .map_or(seed.sample.normal.1, |s| s.xy.1 - first.1),
+    ));
+    let back = (-dir.0, -dir.1);
+    let from = seed.sample.rim_xy;
+    let reach = 3.0 * view.blur_px;
+    let floor = (HAIR_NOISE_SIGMAS * stats.noise / (ALONG_PX.len() as f64).sqrt())
+        .max(HAIR_DEPTH_FRACTION * stats.contrast);
+    let deep = INSIDE_PROBE_PX
+        .iter()
+        .filter_map(|d| {
+            let p = (from.0 + (reach + d) * back.0, from.1 + (reach + d) * back.1);
+            profile_valley(view, p, back)
+        })
+        .filter(|v| v.depth >= floor)
+        .count();
+    // Two thirds of the probes: a highlight or a speck inside the hole is not a hair.
+    3 * deep >= 2 * INSIDE_PROBE_PX.len()
+}
+
+/// Two traces that found the same crack (seeds on either side of a wide one): keep the longer.
+fn drop_duplicates(cracks: &mut Vec<Crack>, blur_px: f64) {
+    let near = (2.0 * blur_px).max(4.0);
+    cracks.sort_by(|a, b| b.length_px.total_cmp(&a.length_px));
+    let mut kept: Vec<Crack> = Vec::new();
+    for c in cracks.drain(..) {
+        let dup = kept.iter().any(|k| {
+            (k.start_px.0 - c.start_px.0).hypot(k.start_px.1 - c.start_px.1) < near
+                || (k.tip_px.0 - c.tip_px.0).hypot(k.tip_px.1 - c.tip_px.1) < near
+        });
+        if !dup {
+            kept.push(c);
+        }
+    }
+    *cracks = kept;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::image_io::GrayF32;
+    use crate::segment::{find_hole_in, Detection, SegmentOptions};
+
+    const TISSUE: f32 = 0.75;
+    const HOLE: f32 = 0.15;
+
+    /// A dark path: centre line `pts`, full width `width(f)` at fraction `f` of its length, and
+    /// its darkness (share of the way from tissue to hole).
+    struct Line {
+        pts: Vec<(f64, f64)>,
+        width: fn(f64) -> f64,
+        darkness: f32,
+        /// Also drawn inside the hole, darker than it (a hair).
+        over_hole: bool,
+    }
+
+    /// A frame: tissue, a dark elliptic hole, dark lines, 4×4 supersampled, blurred by σ = 1.5 px
+    /// and given a fixed pseudo-random noise of SD 0.01.
+    fn frame(w: u32, h: u32, hole: &Ellipse, lines: &[Line]) -> Grey {
+        let (wu, hu) = (w as usize, h as usize);
+        let mut px = vec![0f32; wu * hu];
+        let dist = |l: &Line, x: f64, y: f64| -> Option<f64> {
+            // Distance to the polyline and the fraction of its length there, when within the
+            // local half-width.
+            let total: f64 = l
+                .pts
+                .windows(2)
+                .map(|s| (s[1].0 - s[0].0).hypot(s[1].1 - s[0].1))
+                .sum();
+            let mut run = 0.0;
+            let mut best: Option<f64> = None;
+            for s in l.pts.windows(2) {
+                let (a, b) = (s[0], s[1]);
+                let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+                let len = dx.hypot(dy);
+                let t = (((x - a.0) * dx + (y - a.1) * dy) / (len * len)).clamp(0.0, 1.0);
+                let d = (x - a.0 - t * dx).hypot(y - a.1 - t * dy);
+                let f = (run + t * len) / total;
+                if d <= 0.5 * (l.width)(f) {
+                    best = Some(f);
+                }
+                run += len;
+            }
+            best
+        };
+        for y in 0..hu {
+            for x in 0..wu {
+                let mut acc = 0f32;
+                for i in 0..4 {
+                    for j in 0..4 {
+                        let sx = x as f64 - 0.375 + 0.25 * i as f64;
+                        let sy = y as f64 - 0.375 + 0.25 * j as f64;
+                        let in_hole = hole.signed_distance(sx, sy) < 0.0;
+                        let mut v = if in_hole { HOLE } else { TISSUE };
+                        for l in lines {
+                            if dist(l, sx, sy).is_some() {
+                                if !in_hole {
+                                    v = TISSUE - l.darkness * (TISSUE - HOLE);
+                                } else if l.over_hole {
+                                    v = 0.6 * HOLE;
+                                }
+                            }
+                        }
+                        acc += v;
+                    }
+                }
+                px[y * wu + x] = acc / 16.0;
+            }
+        }
+        let mut out = crate::calibrate::slide::gaussian_blur(&px, wu, hu, 1.5);
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        for v in &mut out {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let u = (state >> 11) as f64 / (1u64 << 53) as f64;
+            *v += (0.01 * 3f64.sqrt() * (2.0 * u - 1.0)) as f32;
+        }
+        Grey::F32(GrayF32::from_raw(w, h, out).unwrap())
+    }
+
+    fn cracks_of(grey: &Grey) -> (HoleFit, Vec<Crack>) {
+        let Ok(Detection::Found(fit)) = find_hole_in(grey, &SegmentOptions::default()) else {
+            panic!("the hole is found");
+        };
+        let cracks = find_cracks(grey, &fit);
+        (fit, cracks)
+    }
+
+    fn hole() -> Ellipse {
+        Ellipse::new(200.0, 180.0, 110.0, 90.0, 0.3)
+    }
+
+    /// A straight radial path from the rim at parameter `t`, `length` px long.
+    fn radial(e: &Ellipse, t: f64, length: f64) -> Vec<(f64, f64)> {
+        let (x, y) = e.point_at(t);
+        let (nx, ny) = e.outward_normal_at(t);
+        // Begun 3 px inside the hole so that it joins the rim.
+        vec![
+            (x - 3.0 * nx, y - 3.0 * ny),
+            (x + length * nx, y + length * ny),
+        ]
+    }
+
+    #[test]
+    fn a_tapering_crack_is_found_with_its_length_direction_and_start() {
+        let e = hole();
+        let t = 0.7;
+        // 60 px beyond the rim, a wedge 5 px wide at the rim.
+        let line = Line {
+            pts: radial(&e, t, 60.0),
+            width: |f| 5.0 * (1.0 - f),
+            darkness: 0.8,
+            over_hole: false,
+        };
+        let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
+        assert_eq!(cracks.len(), 1, "{cracks:?}");
+        let c = cracks[0];
+        let (x, y) = e.point_at(t);
+        assert!((c.start_px.0 - x).hypot(c.start_px.1 - y) < 2.0, "{c:?}");
+        assert!((c.length_px - 60.0).abs() < 3.0, "{c:?}");
+        let (nx, ny) = e.outward_normal_at(t);
+        let want = ny.atan2(nx).to_degrees().rem_euclid(360.0);
+        assert!(
+            (c.direction_deg() - want).abs() < 3.0,
+            "{} {want}",
+            c.direction_deg()
+        );
+        // The mean width of a wedge is half its width at the rim (the 3 px inside the hole
+        // shift it a little).
+        assert!((c.width_px - 2.5).abs() < 1.0, "{c:?}");
+    }
+
+    #[test]
+    fn a_blunt_crack_ends_where_its_depth_halves() {
+        let e = hole();
+        let line = Line {
+            pts: radial(&e, 3.5, 40.0),
+            width: |_| 3.0,
+            darkness: 0.7,
+            over_hole: false,
+        };
+        let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
+        assert_eq!(cracks.len(), 1, "{cracks:?}");
+        assert!((cracks[0].length_px - 40.0).abs() < 2.5, "{:?}", cracks[0]);
+    }
+
+    #[test]
+    fn furrows_hairs_and_wrinkles_are_not_cracks() {
+        let e = hole();
+        // A shallow furrow from the rim: 6 % of the contrast.
+        let furrow = Line {
+            pts: radial(&e, 1.2, 80.0),
+            width: |_| 2.0,
+            darkness: 0.06,
+            over_hole: false,
+        };
+        // A hair lying across the hole and the rim, darker than the hole inside it.
+        let hair = Line {
+            pts: vec![(60.0, 330.0), (380.0, 40.0)],
+            width: |_| 3.0,
+            darkness: 0.8,
+            over_hole: true,
+        };
+        // A wrinkle along the rim, 6 px outside it.
+        let (a, b) = (4.3, 5.1);
+        let wrinkle = Line {
+            pts: (0..=20)
+                .map(|k| {
+                    let t = a + (b - a) * k as f64 / 20.0;
+                    let (x, y) = e.point_at(t);
+                    let (nx, ny) = e.outward_normal_at(t);
+                    (x + 7.0 * nx, y + 7.0 * ny)
+                })
+                .collect(),
+            width: |_| 2.5,
+            darkness: 0.7,
+            over_hole: false,
+        };
+        let (_, cracks) = cracks_of(&frame(420, 380, &e, &[furrow, hair, wrinkle]));
+        assert!(cracks.is_empty(), "{cracks:?}");
+    }
+
+    #[test]
+    fn a_clean_rim_has_no_cracks() {
+        let (fit, cracks) = cracks_of(&frame(420, 380, &hole(), &[]));
+        assert!(cracks.is_empty(), "{cracks:?}");
+        assert!(fit.cracks.is_empty());
+    }
+}
