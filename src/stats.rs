@@ -515,6 +515,43 @@ pub fn median(xs: &[f64]) -> f64 {
     }
 }
 
+/// The running median of a circular sequence over ±`half` neighbours, skipping missing values;
+/// `None` where a value is missing or its window holds no more than `half` values. A sorted
+/// window slides along (one removal and one insertion a step), so it costs O(n·half), not a
+/// selection per sample.
+pub fn running_median_circular(values: &[Option<f64>], half: usize) -> Vec<Option<f64>> {
+    let n = values.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    let half = half.min((n - 1) / 2);
+    let at = |i: isize| values[i.rem_euclid(n as isize) as usize];
+    let mut window: Vec<f64> = (-(half as isize)..=half as isize).filter_map(at).collect();
+    window.sort_by(f64::total_cmp);
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n as isize {
+        if i > 0 {
+            if let Some(v) = at(i - 1 - half as isize) {
+                let k = window.partition_point(|w| w.total_cmp(&v).is_lt());
+                window.remove(k);
+            }
+            if let Some(v) = at(i + half as isize) {
+                let k = window.partition_point(|w| w.total_cmp(&v).is_lt());
+                window.insert(k, v);
+            }
+        }
+        let m = window.len();
+        out.push((values[i as usize].is_some() && m > half).then(|| {
+            if m % 2 == 1 {
+                window[m / 2]
+            } else {
+                0.5 * (window[m / 2 - 1] + window[m / 2])
+            }
+        }));
+    }
+    out
+}
+
 /// Robust standard deviation: 1.4826 × the median absolute deviation from the median, which is
 /// the SD for Gaussian scatter and ignores a minority of outliers. NaN for an empty slice.
 pub fn mad_sigma(xs: &[f64]) -> f64 {
@@ -1128,6 +1165,25 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
     use serde_json::Value;
+
+    proptest! {
+        #[test]
+        fn the_sliding_running_median_is_the_median_of_each_window(
+            values in proptest::collection::vec(proptest::option::weighted(0.8, -100.0f64..100.0), 1..80),
+            half in 0usize..12,
+        ) {
+            let got = running_median_circular(&values, half);
+            let n = values.len();
+            let h = half.min((n - 1) / 2);
+            for i in 0..n {
+                let window: Vec<f64> = (0..=2 * h)
+                    .filter_map(|k| values[(i + n + k - h) % n])
+                    .collect();
+                let want = (values[i].is_some() && window.len() > h).then(|| median(&window));
+                prop_assert_eq!(got[i], want, "at {}", i);
+            }
+        }
+    }
 
     #[test]
     fn mad_sigma_is_the_sd_of_gaussian_scatter_and_ignores_outliers() {

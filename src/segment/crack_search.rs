@@ -109,10 +109,11 @@ fn find<P: GreyPixel>(gray: &GreyImage<P>, fit: &HoleFit) -> Vec<Crack> {
     };
     let rim = RimOffsets::of(fit);
     let ring = seed_ring(&view, &fit.ellipse, &rim);
-    let Some(stats) = ring_stats(&view, fit, &ring) else {
+    let tissue = running_tissue(&ring);
+    let Some(stats) = ring_stats(&view, fit, &ring, &tissue) else {
         return Vec::new();
     };
-    let seeds = seeds(&ring, &stats, view.blur_px);
+    let seeds = seeds(&ring, &tissue, &stats, view.blur_px);
     let mut cracks: Vec<Crack> = seeds
         .iter()
         .filter_map(|seed| trace(&view, fit, &rim, &stats, seed))
@@ -244,11 +245,11 @@ fn ring_stats<P: GreyPixel>(
     view: &View<P>,
     fit: &HoleFit,
     ring: &[RingSample],
+    tissue: &[Option<f64>],
 ) -> Option<RingStats> {
-    let tissue = running_tissue(ring);
     let residuals: Vec<f64> = ring
         .iter()
-        .zip(&tissue)
+        .zip(tissue)
         .filter_map(|(s, t)| Some(s.level? - (*t)?))
         .collect();
     if residuals.len() < ring.len() / 4 || residuals.len() < 16 {
@@ -277,17 +278,8 @@ fn ring_stats<P: GreyPixel>(
 
 /// The tissue's level along the ring: a running median, blind to a crack's narrow valley.
 fn running_tissue(ring: &[RingSample]) -> Vec<Option<f64>> {
-    let n = ring.len();
-    let half = TISSUE_WINDOW_PX.min(n / 2);
-    (0..n)
-        .map(|i| {
-            ring[i].level?;
-            let window: Vec<f64> = (0..=2 * half)
-                .filter_map(|k| ring[(i + n + k - half) % n].level)
-                .collect();
-            (window.len() > half).then(|| crate::stats::median(&window))
-        })
-        .collect()
+    let levels: Vec<Option<f64>> = ring.iter().map(|s| s.level).collect();
+    crate::stats::running_median_circular(&levels, TISSUE_WINDOW_PX)
 }
 
 /// A place where a crack may cross the seed ring.
@@ -300,12 +292,16 @@ struct Seed {
     sample: RingSample,
 }
 
-fn seeds(ring: &[RingSample], stats: &RingStats, blur_px: f64) -> Vec<Seed> {
-    let tissue = running_tissue(ring);
+fn seeds(
+    ring: &[RingSample],
+    tissue: &[Option<f64>],
+    stats: &RingStats,
+    blur_px: f64,
+) -> Vec<Seed> {
     let n = ring.len();
     let depth: Vec<f64> = ring
         .iter()
-        .zip(&tissue)
+        .zip(tissue)
         .map(|(s, t)| match (s.level, t) {
             (Some(v), Some(t)) => t - v,
             _ => f64::NEG_INFINITY,
