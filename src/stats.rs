@@ -74,6 +74,30 @@ pub struct GroupStats {
     /// `review` rows at this velocity, counted in `n` or not (see [`ReviewRows`]).
     #[serde(default)]
     pub n_review: usize,
+    /// Mean over the counted holes with a `crack_length_mm` of a frame's total crack length
+    /// (mm); frames with no crack count as 0, since that is what was measured. `None` when no
+    /// hole has the column filled.
+    #[serde(default)]
+    pub crack_length_mean_mm: Option<f64>,
+    /// Sample standard deviation of the frames' crack lengths (mm); `None` below two frames.
+    #[serde(default)]
+    pub crack_length_sd_mm: Option<f64>,
+    /// Mean of the frames' `crack_span_mm`, the damage's extent through the hole (2·r1 with no
+    /// crack), over the counted holes that have one (mm).
+    #[serde(default)]
+    pub crack_span_mean_mm: Option<f64>,
+    /// Sample standard deviation of the frames' crack spans (mm); `None` below two frames.
+    #[serde(default)]
+    pub crack_span_sd_mm: Option<f64>,
+    /// Share of the `n_crack_frames` frames with at least one crack (`crack_count > 0`), in %;
+    /// `None` when no frame's crack search ran.
+    #[serde(default)]
+    pub cracked_pct: Option<f64>,
+    /// Counted holes whose crack search ran (`crack_count` filled): the frames behind
+    /// `cracked_pct`. Rows from before crack detection, or measured with `--no-cracks`, have
+    /// empty crack columns and are left out of every crack statistic, not counted as 0.
+    #[serde(default)]
+    pub n_crack_frames: usize,
 }
 
 /// Whether Table 3 counts `review` rows (measured, but the evidence does not pin the ellipse
@@ -151,6 +175,11 @@ pub struct TableResult {
     pub excluded: Vec<Excluded>,
     /// Warnings and explanations (duplicates, why there is no trend, degenerate cases).
     pub notes: Vec<String>,
+    /// The same test on the crack span (`crack_span_mm`) of the holes that have one: the
+    /// paper's claim that faster insertions tear less. `None` when no counted hole has a crack
+    /// span (then no note either: the rows come from before crack detection or `--no-cracks`),
+    /// or when it cannot be tested (see `notes`).
+    pub crack_span_trend: Option<Trend>,
     /// Every counted hole's area, per group, aligned with `groups` (for plots; not serialised).
     #[serde(skip)]
     pub areas_by_group: Vec<Vec<f64>>,
@@ -237,6 +266,9 @@ struct Hole {
     r1: f64,
     r2: f64,
     area_se: Option<f64>,
+    crack_count: Option<u32>,
+    crack_length_mm: Option<f64>,
+    crack_span_mm: Option<f64>,
 }
 
 /// A group's key: the velocity's bits, with −0 folded into +0; `None` = unknown velocity.
@@ -313,6 +345,9 @@ fn build<'a>(
                 r1,
                 r2,
                 area_se: row.area_se_mm2.filter(|se| se.is_finite()),
+                crack_count: row.crack_count,
+                crack_length_mm: row.crack_length_mm.filter(|x| x.is_finite()),
+                crack_span_mm: row.crack_span_mm.filter(|x| x.is_finite()),
             });
     }
     if duplicates > 0 {
@@ -356,52 +391,121 @@ fn build<'a>(
         notes.push("no trend can be tested: all holes have the same velocity".into());
         None
     } else {
-        let samples: Vec<&[f64]> = areas_by_group.iter().map(|a| a.as_slice()).collect();
-        let jt = jonckheere(&samples);
-        let (xs, ys): (Vec<f64>, Vec<f64>) = groups
+        let samples: Vec<(f64, &[f64])> = groups
             .iter()
-            .flat_map(|(v, h)| h.iter().map(move |h| (v.unwrap(), h.area)))
-            .unzip();
-        let sp = spearman(&xs, &ys);
-        if jt.variance == 0.0 {
-            notes.push(
-                "all areas are equal: the trend statistics are degenerate (z = 0, p = 1, ρ = 0)"
-                    .into(),
-            );
-        } else if sp.p_undefined {
-            notes.push(
-                "Spearman's p-value is undefined for fewer than 3 holes; reported as 1".into(),
-            );
-        }
-        let wrong_order = stats
-            .windows(2)
-            .filter(|w| w[1].area_mean_mm2 > w[0].area_mean_mm2)
-            .map(|w| (w[0].velocity_mm_s.unwrap(), w[1].velocity_mm_s.unwrap()))
+            .zip(&areas_by_group)
+            .map(|((v, _), a)| (v.unwrap(), a.as_slice()))
             .collect();
-        Some(Trend {
-            jonckheere_statistic: jt.statistic,
-            jonckheere_z: jt.z,
-            jonckheere_p: jt.p_decreasing,
-            jonckheere_exact: jt.exact,
-            spearman_rho: sp.rho,
-            spearman_p: sp.p_less,
-            decreasing: jt.p_decreasing < alpha,
-            alpha,
-            wrong_order,
-        })
+        let (trend, note) = decrease_test(&samples, alpha, Quantity::Area);
+        notes.extend(note);
+        Some(trend)
     };
+    let crack_span_trend = crack_span_trend(&groups, alpha, &mut notes);
     TableResult {
         groups: stats,
         trend,
         excluded,
         notes,
+        crack_span_trend,
         areas_by_group,
         source_count: sources.len(),
     }
 }
 
+/// What a trend test is run on, for its notes.
+#[derive(Clone, Copy)]
+enum Quantity {
+    Area,
+    CrackSpan,
+}
+
+/// The test of a decrease with velocity (one-sided Jonckheere–Terpstra, Spearman's ρ < 0) of
+/// one quantity, from its samples per velocity (ascending, at least two groups), with the note
+/// a degenerate case calls for. `wrong_order` compares the groups' means.
+fn decrease_test(samples: &[(f64, &[f64])], alpha: f64, what: Quantity) -> (Trend, Option<String>) {
+    let groups: Vec<&[f64]> = samples.iter().map(|(_, x)| *x).collect();
+    let jt = jonckheere(&groups);
+    let (xs, ys): (Vec<f64>, Vec<f64>) = samples
+        .iter()
+        .flat_map(|(v, x)| x.iter().map(move |&x| (*v, x)))
+        .unzip();
+    let sp = spearman(&xs, &ys);
+    let (plural, test) = match what {
+        Quantity::Area => ("areas", "the trend statistics"),
+        Quantity::CrackSpan => ("crack spans", "the crack-span trend statistics"),
+    };
+    let note = if jt.variance == 0.0 {
+        Some(format!(
+            "all {plural} are equal: {test} are degenerate (z = 0, p = 1, ρ = 0)"
+        ))
+    } else if sp.p_undefined {
+        Some(match what {
+            Quantity::Area => {
+                "Spearman's p-value is undefined for fewer than 3 holes; reported as 1".into()
+            }
+            Quantity::CrackSpan => "Spearman's p-value of the crack-span trend is undefined for \
+                                    fewer than 3 holes; reported as 1"
+                .into(),
+        })
+    } else {
+        None
+    };
+    let wrong_order = samples
+        .windows(2)
+        .filter(|w| mean(w[1].1) > mean(w[0].1))
+        .map(|w| (w[0].0, w[1].0))
+        .collect();
+    let trend = Trend {
+        jonckheere_statistic: jt.statistic,
+        jonckheere_z: jt.z,
+        jonckheere_p: jt.p_decreasing,
+        jonckheere_exact: jt.exact,
+        spearman_rho: sp.rho,
+        spearman_p: sp.p_less,
+        decreasing: jt.p_decreasing < alpha,
+        alpha,
+        wrong_order,
+    };
+    (trend, note)
+}
+
+/// The decrease test on the crack spans of the groups' holes that have one (groups without any
+/// are left out). `None`, with no note, when no hole has a crack span; `None` with a note when
+/// they do but no trend can be tested.
+fn crack_span_trend(
+    groups: &[(Option<f64>, Vec<Hole>)],
+    alpha: f64,
+    notes: &mut Vec<String>,
+) -> Option<Trend> {
+    let spans: Vec<(Option<f64>, Vec<f64>)> = groups
+        .iter()
+        .map(|(v, h)| (*v, h.iter().filter_map(|h| h.crack_span_mm).collect()))
+        .filter(|(_, s): &(Option<f64>, Vec<f64>)| !s.is_empty())
+        .collect();
+    let why = if spans.is_empty() {
+        return None;
+    } else if spans.iter().any(|g| g.0.is_none()) {
+        "the insertion velocity is unknown for some holes with a crack span"
+    } else if spans.len() < 2 {
+        "holes with a crack span have only one velocity"
+    } else {
+        let samples: Vec<(f64, &[f64])> = spans
+            .iter()
+            .map(|(v, s)| (v.unwrap(), s.as_slice()))
+            .collect();
+        let (trend, note) = decrease_test(&samples, alpha, Quantity::CrackSpan);
+        notes.extend(note);
+        return Some(trend);
+    };
+    notes.push(format!("no trend of crack span can be tested: {why}"));
+    None
+}
+
 fn group_stats(velocity_mm_s: Option<f64>, holes: &[Hole], n_review: usize) -> GroupStats {
     let areas: Vec<f64> = holes.iter().map(|h| h.area).collect();
+    let counts: Vec<u32> = holes.iter().filter_map(|h| h.crack_count).collect();
+    let length = mean_and_sd(holes.iter().map(|h| h.crack_length_mm));
+    let span = mean_and_sd(holes.iter().map(|h| h.crack_span_mm));
     let n = areas.len();
     let m = mean(&areas);
     let (sd, se, lo, hi) = if n >= 2 {
@@ -430,7 +534,26 @@ fn group_stats(velocity_mm_s: Option<f64>, holes: &[Hole], n_review: usize) -> G
             (!se.is_empty()).then(|| mean(&se))
         },
         n_review,
+        crack_length_mean_mm: length.0,
+        crack_length_sd_mm: length.1,
+        crack_span_mean_mm: span.0,
+        crack_span_sd_mm: span.1,
+        cracked_pct: (!counts.is_empty()).then(|| {
+            100.0 * counts.iter().filter(|&&c| c > 0).count() as f64 / counts.len() as f64
+        }),
+        n_crack_frames: counts.len(),
     }
+}
+
+/// The mean and sample SD of the values present, `None` for what is undefined (no value; one
+/// value for the SD), so a group without the column never reads as 0.
+fn mean_and_sd(values: impl Iterator<Item = Option<f64>>) -> (Option<f64>, Option<f64>) {
+    let xs: Vec<f64> = values.flatten().collect();
+    if xs.is_empty() {
+        return (None, None);
+    }
+    let m = mean(&xs);
+    (Some(m), (xs.len() >= 2).then(|| sample_sd(&xs, m)))
 }
 
 /// Neumaier-compensated sum (Neumaier 1974).
@@ -1072,6 +1195,39 @@ pub(crate) mod fixtures {
         m
     }
 
+    /// [`hole`] whose crack search found `count` cracks of `length_mm` in all, the damage
+    /// spanning `span_mm` through the hole.
+    pub fn cracked(
+        file: &str,
+        v: Option<f64>,
+        area: f64,
+        count: u32,
+        length_mm: f64,
+        span_mm: f64,
+    ) -> Measurement {
+        let mut m = hole(file, v, area);
+        m.crack_count = Some(count);
+        m.crack_length_mm = Some(length_mm);
+        m.crack_span_mm = Some(span_mm);
+        m
+    }
+
+    /// Three velocities of cracked holes whose spans fall with velocity, and a velocity whose
+    /// rows have no crack columns (measured before crack detection).
+    pub fn crack_rows() -> Vec<Measurement> {
+        vec![
+            cracked("v4/a.jpg", Some(4.0), 2.8, 2, 1.2, 3.6),
+            cracked("v4/b.jpg", Some(4.0), 2.9, 1, 0.8, 3.2),
+            cracked("v4/c.jpg", Some(4.0), 2.7, 0, 0.0, 2.0),
+            cracked("v40/a.jpg", Some(40.0), 2.5, 1, 0.5, 2.6),
+            cracked("v40/b.jpg", Some(40.0), 2.4, 0, 0.0, 1.9),
+            cracked("v80/a.jpg", Some(80.0), 2.2, 0, 0.0, 1.8),
+            cracked("v80/b.jpg", Some(80.0), 2.1, 0, 0.0, 1.7),
+            hole("v100/a.jpg", Some(100.0), 1.7),
+            hole("v100/b.jpg", Some(100.0), 1.8),
+        ]
+    }
+
     /// A `review` hole (measured, with an area).
     pub fn review(file: &str, v: Option<f64>, area: f64) -> Measurement {
         let mut m = hole(file, v, area);
@@ -1525,6 +1681,104 @@ mod tests {
             (student_t_cdf(t, df) - p).abs() < 1e-12,
             "{}",
             student_t_cdf(t, df) - p
+        );
+    }
+
+    #[test]
+    fn crack_statistics_count_only_frames_with_crack_columns() {
+        let t = table(&crack_rows(), 0.05, ReviewRows::Exclude);
+        let g = &t.groups;
+        // 4 mm/s: lengths 1.2, 0.8, 0 (a frame without a crack is a measured 0): mean 2/3,
+        // SD √((1.44 + 0.64 + 0 − 3·(⅔)²)/2) = √(1.12/3) ≈ 0.6110; spans 3.6, 3.2, 2.0:
+        // mean 8.8/3, SD √((12.96 + 10.24 + 4 − 77.44/3)/2) = √(2.08/3) ≈ 0.8327; 2 of 3
+        // frames cracked.
+        close(g[0].crack_length_mean_mm.unwrap(), 2.0 / 3.0, 1e-12);
+        close(
+            g[0].crack_length_sd_mm.unwrap(),
+            (1.12f64 / 3.0).sqrt(),
+            1e-12,
+        );
+        close(g[0].crack_span_mean_mm.unwrap(), 8.8 / 3.0, 1e-12);
+        close(
+            g[0].crack_span_sd_mm.unwrap(),
+            (2.08f64 / 3.0).sqrt(),
+            1e-12,
+        );
+        close(g[0].cracked_pct.unwrap(), 200.0 / 3.0, 1e-12);
+        assert_eq!((g[0].n, g[0].n_crack_frames), (3, 3));
+        // 80 mm/s: no crack in either frame: 0 mm and 0 %, measured, not missing.
+        assert_eq!(g[2].crack_length_mean_mm, Some(0.0));
+        assert_eq!(g[2].cracked_pct, Some(0.0));
+        // 100 mm/s: frames from before crack detection: no crack statistic, not 0.
+        assert_eq!(g[3].n, 2);
+        assert_eq!(g[3].n_crack_frames, 0);
+        assert_eq!(
+            (
+                g[3].crack_length_mean_mm,
+                g[3].crack_span_mean_mm,
+                g[3].cracked_pct
+            ),
+            (None, None, None)
+        );
+        // A group of one crack frame has a mean and no SD.
+        let mut rows = crack_rows();
+        rows.push(cracked("v100/c.jpg", Some(100.0), 1.6, 1, 0.3, 1.5));
+        let t = table(&rows, 0.05, ReviewRows::Exclude);
+        let g = &t.groups[3];
+        assert_eq!((g.n, g.n_crack_frames), (3, 1));
+        assert_eq!(
+            (g.crack_length_mean_mm, g.crack_length_sd_mm),
+            (Some(0.3), None)
+        );
+        assert_eq!(g.cracked_pct, Some(100.0));
+        // An excluded review row's cracks are not counted.
+        let mut rows = crack_rows();
+        let mut r = cracked("v80/c.jpg", Some(80.0), 2.0, 3, 9.0, 9.0);
+        r.status = Status::Review;
+        rows.push(r);
+        let t = table(&rows, 0.05, ReviewRows::Exclude);
+        assert_eq!(t.groups[2].crack_length_mean_mm, Some(0.0));
+    }
+
+    #[test]
+    fn the_trend_test_runs_on_the_crack_span_too() {
+        let t = table(&crack_rows(), 0.05, ReviewRows::Exclude);
+        let tr = t.crack_span_trend.clone().unwrap();
+        // Spans by velocity (100 mm/s has none and is left out): [3.6, 3.2, 2.0], [2.6, 1.9],
+        // [1.8, 1.7]. J counts pairs (earlier group, later group) with the earlier smaller:
+        // 4 vs 40: only 2.0 < 2.6 → 1; 4 vs 80: 0; 40 vs 80: 0. J = 1 of 16 pairs.
+        assert_eq!(tr.jonckheere_statistic, 1.0);
+        let samples: [&[f64]; 3] = [&[3.6, 3.2, 2.0], &[2.6, 1.9], &[1.8, 1.7]];
+        let jt = jonckheere(&samples);
+        assert_eq!(tr.jonckheere_p, jt.p_decreasing);
+        assert!(tr.decreasing && tr.spearman_rho < -0.8, "{tr:?}");
+        assert!(tr.wrong_order.is_empty());
+        // The area trend is the area's own: all four groups.
+        let areas: [&[f64]; 4] = [&[2.8, 2.9, 2.7], &[2.5, 2.4], &[2.2, 2.1], &[1.7, 1.8]];
+        assert_eq!(
+            t.trend.unwrap().jonckheere_p,
+            jonckheere(&areas).p_decreasing
+        );
+        // No crack columns at all: no crack trend and no note about it.
+        let t = table(&paper_rows(), 0.05, ReviewRows::Exclude);
+        assert!(t.crack_span_trend.is_none());
+        assert!(
+            !t.notes.iter().any(|n| n.contains("crack")),
+            "{:?}",
+            t.notes
+        );
+        // Crack spans at one velocity only: a note says why there is no test.
+        let rows: Vec<Measurement> = crack_rows()
+            .into_iter()
+            .filter(|r| r.velocity_mm_s != Some(40.0) && r.velocity_mm_s != Some(80.0))
+            .collect();
+        let t = table(&rows, 0.05, ReviewRows::Exclude);
+        assert!(t.crack_span_trend.is_none() && t.trend.is_some());
+        assert!(
+            t.notes
+                .contains(&"no trend of crack span can be tested: holes with a crack span have only one velocity".to_string()),
+            "{:?}",
+            t.notes
         );
     }
 

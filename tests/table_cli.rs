@@ -310,11 +310,13 @@ fn review_rows_are_left_out_and_listed_unless_included() {
 
     let csv = table(&[&m, "--format", "csv"]).stdout;
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
-    assert_eq!(
-        header[header.len() - 2..],
-        ["frame_area_se_mm2", "n_review"]
+    assert_eq!(header[12..14], ["frame_area_se_mm2", "n_review"]);
+    // The crack columns follow, empty for a file without them (and 0 frames searched).
+    assert_eq!(header[14], "crack_length_mean_mm");
+    assert!(
+        csv.lines().nth(1).unwrap().ends_with(",0.02,1,,,,,,0"),
+        "{csv}"
     );
-    assert!(csv.lines().nth(1).unwrap().ends_with(",0.02,1"), "{csv}");
     let latex = table(&[&m, "--format", "latex"]).stdout;
     assert!(
         latex.contains("frame SE (mm$^2$)") && latex.contains(" & 0.020 & "),
@@ -569,4 +571,73 @@ fn a_decision_applies_to_the_rows_of_that_file_in_every_session() {
     assert!(excluded(&json)
         .iter()
         .all(|(f, r)| f == "v004/hole_0000.jpg" && r == "status rejected"));
+}
+
+#[test]
+fn crack_columns_and_the_crack_span_trend_come_from_measurements_csv() {
+    use orifice::ellipse::Ellipse;
+    use orifice::segment::cracks::Crack;
+    let dir = tempfile::tempdir().unwrap();
+    let m = dir.path().join("measurements.csv");
+    // At 100 px/mm: one crack per frame at 4 mm/s (0.6 and 0.4 mm), none at 40 mm/s, and a
+    // frame at 40 mm/s measured before crack detection (its crack columns empty).
+    let hole = Ellipse::new(500.0, 500.0, 100.0, 80.0, 0.0);
+    let frame = |file: &str, v: f64, crack_px: Option<f64>| {
+        let mut r = orifice::Measurement::empty(file, Some(v), orifice::Status::Ok);
+        r.set_ellipse(&hole, Some(100.0));
+        let cracks: Vec<Crack> = crack_px
+            .map(|l| Crack {
+                start_px: (600.0, 500.0),
+                tip_px: (600.0 + l, 500.0),
+                length_px: l,
+                width_px: 2.0,
+            })
+            .into_iter()
+            .collect();
+        r.set_cracks(&hole, &cracks, Some(100.0));
+        r
+    };
+    let mut old = frame("v040/c.jpg", 40.0, None);
+    old.crack_count = None;
+    old.crack_length_mm = None;
+    old.crack_span_mm = None;
+    let rows = vec![
+        frame("v004/a.jpg", 4.0, Some(60.0)),
+        frame("v004/b.jpg", 4.0, Some(40.0)),
+        frame("v040/a.jpg", 40.0, None),
+        frame("v040/b.jpg", 40.0, None),
+        old,
+    ];
+    orifice::export::write_measurements(&m, &rows).unwrap();
+    let o = table(&[m.to_str().unwrap(), "--format", "json"]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let json: serde_json::Value = serde_json::from_str(&o.stdout).unwrap();
+    let g = &json["groups"];
+    assert!((g[0]["crack_length_mean_mm"].as_f64().unwrap() - 0.5).abs() < 1e-12);
+    // Spans: the crack's tip 1.6 mm or 1.4 mm out from the centre, so 2.6 and 2.4 mm across
+    // the hole; 2·r1 = 2 mm without a crack.
+    assert!(
+        (g[0]["crack_span_mean_mm"].as_f64().unwrap() - 2.5).abs() < 1e-3,
+        "{g}"
+    );
+    assert_eq!(g[0]["cracked_pct"], 100.0);
+    assert_eq!(
+        (g[1]["n"].as_u64(), g[1]["n_crack_frames"].as_u64()),
+        (Some(3), Some(2))
+    );
+    assert_eq!(g[1]["crack_length_mean_mm"], 0.0);
+    assert_eq!(g[1]["crack_span_mean_mm"], 2.0);
+    assert_eq!(g[1]["cracked_pct"], 0.0);
+    // The trend test on the spans [2.6, 2.4] and [2, 2], as the library computes it.
+    let p = orifice::stats::jonckheere(&[&[2.6, 2.4], &[2.0, 2.0]]).p_decreasing;
+    let got = json["crack_span_trend"]["jonckheere_p"].as_f64().unwrap();
+    assert!((got - p).abs() < 1e-12, "{got} vs {p}");
+    assert_eq!(json["crack_span_trend"]["decreasing"], p < 0.05);
+    let md = table(&[m.to_str().unwrap()]).stdout;
+    let sentence = if p < 0.05 {
+        "Crack span decreases with velocity"
+    } else {
+        "No significant decrease of crack span with velocity at α = 0.05"
+    };
+    assert!(md.contains(sentence), "{md}");
 }

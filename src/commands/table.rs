@@ -76,15 +76,26 @@ pub const REQUIRED_COLUMNS: [&str; 5] = ["file", "status", "area_mm2", "r1_mm", 
 
 /// Read a measurements file for the table: it needs the columns `file`, `status`, `area_mm2`,
 /// `r1_mm` and `r2_mm` (Table 3 gives the mean r1 and r2 beside the areas, so a hole counts only
-/// with all three); `velocity_mm_s` and `area_se_mm2` are read when present, other columns are
-/// ignored, so hand-made tables and files from before a column existed work too.
+/// with all three); `velocity_mm_s`, `area_se_mm2` and the crack columns `crack_count`,
+/// `crack_length_mm` and `crack_span_mm` are read when present, other columns are ignored, so
+/// hand-made tables and files from before a column existed work too.
 ///
-/// An area, radius or velocity that is negative or not finite is an error naming the line, the
-/// row's `file` and the value: such a row would otherwise become A_m, a group of its own or
-/// the `unknown` velocity without a word. A standard error must be zero or more; `inf` is read,
+/// An area, radius, crack length or span, or a velocity that is negative or not finite is an
+/// error naming the line, the row's `file` and the value: such a row would otherwise become
+/// A_m, a group of its own or the `unknown` velocity without a word; so is a `crack_count` that
+/// is not a whole number. A standard error must be zero or more; `inf` is read,
 /// as `measure` writes it for a fit its rim does not determine (the table leaves it out of the
 /// mean frame SE).
 pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
+    read_for_table_with_header(path).map(|(rows, _)| rows)
+}
+
+/// [`read_for_table`], with the file's header: a reader that needs a column the table treats
+/// as optional (`orifice toughness` and `crack_length_mm`) can tell a missing column from
+/// empty cells.
+pub fn read_for_table_with_header(
+    path: &Path,
+) -> Result<(Vec<Measurement>, csv::StringRecord), TableError> {
     let bad = |message: String| TableError::Input {
         path: path.display().to_string(),
         message,
@@ -112,6 +123,8 @@ pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
     let (file_c, status_c, area_c) = (col("file")?, col("status")?, col("area_mm2")?);
     let (vel_c, r1_c, r2_c) = (col("velocity_mm_s")?, col("r1_mm")?, col("r2_mm")?);
     let area_se_c = col("area_se_mm2")?;
+    let (crack_count_c, crack_length_c) = (col("crack_count")?, col("crack_length_mm")?);
+    let crack_span_c = col("crack_span_mm")?;
     let mut rows = Vec::new();
     for (i, rec) in r.records().enumerate() {
         let line = i + 2;
@@ -159,9 +172,20 @@ pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
         m.r1_mm = magnitude(r1_c, "r1_mm")?;
         m.r2_mm = magnitude(r2_c, "r2_mm")?;
         m.area_se_mm2 = standard_error(area_se_c, "area_se_mm2")?;
+        m.crack_count = match cell(crack_count_c) {
+            "" => None,
+            s => Some(s.parse::<u32>().map_err(|_| {
+                bad(format!(
+                    "line {line} ({}): crack_count must be a whole number ≥ 0, got `{s}`",
+                    cell(file_c)
+                ))
+            })?),
+        };
+        m.crack_length_mm = magnitude(crack_length_c, "crack_length_mm")?;
+        m.crack_span_mm = magnitude(crack_span_c, "crack_span_mm")?;
         rows.push(m);
     }
-    Ok(rows)
+    Ok((rows, headers))
 }
 
 /// Read every measurements file, each with its photos' hashes from the `run.json` beside it

@@ -2,22 +2,23 @@
 //! [`TableResult`].
 //!
 //! Markdown and LaTeX round to `decimals` places and leave undefined cells (SD, SE and CI of a
-//! group of one) empty; CSV and JSON carry full precision (shortest round-trip `f64`) with
-//! empty cells / `null` for the same.
+//! group of one; the crack columns of a group whose rows have none) empty; CSV and JSON carry
+//! full precision (shortest round-trip `f64`) with empty cells / `null` for the same.
 
 use std::fmt::Write as _;
 
 use crate::stats::{GroupStats, TableResult, Trend};
 
 /// Velocity as written in the tables: the shortest exact decimal ("4", "2.5"), or `unknown`.
-fn velocity(v: Option<f64>) -> String {
+pub(crate) fn velocity(v: Option<f64>) -> String {
     match v {
         Some(v) => format!("{v}"),
         None => "unknown".to_string(),
     }
 }
 
-fn fixed(x: f64, decimals: usize) -> String {
+/// `x` with `decimals` places, never "-0.000".
+pub(crate) fn fixed(x: f64, decimals: usize) -> String {
     // Avoid "-0.000" for values that round to zero.
     let s = format!("{x:.decimals$}");
     if s.starts_with('-') && s[1..].chars().all(|c| c == '0' || c == '.') {
@@ -27,7 +28,8 @@ fn fixed(x: f64, decimals: usize) -> String {
     }
 }
 
-fn opt(x: Option<f64>, decimals: usize) -> String {
+/// [`fixed`], or an empty cell for an undefined value.
+pub(crate) fn opt(x: Option<f64>, decimals: usize) -> String {
     x.map(|x| fixed(x, decimals)).unwrap_or_default()
 }
 
@@ -93,6 +95,63 @@ pub fn verdict(t: &TableResult) -> String {
     }
 }
 
+/// The trend verdict on the crack span in one sentence, when some counted hole has a crack
+/// span (rows from before crack detection or `--no-cracks` have none, and get no sentence).
+pub fn crack_span_verdict(t: &TableResult) -> Option<String> {
+    let Some(tr) = &t.crack_span_trend else {
+        return t
+            .notes
+            .iter()
+            .find_map(|n| n.strip_prefix("no trend of crack span can be tested: "))
+            .map(|why| format!("No trend of crack span can be tested: {why}."));
+    };
+    let stats = stats_clause(tr);
+    let exceptions = if tr.wrong_order.is_empty() {
+        String::new()
+    } else {
+        format!(
+            ", although the mean crack span increases from {}",
+            pairs(&tr.wrong_order)
+        )
+    };
+    Some(if tr.decreasing {
+        format!("Crack span decreases with velocity ({stats}){exceptions}.")
+    } else {
+        format!(
+            "No significant decrease of crack span with velocity at α = {} ({stats}){exceptions}.",
+            tr.alpha
+        )
+    })
+}
+
+/// A share in %, one decimal whatever `decimals` (a share of frames needs no more).
+fn percent(x: Option<f64>) -> String {
+    opt(x, 1)
+}
+
+/// The crack cells of a group, in the order of [`CRACK_HEADER`]; empty where no counted hole
+/// has the column (never 0).
+fn crack_cells(g: &GroupStats, decimals: usize) -> [String; 6] {
+    [
+        opt(g.crack_length_mean_mm, decimals),
+        opt(g.crack_length_sd_mm, decimals),
+        opt(g.crack_span_mean_mm, decimals),
+        opt(g.crack_span_sd_mm, decimals),
+        percent(g.cracked_pct),
+        g.n_crack_frames.to_string(),
+    ]
+}
+
+/// The Markdown headers of the crack columns, after Table 3's own.
+const CRACK_HEADER: [&str; 6] = [
+    "crack length (mm)",
+    "length SD (mm)",
+    "crack span (mm)",
+    "span SD (mm)",
+    "cracked (%)",
+    "n searched",
+];
+
 fn stats_clause(tr: &Trend) -> String {
     format!(
         "Jonckheere–Terpstra {}{}, Spearman ρ = {}",
@@ -138,44 +197,9 @@ fn excluded_line(t: &TableResult) -> String {
     format!("Excluded: {}.", items.join("; "))
 }
 
-/// The table in GitHub-flavoured Markdown, headed like the paper's Table 3, followed by the
-/// excluded rows (if any) and the trend verdict in one sentence.
-pub fn markdown(t: &TableResult, decimals: usize) -> String {
-    let header = [
-        "v (mm/s)",
-        "A_M (mm²)",
-        "A_m (mm²)",
-        "A_a (mm²)",
-        "median (mm²)",
-        "SD (mm²)",
-        "SE (mm²)",
-        "95 % CI (mm²)",
-        "frame SE (mm²)",
-        "r1 (mm)",
-        "r2 (mm)",
-        "n",
-    ];
-    let rows: Vec<Vec<String>> = t
-        .groups
-        .iter()
-        .map(|g| {
-            vec![
-                velocity(g.velocity_mm_s),
-                fixed(g.area_max_mm2, decimals),
-                fixed(g.area_min_mm2, decimals),
-                fixed(g.area_mean_mm2, decimals),
-                fixed(g.area_median_mm2, decimals),
-                opt(g.area_sd_mm2, decimals),
-                opt(g.area_se_mm2, decimals),
-                ci(g, decimals, " – "),
-                opt(g.frame_area_se_mm2, decimals),
-                fixed(g.r1_mean_mm, decimals),
-                fixed(g.r2_mean_mm, decimals),
-                g.n.to_string(),
-            ]
-        })
-        .collect();
-    // Pad columns so the source reads as a table too (widths in characters).
+/// A GitHub-flavoured Markdown table, numbers right-aligned, every column padded so the source
+/// reads as a table too (widths in characters). Each row has one cell per header.
+pub(crate) fn markdown_grid(header: &[&str], rows: &[Vec<String>]) -> String {
     let width: Vec<usize> = (0..header.len())
         .map(|c| {
             rows.iter()
@@ -195,9 +219,57 @@ pub fn markdown(t: &TableResult, decimals: usize) -> String {
             .map(|&w| format!("{}:", "-".repeat(w - 1)))
             .collect(),
     );
-    for r in &rows {
+    for r in rows {
         out += &line(r.iter().zip(&width).map(|(c, &w)| pad(c, w)).collect());
     }
+    out
+}
+
+/// The table in GitHub-flavoured Markdown, headed like the paper's Table 3, followed by the
+/// excluded rows (if any) and the trend verdict in one sentence.
+pub fn markdown(t: &TableResult, decimals: usize) -> String {
+    let header = [
+        "v (mm/s)",
+        "A_M (mm²)",
+        "A_m (mm²)",
+        "A_a (mm²)",
+        "median (mm²)",
+        "SD (mm²)",
+        "SE (mm²)",
+        "95 % CI (mm²)",
+        "frame SE (mm²)",
+        "r1 (mm)",
+        "r2 (mm)",
+        "n",
+    ]
+    .into_iter()
+    .chain(CRACK_HEADER)
+    .collect::<Vec<_>>();
+    let rows: Vec<Vec<String>> = t
+        .groups
+        .iter()
+        .map(|g| {
+            let table_3 = [
+                velocity(g.velocity_mm_s),
+                fixed(g.area_max_mm2, decimals),
+                fixed(g.area_min_mm2, decimals),
+                fixed(g.area_mean_mm2, decimals),
+                fixed(g.area_median_mm2, decimals),
+                opt(g.area_sd_mm2, decimals),
+                opt(g.area_se_mm2, decimals),
+                ci(g, decimals, " – "),
+                opt(g.frame_area_se_mm2, decimals),
+                fixed(g.r1_mean_mm, decimals),
+                fixed(g.r2_mean_mm, decimals),
+                g.n.to_string(),
+            ];
+            table_3
+                .into_iter()
+                .chain(crack_cells(g, decimals))
+                .collect()
+        })
+        .collect();
+    let mut out = markdown_grid(&header, &rows);
     out.push('\n');
     let ex = excluded_line(t);
     if !ex.is_empty() {
@@ -206,10 +278,17 @@ pub fn markdown(t: &TableResult, decimals: usize) -> String {
     }
     out += &verdict(t);
     out.push('\n');
+    if let Some(cracks) = crack_span_verdict(t) {
+        out.push('\n');
+        out += &cracks;
+        out.push('\n');
+    }
     out
 }
 
-fn latex_escape(s: &str) -> String {
+/// Text for LaTeX: its special characters escaped, and the few non-ASCII signs orifice writes
+/// (en dash, minus, ρ, α) as LaTeX.
+pub(crate) fn latex_escape(s: &str) -> String {
     let mut o = String::with_capacity(s.len());
     for c in s.chars() {
         match c {
@@ -234,10 +313,11 @@ fn latex_escape(s: &str) -> String {
 /// the verdict as a LaTeX comment.
 pub fn latex(t: &TableResult, decimals: usize) -> String {
     let mut out = String::new();
-    out += "\\begin{tabular}{rrrrrrrrrrrr}\n\\toprule\n";
+    out += "\\begin{tabular}{rrrrrrrrrrrrrrrrrr}\n\\toprule\n";
     out += "$v$ (mm/s) & $A_M$ (mm$^2$) & $A_m$ (mm$^2$) & $A_a$ (mm$^2$) & median (mm$^2$) \
             & SD (mm$^2$) & SE (mm$^2$) & 95\\,\\% CI (mm$^2$) & frame SE (mm$^2$) & $r_1$ (mm) \
-            & $r_2$ (mm) & $n$ \\\\\n";
+            & $r_2$ (mm) & $n$ & crack length (mm) & length SD (mm) & crack span (mm) \
+            & span SD (mm) & cracked (\\%) & $n$ searched \\\\\n";
     out += "\\midrule\n";
     for g in &t.groups {
         let cells = [
@@ -253,18 +333,26 @@ pub fn latex(t: &TableResult, decimals: usize) -> String {
             fixed(g.r1_mean_mm, decimals),
             fixed(g.r2_mean_mm, decimals),
             g.n.to_string(),
-        ];
+        ]
+        .into_iter()
+        .chain(crack_cells(g, decimals))
+        .collect::<Vec<_>>();
         out += &cells.join(" & ");
         out += " \\\\\n";
     }
     out += "\\bottomrule\n\\end{tabular}\n";
     let _ = writeln!(out, "% {}", latex_escape(&verdict(t)));
+    if let Some(cracks) = crack_span_verdict(t) {
+        let _ = writeln!(out, "% {}", latex_escape(&cracks));
+    }
     out
 }
 
 /// One line per group, full precision; undefined values are empty cells. Columns:
 /// `velocity_mm_s,n,area_max_mm2,area_min_mm2,area_mean_mm2,area_median_mm2,area_sd_mm2,`
-/// `area_se_mm2,ci95_low_mm2,ci95_high_mm2,r1_mean_mm,r2_mean_mm,frame_area_se_mm2,n_review`.
+/// `area_se_mm2,ci95_low_mm2,ci95_high_mm2,r1_mean_mm,r2_mean_mm,frame_area_se_mm2,n_review,`
+/// `crack_length_mean_mm,crack_length_sd_mm,crack_span_mean_mm,crack_span_sd_mm,cracked_pct,`
+/// `n_crack_frames`.
 pub fn csv(t: &TableResult) -> String {
     let mut w = csv::Writer::from_writer(Vec::new());
     if t.groups.is_empty() {
@@ -277,7 +365,7 @@ pub fn csv(t: &TableResult) -> String {
 }
 
 /// The CSV columns, in order (the field order of [`GroupStats`]).
-pub const COLUMNS: [&str; 14] = [
+pub const COLUMNS: [&str; 20] = [
     "velocity_mm_s",
     "n",
     "area_max_mm2",
@@ -292,10 +380,16 @@ pub const COLUMNS: [&str; 14] = [
     "r2_mean_mm",
     "frame_area_se_mm2",
     "n_review",
+    "crack_length_mean_mm",
+    "crack_length_sd_mm",
+    "crack_span_mean_mm",
+    "crack_span_sd_mm",
+    "cracked_pct",
+    "n_crack_frames",
 ];
 
 /// Pretty-printed JSON `{"groups": [...], "trend": {...} | null, "excluded": [...],
-/// "notes": [...]}`, newline-terminated.
+/// "notes": [...], "crack_span_trend": {...} | null}`, newline-terminated.
 pub fn json(t: &TableResult) -> String {
     let mut s = serde_json::to_string_pretty(t).expect("TableResult serialises");
     s.push('\n');
@@ -395,12 +489,57 @@ mod tests {
     fn json_shape() {
         let v: serde_json::Value = serde_json::from_str(&json(&paper())).unwrap();
         let keys: Vec<&String> = v.as_object().unwrap().keys().collect();
-        assert_eq!(keys, ["excluded", "groups", "notes", "trend"]);
+        assert_eq!(
+            keys,
+            ["crack_span_trend", "excluded", "groups", "notes", "trend"]
+        );
+        assert!(v["crack_span_trend"].is_null());
         assert_eq!(v["groups"].as_array().unwrap().len(), 4);
         assert_eq!(v["trend"]["decreasing"], true);
         let t = table(&[hole("a", None, 1.0)], 0.05, ReviewRows::Exclude);
         let v: serde_json::Value = serde_json::from_str(&json(&t)).unwrap();
         assert!(v["trend"].is_null());
+    }
+
+    #[test]
+    fn crack_columns_follow_table_3_and_stay_empty_without_crack_data() {
+        let t = table(&crack_rows(), 0.05, ReviewRows::Exclude);
+        let md = markdown(&t, 3);
+        let header: Vec<&str> = md
+            .lines()
+            .next()
+            .unwrap()
+            .split('|')
+            .map(str::trim)
+            .collect();
+        assert_eq!(&header[12..14], ["n", "crack length (mm)"], "{md}");
+        let row = |k: usize| -> Vec<String> {
+            md.lines()
+                .nth(2 + k)
+                .unwrap()
+                .split('|')
+                .map(|c| c.trim().to_string())
+                .collect()
+        };
+        // 4 mm/s: mean length 2/3, SD √(1.12/3), span 8.8/3, SD √(2.08/3), 2 of 3 cracked.
+        assert_eq!(
+            &row(0)[13..19],
+            ["0.667", "0.611", "2.933", "0.833", "66.7", "3"]
+        );
+        // 100 mm/s measured before crack detection: empty, never 0.
+        assert_eq!(&row(3)[13..19], ["", "", "", "", "", "0"]);
+        assert!(md.trim_end().ends_with(
+            "Crack span decreases with velocity (Jonckheere–Terpstra p = 0.0143, Spearman ρ = \u{2212}0.85)."
+        ), "{md}");
+        let csv = csv(&t);
+        let last = csv.lines().nth(4).unwrap();
+        assert!(last.ends_with(",0,,,,,,0"), "{last}");
+        let v: serde_json::Value = serde_json::from_str(&json(&t)).unwrap();
+        assert_eq!(v["crack_span_trend"]["decreasing"], true);
+        assert!(v["groups"][3]["crack_span_mean_mm"].is_null());
+        assert!(latex(&t, 3).contains("% Crack span decreases with velocity"));
+        // Old rows: no crack sentence.
+        assert!(!markdown(&paper(), 3).contains("Crack span"));
     }
 
     /// Snapshot files named without the crate/module prefix (`src/export/snapshots/<name>.snap`),
@@ -419,6 +558,16 @@ mod tests {
         insta::assert_snapshot!("paper_latex", latex(&t, 3));
         insta::assert_snapshot!("paper_csv", csv(&t));
         insta::assert_snapshot!("paper_json", json(&t));
+    }
+
+    #[test]
+    fn snapshots_cracks() {
+        let _guard = snapshot_settings().bind_to_scope();
+        let t = table(&crack_rows(), 0.05, ReviewRows::Exclude);
+        insta::assert_snapshot!("cracks_markdown", markdown(&t, 3));
+        insta::assert_snapshot!("cracks_latex", latex(&t, 3));
+        insta::assert_snapshot!("cracks_csv", csv(&t));
+        insta::assert_snapshot!("cracks_json", json(&t));
     }
 
     #[test]
