@@ -72,6 +72,9 @@ pub enum Command {
     Crosscheck(CrosscheckArgs),
     /// Fracture work from two insertions at the same spot: ∫(P − P′) over depth (mJ).
     FractureWork(FractureWorkArgs),
+    /// The tissue's fracture toughness J_ic = W/(a·l) per velocity (J/m²), from the force
+    /// curves' fracture work and the cracks in measurements.csv.
+    Toughness(ToughnessArgs),
 }
 
 /// `orifice crosscheck`.
@@ -105,6 +108,60 @@ pub struct FractureWorkArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `orifice toughness`.
+#[derive(Debug, Args)]
+pub struct ToughnessArgs {
+    /// The measurements.csv of a measure run (its ok rows' crack_length_mm give a).
+    pub measurements: PathBuf,
+    /// The force curves: a CSV with columns velocity_mm_s, first, second (the two insertions'
+    /// curves P and P′ at that velocity, paths relative to this file).
+    #[arg(long, value_name = "CURVES.csv")]
+    pub curves: PathBuf,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "markdown")]
+    pub format: TableFormatArg,
+    /// Write the result to this file (atomically) instead of standard output.
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+    /// The insertion depth l (mm) of J = W/(a·l), instead of the curves' shared depth range.
+    #[arg(long, value_name = "L")]
+    pub depth_mm: Option<f64>,
+    /// Decimals of the Markdown and LaTeX numbers.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(0..=10))]
+    pub decimals: u8,
+}
+
+impl ToughnessArgs {
+    /// Validate into the library's options.
+    pub fn into_options(self) -> Result<orifice::commands::toughness::ToughnessOptions, String> {
+        if let Some(d) = self.depth_mm.filter(|d| !(d.is_finite() && *d > 0.0)) {
+            return Err(format!(
+                "--depth-mm must be a positive number of mm, got {d}"
+            ));
+        }
+        Ok(orifice::commands::toughness::ToughnessOptions {
+            curves: self.curves,
+            measurements: self.measurements,
+            format: self.format.into(),
+            decimals: self.decimals as usize,
+            depth_mm: self.depth_mm,
+            out: self.out,
+        })
+    }
+}
+
+impl From<TableFormatArg> for orifice::commands::table::TableFormat {
+    fn from(f: TableFormatArg) -> Self {
+        use orifice::commands::table::TableFormat;
+        match f {
+            TableFormatArg::Markdown => TableFormat::Markdown,
+            TableFormatArg::Csv => TableFormat::Csv,
+            TableFormatArg::Json => TableFormat::Json,
+            TableFormatArg::Latex => TableFormat::Latex,
+        }
+    }
 }
 
 const CALIBRATE_EXIT: &str = "\

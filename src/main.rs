@@ -31,6 +31,7 @@ fn main() -> ExitCode {
         Command::Calibrate(a) => run_calibrate(a),
         Command::Crosscheck(a) => run_crosscheck(a),
         Command::FractureWork(a) => run_fracture_work(a),
+        Command::Toughness(a) => run_toughness(a),
     };
     ExitCode::from(code)
 }
@@ -372,6 +373,27 @@ fn run_fracture_work(args: cli::FractureWorkArgs) -> u8 {
             }
             OK
         }
+        Err(e) => fail(USAGE, e),
+    }
+}
+
+fn run_toughness(args: cli::ToughnessArgs) -> u8 {
+    use orifice::commands::toughness::{self, ToughnessError};
+    let opts = match args.into_options() {
+        Ok(o) => o,
+        Err(e) => return fail(USAGE, e),
+    };
+    match toughness::run(&opts) {
+        Ok((t, text)) => {
+            for n in &t.notes {
+                eprintln!("orifice: note: {n}");
+            }
+            if opts.out.is_none() {
+                print!("{text}");
+            }
+            OK
+        }
+        Err(e @ ToughnessError::Write(_)) => fail(FAILED, e),
         Err(e) => fail(USAGE, e),
     }
 }

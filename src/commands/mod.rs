@@ -10,3 +10,4 @@ pub mod report;
 pub mod resume;
 pub mod simulate;
 pub mod table;
+pub mod toughness;

@@ -8,6 +8,7 @@ pub mod overlay;
 pub mod plot;
 pub mod report;
 pub mod table;
+pub mod toughness;
 
 /// The embedded font (DejaVu Sans Mono, licence beside it), so overlays and plots render the
 /// same text on every machine.
