@@ -358,8 +358,8 @@ pub fn check_crack_lengths(
         ));
     }
     Err(bad(
-        "no ok frame has crack columns: measured with --no-cracks? (J_ic needs the crack \
-         length a)",
+        "no ok frame has crack columns (measured with --no-cracks, or by an orifice without \
+         crack detection): J_ic needs the crack length a",
     ))
 }
 
