@@ -26,6 +26,15 @@ fn toughness(args: &[&str]) -> Out {
     }
 }
 
+/// The run exited with `code`, its message on stderr holding each of `needles`.
+#[track_caller]
+fn assert_fails(o: &Out, code: i32, needles: &[&str]) {
+    assert_eq!(o.code, code, "{}", o.stderr);
+    for n in needles {
+        assert!(o.stderr.contains(n), "no `{n}` in: {}", o.stderr);
+    }
+}
+
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
@@ -240,8 +249,7 @@ fn out_is_written_atomically_and_only_after_every_input_is_read() {
     let c = case();
     let blocker = write(c.dir.path(), "file", "");
     let o = c.run(&["--out", s(&blocker.join("toughness.md"))]);
-    assert_eq!(o.code, 1, "{}", o.stderr);
-    assert!(o.stderr.contains("cannot write"), "{}", o.stderr);
+    assert_fails(&o, 1, &["cannot write"]);
 }
 
 #[test]
@@ -254,14 +262,13 @@ fn a_listed_velocity_without_frames_is_an_error_naming_both_files() {
     }];
     c.rewrite_measurements(&rows);
     let o = c.run(&[]);
-    assert_eq!(o.code, 2, "{}", o.stderr);
-    assert!(
-        o.stderr
-            .contains("curves.csv: line 3: no frame with status ok at 40 mm/s in")
-            && o.stderr
-                .contains("measurements.csv (1 row(s) at that velocity)"),
-        "{}",
-        o.stderr
+    assert_fails(
+        &o,
+        2,
+        &[
+            "curves.csv: line 3: no frame with status ok at 40 mm/s in",
+            "measurements.csv (1 row(s) at that velocity)",
+        ],
     );
     assert!(o.stdout.is_empty());
 }
@@ -277,13 +284,13 @@ fn a_measured_velocity_not_in_the_list_is_a_note() {
     rows.push(frame("v080/b.jpg", 80.0, &[30.0]));
     c.rewrite_measurements(&rows);
     let o = c.run(&[]);
-    assert_eq!(o.code, 0, "{}", o.stderr);
-    assert!(
-        o.stderr
-            .contains("measurements.csv: 80 mm/s is measured (2 ok frame(s)) but not in")
-            && o.stderr.contains("curves.csv: no J_ic for it"),
-        "{}",
-        o.stderr
+    assert_fails(
+        &o,
+        0,
+        &[
+            "measurements.csv: 80 mm/s is measured (2 ok frame(s)) but not in",
+            "curves.csv: no J_ic for it",
+        ],
     );
     let velocities: Vec<String> = o
         .stdout
@@ -305,13 +312,7 @@ fn swapped_curves_are_an_error_with_fracture_works_message() {
         "velocity_mm_s,first,second\n4,v4_p.csv,v4_p2.csv\n40,v40_p2.csv,v40_p.csv\n",
     );
     let o = c.run(&[]);
-    assert_eq!(o.code, 2, "{}", o.stderr);
-    assert!(
-        o.stderr.contains("curves.csv: line 3 (v40_p2.csv, v40_p.csv): the fracture work is negative (-10.000 mJ)")
-            && o.stderr.contains("swapped"),
-        "{}",
-        o.stderr
-    );
+    assert_fails(&o, 2, &["curves.csv: line 3 (v40_p2.csv, v40_p.csv): the fracture work is negative (-10.000 mJ)", "swapped"]);
 }
 
 #[test]
@@ -324,13 +325,13 @@ fn no_crack_in_any_frame_gives_a_note_and_no_number() {
     ];
     c.rewrite_measurements(&rows);
     let o = c.run(&["--format", "csv"]);
-    assert_eq!(o.code, 0, "{}", o.stderr);
-    assert!(
-        o.stderr
-            .contains("40 mm/s: no crack in any of its 2 frame(s) in")
-            && o.stderr.contains("(a = 0): J_ic is undefined"),
-        "{}",
-        o.stderr
+    assert_fails(
+        &o,
+        0,
+        &[
+            "40 mm/s: no crack in any of its 2 frame(s) in",
+            "(a = 0): J_ic is undefined",
+        ],
     );
     let forty = o.stdout.lines().nth(2).unwrap();
     assert!(forty.starts_with("40.0,2,0,0.0,0.0,0.0,0.01,"), "{forty}");
@@ -352,13 +353,7 @@ fn crack_lengths_missing_from_the_file_are_errors_that_say_why() {
         .collect();
     std::fs::write(&c.measurements, old).unwrap();
     let o = c.run(&[]);
-    assert_eq!(o.code, 2, "{}", o.stderr);
-    assert!(
-        o.stderr
-            .contains("measurements.csv: no column crack_length_mm"),
-        "{}",
-        o.stderr
-    );
+    assert_fails(&o, 2, &["measurements.csv: no column crack_length_mm"]);
 
     // No scale: the cracks were counted, their lengths in mm are empty.
     let c = case();
@@ -374,12 +369,10 @@ fn crack_lengths_missing_from_the_file_are_errors_that_say_why() {
         .collect();
     c.rewrite_measurements(&rows);
     let o = c.run(&[]);
-    assert_eq!(o.code, 2, "{}", o.stderr);
-    assert!(
-        o.stderr
-            .contains("measurements.csv: no scale: crack lengths in mm are empty"),
-        "{}",
-        o.stderr
+    assert_fails(
+        &o,
+        2,
+        &["measurements.csv: no scale: crack lengths in mm are empty"],
     );
 
     // The crack search off (`--no-cracks`): every crack column empty.
@@ -397,13 +390,7 @@ fn crack_lengths_missing_from_the_file_are_errors_that_say_why() {
         .collect();
     c.rewrite_measurements(&rows);
     let o = c.run(&[]);
-    assert_eq!(o.code, 2, "{}", o.stderr);
-    assert!(
-        o.stderr
-            .contains("measurements.csv: no ok frame has crack columns"),
-        "{}",
-        o.stderr
-    );
+    assert_fails(&o, 2, &["measurements.csv: no ok frame has crack columns"]);
 }
 
 #[test]
@@ -411,30 +398,21 @@ fn unreadable_files_are_named() {
     let c = case();
     let missing = c.dir.path().join("nothing.csv");
     let o = toughness(&[s(&missing), "--curves", s(&c.curves)]);
-    assert_eq!(o.code, 2, "{}", o.stderr);
-    assert!(o.stderr.contains("nothing.csv"), "{}", o.stderr);
+    assert_fails(&o, 2, &["nothing.csv"]);
 
     let o = toughness(&[s(&c.measurements), "--curves", s(&missing)]);
-    assert_eq!(o.code, 2, "{}", o.stderr);
-    assert!(o.stderr.contains("nothing.csv"), "{}", o.stderr);
+    assert_fails(&o, 2, &["nothing.csv"]);
 
     std::fs::remove_file(c.dir.path().join("curves/v40_p2.csv")).unwrap();
     let o = c.run(&[]);
-    assert_eq!(o.code, 2, "{}", o.stderr);
-    assert!(
-        o.stderr.contains("curves.csv: line 3:") && o.stderr.contains("v40_p2.csv"),
-        "{}",
-        o.stderr
-    );
+    assert_fails(&o, 2, &["curves.csv: line 3:", "v40_p2.csv"]);
 
     write(c.dir.path(), "curves/v40_p2.csv", "depth,force\n0,0\n1,1\n");
     let o = c.run(&[]);
-    assert_eq!(o.code, 2, "{}", o.stderr);
-    assert!(
-        o.stderr
-            .contains("v40_p2.csv: needs columns `depth_mm` and `force_n`"),
-        "{}",
-        o.stderr
+    assert_fails(
+        &o,
+        2,
+        &["v40_p2.csv: needs columns `depth_mm` and `force_n`"],
     );
 
     let bad = write(
@@ -443,12 +421,10 @@ fn unreadable_files_are_named() {
         "velocity,first,second\n4,a,b\n",
     );
     let o = toughness(&[s(&c.measurements), "--curves", s(&bad)]);
-    assert_eq!(o.code, 2, "{}", o.stderr);
-    assert!(
-        o.stderr
-            .contains("bad.csv: needs the columns velocity_mm_s, first and second"),
-        "{}",
-        o.stderr
+    assert_fails(
+        &o,
+        2,
+        &["bad.csv: needs the columns velocity_mm_s, first and second"],
     );
     let twice = write(
         c.dir.path(),
@@ -456,11 +432,9 @@ fn unreadable_files_are_named() {
         "velocity_mm_s,first,second\n4,a,b\n4.0,c,d\n",
     );
     let o = toughness(&[s(&c.measurements), "--curves", s(&twice)]);
-    assert_eq!(o.code, 2, "{}", o.stderr);
-    assert!(
-        o.stderr
-            .contains("twice.csv: line 3: 4 mm/s is listed twice (first on line 2)"),
-        "{}",
-        o.stderr
+    assert_fails(
+        &o,
+        2,
+        &["twice.csv: line 3: 4 mm/s is listed twice (first on line 2)"],
     );
 }

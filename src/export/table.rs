@@ -354,12 +354,18 @@ pub fn latex(t: &TableResult, decimals: usize) -> String {
 /// `crack_length_mean_mm,crack_length_sd_mm,crack_span_mean_mm,crack_span_sd_mm,cracked_pct,`
 /// `n_crack_frames`.
 pub fn csv(t: &TableResult) -> String {
+    csv_rows(&t.groups, &COLUMNS)
+}
+
+/// Rows as CSV, one line per row in the field order of `T`, full precision; the header alone
+/// (`columns`, which must be `T`'s fields) when there is no row.
+pub(crate) fn csv_rows<T: serde::Serialize>(rows: &[T], columns: &[&str]) -> String {
     let mut w = csv::Writer::from_writer(Vec::new());
-    if t.groups.is_empty() {
-        w.write_record(COLUMNS).expect("writing to memory");
+    if rows.is_empty() {
+        w.write_record(columns).expect("writing to memory");
     }
-    for g in &t.groups {
-        w.serialize(g).expect("writing to memory");
+    for r in rows {
+        w.serialize(r).expect("writing to memory");
     }
     String::from_utf8(w.into_inner().expect("writing to memory")).expect("CSV is UTF-8")
 }

@@ -8,7 +8,7 @@
 
 use std::fmt::Write as _;
 
-use super::table::{fixed, latex_escape, markdown_grid, opt, velocity};
+use super::table::{csv_rows, fixed, latex_escape, markdown_grid, opt, velocity};
 use crate::commands::toughness::{ToughnessResult, ToughnessRow};
 
 /// The Markdown headers, in order.
@@ -97,14 +97,7 @@ pub fn latex(t: &ToughnessResult, decimals: usize) -> String {
 
 /// One line per velocity, full precision, SI units; undefined values are empty cells.
 pub fn csv(t: &ToughnessResult) -> String {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    if t.groups.is_empty() {
-        w.write_record(COLUMNS).expect("writing to memory");
-    }
-    for g in &t.groups {
-        w.serialize(g).expect("writing to memory");
-    }
-    String::from_utf8(w.into_inner().expect("writing to memory")).expect("CSV is UTF-8")
+    csv_rows(&t.groups, &COLUMNS)
 }
 
 /// Pretty-printed JSON `{"groups": [...], "notes": [...], "curves": ..., "measurements": ...}`,
