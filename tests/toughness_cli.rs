@@ -191,6 +191,23 @@ fn csv_json_and_latex_carry_the_same_numbers() {
         .as_str()
         .unwrap()
         .ends_with("measurements.csv"));
+    // Every input with its hash: the list, the two curves of each velocity, the measurements.
+    let inputs = v["inputs"].as_array().unwrap();
+    assert_eq!(inputs.len(), 6);
+    assert!(inputs[5]["path"]
+        .as_str()
+        .unwrap()
+        .ends_with("measurements.csv"));
+    let bytes = std::fs::read(&c.measurements).unwrap();
+    assert_eq!(
+        inputs[5]["sha256"].as_str().unwrap(),
+        orifice::image_io::sha256_hex(&bytes)
+    );
+    assert!(v["depth_mm_override"].is_null());
+    assert!(v["version"]
+        .as_str()
+        .unwrap()
+        .starts_with(env!("CARGO_PKG_VERSION")));
 
     let o = c.run(&["--format", "latex", "--decimals", "1"]);
     assert_eq!(o.code, 0, "{}", o.stderr);

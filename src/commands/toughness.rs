@@ -132,6 +132,15 @@ pub enum ToughnessError {
         /// Rows at the velocity in any status.
         rows: usize,
     },
+    /// An input could not be read again to be hashed for the record.
+    #[error("{path}: cannot read: {source}")]
+    Hash {
+        /// The file.
+        path: String,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
     /// The output could not be written.
     #[error(transparent)]
     Write(#[from] WriteError),
@@ -235,6 +244,33 @@ pub struct ToughnessResult {
     pub curves: String,
     /// The measurements file read.
     pub measurements: String,
+    /// `--depth-mm`, when it replaced the curves' depth range as l.
+    pub depth_mm_override: Option<f64>,
+    /// Every file read (the list, each curve, the measurements), with its SHA-256, so the
+    /// result can be traced to its inputs.
+    pub inputs: Vec<InputFile>,
+    /// The orifice that computed it (version, commit, features).
+    pub version: String,
+}
+
+/// A file read, and its SHA-256 (lower-case hex).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct InputFile {
+    /// The path, as given or joined to the curve list's folder.
+    pub path: String,
+    /// The SHA-256 of its bytes.
+    pub sha256: String,
+}
+
+fn input_file(path: &Path) -> Result<InputFile, ToughnessError> {
+    let sha256 = crate::image_io::sha256_of_file(path).map_err(|source| ToughnessError::Hash {
+        path: path.display().to_string(),
+        source,
+    })?;
+    Ok(InputFile {
+        path: path.display().to_string(),
+        sha256,
+    })
 }
 
 /// The velocity as a map key (−0 folded into +0), the way Table 3 groups rows.
@@ -493,6 +529,8 @@ pub fn toughness(
     );
     let mut groups = Vec::new();
     let mut notes = Vec::new();
+    let mut inputs = vec![input_file(list)?];
+    let base = list.parent().unwrap_or(Path::new(""));
     for pair in pairs {
         let at_velocity = |r: &&Measurement| {
             r.velocity_mm_s
@@ -513,6 +551,8 @@ pub fn toughness(
             });
         }
         let work = pair_work(list, pair)?;
+        inputs.push(input_file(&base.join(&pair.first))?);
+        inputs.push(input_file(&base.join(&pair.second))?);
         groups.push(velocity_row(
             pair,
             &work,
@@ -528,11 +568,15 @@ pub fn toughness(
         &measurements_name,
         &list_name,
     ));
+    inputs.push(input_file(measurements)?);
     Ok(ToughnessResult {
         groups,
         notes,
         curves: list_name,
         measurements: measurements_name,
+        depth_mm_override: depth_mm,
+        inputs,
+        version: crate::build_info::version(),
     })
 }
 
@@ -649,6 +693,7 @@ mod tests {
         ];
         let columns = csv::StringRecord::from(crate::measurement::COLUMNS.to_vec());
         let m = dir.path().join("measurements.csv");
+        crate::export::write_measurements(&m, &rows).unwrap();
         let t = toughness(&list, &pairs, &m, &columns, &rows, Some(10.0)).unwrap();
         // 4 mm/s: a = (2 + 0)/2 = 1 mm, l = 10 mm: J = 0.02/(1e-3·1e-2) = 2000 J/m².
         let g = &t.groups[0];

@@ -100,7 +100,8 @@ pub fn csv(t: &ToughnessResult) -> String {
     csv_rows(&t.groups, &COLUMNS)
 }
 
-/// Pretty-printed JSON `{"groups": [...], "notes": [...], "curves": ..., "measurements": ...}`,
+/// Pretty-printed JSON `{"groups": [...], "notes": [...], "curves": ..., "measurements": ...,
+/// "depth_mm_override": ..., "inputs": [{"path": ..., "sha256": ...}], "version": ...}`,
 /// newline-terminated.
 pub fn json(t: &ToughnessResult) -> String {
     let mut s = serde_json::to_string_pretty(t).expect("ToughnessResult serialises");
@@ -140,6 +141,9 @@ mod tests {
             ],
             curves: "curves.csv".into(),
             measurements: "m.csv".into(),
+            depth_mm_override: None,
+            inputs: vec![],
+            version: "test".into(),
         }
     }
 
