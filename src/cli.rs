@@ -119,8 +119,15 @@ pub struct ToughnessArgs {
     /// curves P and P′ at that velocity, paths relative to this file).
     #[arg(long, value_name = "CURVES.csv")]
     pub curves: PathBuf,
-    /// Output format.
-    #[arg(long, value_enum, default_value = "markdown")]
+    /// Output format, those of `orifice table`: markdown (the table, the equation and the
+    /// notes), csv (one row per velocity), json (rows, notes, the inputs with their SHA-256) or
+    /// latex (booktabs).
+    #[arg(
+        long,
+        value_enum,
+        default_value = "markdown",
+        hide_possible_values = true
+    )]
     pub format: TableFormatArg,
     /// Write the result to this file (atomically) instead of standard output.
     #[arg(long, value_name = "FILE")]
@@ -333,6 +340,7 @@ pub struct TableArgs {
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum TableFormatArg {
     /// Markdown, ending with the trend verdict.
+    #[value(alias = "md")]
     Markdown,
     /// CSV, one row per velocity.
     Csv,

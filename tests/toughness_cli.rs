@@ -140,6 +140,11 @@ fn markdown_gives_the_hand_computed_toughness() {
     let c = case();
     let o = c.run(&[]);
     assert_eq!(o.code, 0, "{}", o.stderr);
+    assert_eq!(
+        o.stdout,
+        c.run(&["--format", "md"]).stdout,
+        "md is markdown"
+    );
     let header = cells(o.stdout.lines().next().unwrap());
     assert_eq!(header[1], "v (mm/s)");
     assert_eq!(header[9], "J_ic (J/m²)");
