@@ -354,13 +354,17 @@ pub fn pair_work(list: &Path, pair: &CurvePair) -> Result<FractureWork, Toughnes
     let second = fracture_work::read_curve(&base.join(&pair.second)).map_err(curve_error)?;
     let work = fracture_work::fracture_work(&first, &second)
         .map_err(|m| curve_error(format!("{} and {}: {m}", pair.first, pair.second)))?;
-    if let Some(warning) = work.warnings.first() {
+    if work.fracture_work_mj < 0.0 {
+        // fracture-work's own warning, which names its flags; here they are the list's columns.
         return Err(ToughnessError::NegativeWork {
             list: list.display().to_string(),
             line: pair.line,
             first: pair.first.clone(),
             second: pair.second.clone(),
-            warning: warning.replace("--first and --second", "`first` and `second`"),
+            warning: work
+                .warnings
+                .join("; ")
+                .replace("--first and --second", "`first` and `second`"),
         });
     }
     Ok(work)
