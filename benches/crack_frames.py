@@ -204,6 +204,30 @@ class Rim:
         return (rho - 1.0) / np.sqrt(gru * gru + grv * grv)
 
 
+def fit_ellipse_odr(pts, weights, start):
+    """Orthogonal-distance least-squares ellipse (cx, cy, r1, r2, theta) of points, by
+    Gauss-Newton on the first-order distance, from a start; used by --self-check only."""
+    p = np.array(start, dtype=np.float64)
+    sw = np.sqrt(weights)
+
+    def res(q):
+        e = Rim(q[0], q[1], q[2], q[3], q[4], [])
+        return e.base_signed_distance(pts[:, 0], pts[:, 1]) * sw
+
+    for _ in range(8):
+        r0 = res(p)
+        J = np.empty((len(r0), 5))
+        for i in range(5):
+            dq = np.zeros(5)
+            dq[i] = 1e-4 if i == 4 else 1e-3
+            J[:, i] = (res(p + dq) - r0) / dq[i]
+        step = np.linalg.lstsq(J, -r0, rcond=None)[0]
+        p += step
+        if np.max(np.abs(step[:4])) < 1e-6:
+            break
+    return p
+
+
 def dist_to_polyline(p, poly):
     """Distance from point p to a closed or open polyline (N×2), exact."""
     a = poly
@@ -393,9 +417,13 @@ def make_frame(seed, index, width, height):
     H, W = height, width
     yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
 
-    darkfield = rng.random() < 0.15
-    has_cracks = rng.random() < 0.75
-    has_ring = rng.random() < 0.5
+    # The frame's kind comes from low-discrepancy sequences in the index (offset by the seed),
+    # so that any run of frames has close to 75 % with cracks, 15 % dark-field and 50 % rings.
+    off = np.random.default_rng([seed, 104729]).random(3)
+    darkfield = (index * 0.41421356237 + off[0]) % 1.0 < 0.15
+    has_cracks = (index * 0.61803398875 + off[1]) % 1.0 < 0.75
+    has_ring = (index * 0.73205080757 + off[2]) % 1.0 < 0.5
+    rng.random(3)
 
     # ---- the hole -------------------------------------------------------------------------
     r1 = rng.uniform(0.20, 0.45) * H
@@ -500,7 +528,7 @@ def make_frame(seed, index, width, height):
         px, py = p[0] + nx * gap, p[1] + ny * gap
         ellipse_blob(feat, px, py, a, a * rng.uniform(0.6, 1.0), rng.uniform(0, math.pi),
                      rng.uniform(0.25, 0.6), soft=rng.uniform(0.5, 1.5))
-        distractors.append(("pore_near_rim", px, py, px, py, gap - a))
+        distractors.append(("pore_near_rim", px, py, px, py, gap - a, px, py))
 
     # Wrinkles near the rim: stronger than the skin lines, tangential or crossing near the rim
     # at any angle, but never starting at it: their closest approach stays >= 6 px outside.
@@ -524,7 +552,9 @@ def make_frame(seed, index, width, height):
             continue
         wdt = np.full(len(pts), rng.uniform(1.5, 4.0)) * (0.6 + 0.4 * np.sin(np.linspace(0, math.pi, len(pts))))
         stroke(feat, pts, wdt, rng.uniform(0.15, 0.40))
-        distractors.append(("wrinkle", pts[0, 0], pts[0, 1], pts[-1, 0], pts[-1, 1], float(d_pts.min())))
+        kn = int(np.argmin(d_pts))
+        distractors.append(("wrinkle", pts[0, 0], pts[0, 1], pts[-1, 0], pts[-1, 1], float(d_pts.min()),
+                            pts[kn, 0], pts[kn, 1]))
 
     # Cracks.
     cracks = []
@@ -610,8 +640,10 @@ def make_frame(seed, index, width, height):
                 bpts, bt, _ = smooth_curve(rng, pts[i0], bh, bl, 1.0, 10.0, 10.0)
                 bw = 0.6 * wprof[i0] * (1.0 - bt / bl) ** 0.8
                 stroke(crack_cov, bpts, bw, dark * 0.9)
+                cracks[-1]["branch"] = True
                 distractors.append(("branch", bpts[0, 0], bpts[0, 1], bpts[-1, 0], bpts[-1, 1],
-                                    float(rim.signed_distance(bpts[:1, 0], bpts[:1, 1])[0][0])))
+                                    float(rim.signed_distance(bpts[:1, 0], bpts[:1, 1])[0][0]),
+                                    bpts[0, 0], bpts[0, 1]))
     tissue *= 1.0 + lips
     # The tear's floor is not uniform.
     crack_cov *= np.clip(1.0 + 0.15 * fft_noise(rng, H, W, 1.0, fmax=0.05), 0.6, 1.2)
@@ -671,7 +703,9 @@ def make_frame(seed, index, width, height):
         cv, co = cov[m][:, None], core[m][:, None]
         rgb[m] = rgb[m] * (1 - cv) + cv * (hair_rgb + shine * co * (1 - hair_rgb))
         d_h, _ = rim.signed_distance(pts[:, 0], pts[:, 1])
-        distractors.append(("hair", pts[0, 0], pts[0, 1], pts[-1, 0], pts[-1, 1], float(d_h.min())))
+        kn = int(np.argmin(np.abs(d_h)))
+        distractors.append(("hair", pts[0, 0], pts[0, 1], pts[-1, 0], pts[-1, 1], float(d_h.min()),
+                            pts[kn, 0], pts[kn, 1]))
 
     # Illumination: a tilt and vignetting, with a slight colour cast.
     vx, vy = rng.uniform(0.3, 0.7) * W, rng.uniform(0.3, 0.7) * H
@@ -706,7 +740,8 @@ def make_frame(seed, index, width, height):
         truth_cracks.append(dict(x0=float(c["p0"][0]), y0=float(c["p0"][1]),
                                  x1=float(c["tip"][0]), y1=float(c["tip"][1]),
                                  length=length, width=wsum / length, blunt=c["blunt"],
-                                 dark=c["dark"], pts=cpts, phi0=c["phi0"], normal=c["normal"]))
+                                 dark=c["dark"], pts=cpts, phi0=c["phi0"], normal=c["normal"],
+                                 w0=c["w0"], branch=c.get("branch", False)))
     span = crack_span(rim, truth_cracks)
     info = dict(rim=rim, area=rim.area(), cracks=truth_cracks, span=span, blur=blur,
                 darkfield=darkfield, ring=ring_info, png=png, quality=quality,
@@ -829,8 +864,10 @@ the top-left pixel). Angles run from +x towards +y. `angle_deg` is the direction
   crack branches, and 0–3 hairs (3–11 px wide, long smooth curves across the frame, half of
   them aimed through the hole, drawn over everything, dark in bright-field and light in
   dark-field, with a faint shine). Tier `no_cracks` frames have none at all.
-  `distractors.csv` lists them (kind, end points, the closest approach to the rim in px; a
-  negative value means it crosses the hole).
+  `distractors.csv` lists them (kind, end points, the closest approach to the rim in px, a
+  negative value meaning it crosses the hole, and the point of that closest approach).
+  `crack_details.csv` gives per crack its tip shape, darkness (0.4–0.95), width at the rim and
+  whether it has a branch, for diagnosing misses.
 - **Optics**: Gaussian blur σ = 0.8–2.5 px (`blur_px`), Gaussian read noise plus shot noise,
   8-bit; JPEG quality 78–95 (about 88 % of the frames) or PNG.
 
@@ -880,16 +917,22 @@ def generate(out, count, seed, width, height, quiet=False):
     if holes.exists():
         shutil.rmtree(holes)
     holes.mkdir(parents=True)
-    rows, drows = [], []
+    rows, drows, crows = [], [], []
     t0 = time.perf_counter()
     for i in range(count):
         img, info = make_frame(seed, i, width, height)
         path = save_image(img, holes / ("crack_%03d" % i), info)
         name = "holes/" + path.name
         rows.append(truth_row(name, info))
-        for kind, x0, y0, x1, y1, clear in info["distractors"]:
+        for kind, x0, y0, x1, y1, clear, nx, ny in info["distractors"]:
             drows.append(dict(file=name, kind=kind, x0="%.2f" % x0, y0="%.2f" % y0,
-                              x1="%.2f" % x1, y1="%.2f" % y1, rim_clearance_px="%.2f" % clear))
+                              x1="%.2f" % x1, y1="%.2f" % y1, rim_clearance_px="%.2f" % clear,
+                              near_x="%.2f" % nx, near_y="%.2f" % ny))
+        for k, c in enumerate(info["cracks"]):
+            crows.append(dict(file=name, index=k, tip="blunt" if c["blunt"] else "wedge",
+                              darkness="%.3f" % c["dark"], width_at_rim_px="%.2f" % c["w0"],
+                              length_px="%.2f" % c["length"], width_px="%.2f" % c["width"],
+                              has_branch=int(c.get("branch", False))))
         if not quiet:
             print("%s  cracks=%d  %.1fs" % (name, len(info["cracks"]), time.perf_counter() - t0),
                   flush=True)
@@ -898,9 +941,15 @@ def generate(out, count, seed, width, height, quiet=False):
         w.writeheader()
         w.writerows(rows)
     with open(out / "distractors.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["file", "kind", "x0", "y0", "x1", "y1", "rim_clearance_px"])
+        w = csv.DictWriter(f, fieldnames=["file", "kind", "x0", "y0", "x1", "y1", "rim_clearance_px",
+                                          "near_x", "near_y"])
         w.writeheader()
         w.writerows(drows)
+    with open(out / "crack_details.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["file", "index", "tip", "darkness", "width_at_rim_px",
+                                          "length_px", "width_px", "has_branch"])
+        w.writeheader()
+        w.writerows(crows)
     (out / "README.md").write_text(README_TEXT.format(count=count, seed=seed, size="%dx%d" % (width, height)))
     return rows
 
@@ -927,6 +976,16 @@ def self_check(seed, frames, width, height):
             if err > 0.005:
                 failures.append("frame %d: area %s %.1f vs truth %.1f (%.3f %%)"
                                 % (i, label, val, info["area"], 100 * err))
+        # The least-squares ellipse of the rim is the base ellipse (to first order in eps).
+        phi = np.linspace(0, TAU, 4096, endpoint=False)
+        pts = rim.point(phi)
+        seg = np.hypot(*(np.roll(pts, -1, 0) - pts).T)
+        fit = fit_ellipse_odr(pts, seg, (rim.cx, rim.cy, rim.r1, rim.r2, rim.theta))
+        dev = max(abs(fit[0] - rim.cx), abs(fit[1] - rim.cy), abs(fit[2] - rim.r1), abs(fit[3] - rim.r2))
+        eps = float(np.sum(np.hypot(rim.a[3:], rim.b[3:])))
+        if dev > max(0.05, 2 * eps * eps * rim.r1):
+            failures.append("frame %d: least-squares ellipse %.3f px from the base ellipse" % (i, dev))
+        fit_note = "LS ellipse within %.3f px" % dev
         if rim.residual > 1e-9:
             failures.append("frame %d: lobes not orthogonal to the ellipse's variations (%.2e)"
                             % (i, rim.residual))
@@ -964,7 +1023,7 @@ def self_check(seed, frames, width, height):
         # Distractors are not in the truth: every truth crack is a crack object, and no
         # distractor starts on the rim or coincides with a listed crack.
         starts = [(c["x0"], c["y0"]) for c in info["cracks"]]
-        for kind, x0, y0, x1, y1, clear in info["distractors"]:
+        for kind, x0, y0, x1, y1, clear, _nx, _ny in info["distractors"]:
             for sx, sy in starts:
                 for ex, ey in ((x0, y0), (x1, y1)):
                     if kind != "branch" and math.hypot(ex - sx, ey - sy) < 3:
@@ -979,9 +1038,9 @@ def self_check(seed, frames, width, height):
         # Span: at least 2 r1, and at least each tip's distance to the hole's far side.
         if info["span"] < 2 * rim.r1 - 1e-9:
             failures.append("frame %d: span below 2 r1" % i)
-        print("frame %d: %d cracks, %d distractors, area %.0f px² (coverage %+.3f %%, count %+.3f %%)"
+        print("frame %d: %d cracks, %d distractors, area %.0f px² (coverage %+.3f %%, count %+.3f %%), %s"
               % (i, len(info["cracks"]), len(info["distractors"]), info["area"],
-                 100 * (cov_sum / info["area"] - 1), 100 * (count / info["area"] - 1)))
+                 100 * (cov_sum / info["area"] - 1), 100 * (count / info["area"] - 1), fit_note))
     # Span on a hand case: two opposite cracks on a circle of radius 100 at the origin.
     circ = Rim(0.0, 0.0, 100.0, 100.0, 0.0, [])
     hand = [dict(x0=100, y0=0, x1=130, y1=0), dict(x0=-100, y0=0, x1=-120, y1=0)]
