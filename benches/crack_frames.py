@@ -591,8 +591,10 @@ def make_frame(seed, index, width, height):
                     wprof = w0 * (1.0 - t / cl) ** pw
                 # Torn edges are ragged: the width wanders by up to ±25 % along the tear, and
                 # the centre line jitters sideways by a fraction of a pixel.
-                rough = rng.uniform(0.08, 0.25)
-                wprof = wprof * np.clip(1.0 + rough * smooth_1d(rng, t, rng.uniform(4, 12)), 0.5, 1.5)
+                rough = rng.uniform(0.12, 0.30)
+                wprof = wprof * np.clip(1.0 + rough * (0.6 * smooth_1d(rng, t, rng.uniform(2, 5))
+                                                       + 0.8 * smooth_1d(rng, t, rng.uniform(8, 20))),
+                                        0.4, 1.6)
                 jit = rng.uniform(0.2, 0.8) * smooth_1d(rng, t, rng.uniform(10, 25)) * np.minimum(1.0, t / 5.0)
                 pts = pts + jit[:, None] * np.stack([-np.sin(hdg), np.cos(hdg)], -1)
                 wend = float(wprof[-1])
@@ -679,7 +681,7 @@ def make_frame(seed, index, width, height):
     rgb = rgb * (1 - hole_cov[..., None]) + hole_rgb * hole_cov[..., None]
 
     # Hairs on top of everything, some across the hole.
-    for _ in range(int(rng.integers(0, 4))):
+    for _ in range(int(rng.choice([0, 0, 1, 1, 1, 2, 2, 3]))):
         if rng.random() < 0.5:   # across the hole
             through = (cx + rng.uniform(-0.6, 0.6) * r2, cy + rng.uniform(-0.6, 0.6) * r2)
         else:
@@ -712,7 +714,7 @@ def make_frame(seed, index, width, height):
     rr2 = ((xx - vx) ** 2 + (yy - vy) ** 2) / (0.25 * (W * W + H * H))
     gx, gy = rng.uniform(-0.12, 0.12), rng.uniform(-0.12, 0.12)
     illum = (1.0 - rng.uniform(0.05, 0.35) * rr2) * (1 + gx * (xx / W - 0.5) + gy * (yy / H - 0.5))
-    cast = np.array([1.0, rng.uniform(0.96, 1.03), rng.uniform(0.93, 1.04)], np.float32)
+    cast = np.array([1.0, rng.uniform(0.97, 1.02), rng.uniform(0.96, 1.03)], np.float32)
     rgb = rgb * illum[..., None] * cast
 
     # Optics and sensor.
@@ -861,8 +863,8 @@ the top-left pixel). Angles run from +x towards +y. `angle_deg` is the direction
 - **Distractors that are not cracks**: wrinkles near the rim (0–3 per frame, 1.5–4 px wide,
   stronger than the skin lines, mostly tangential, some crossing near the rim at up to ±70° off
   tangential, never closer than 6 px to the rim), pores close to the rim, the skin-line network,
-  crack branches, and 0–3 hairs (3–11 px wide, long smooth curves across the frame, half of
-  them aimed through the hole, drawn over everything, dark in bright-field and light in
+  crack branches, and hairs (3–11 px wide, long smooth curves across the frame, half of
+  them aimed through the hole (0–3 per frame, most often 1), drawn over everything, dark in bright-field and light in
   dark-field, with a faint shine). Tier `no_cracks` frames have none at all.
   `distractors.csv` lists them (kind, end points, the closest approach to the rim in px, a
   negative value meaning it crosses the hole, and the point of that closest approach).
