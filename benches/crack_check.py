@@ -184,6 +184,10 @@ def main():
         per_frame.append((score, name, m.get("status", "?"), len(tc), len(fc), notes))
 
     frames = len(truth) - len(missing)
+    searched = sum(1 for r in meas.values() if (r.get("crack_count") or "").strip() != "")
+    if searched == 0:
+        print("note: measurements.csv has no crack_count in any row: the crack search did not run "
+              "(an orifice without it, or --no-cracks); only the hole's figures mean anything")
     print("frames: %d scored (%d with cracks), %d missing from measurements.csv; status %s"
           % (frames, sum(1 for t in truth.values() if t["tier"] == "cracks"), len(missing),
              ", ".join("%s %d" % kv for kv in sorted(status.items()))))
