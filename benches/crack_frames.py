@@ -837,7 +837,7 @@ the top-left pixel). Angles run from +x towards +y. `angle_deg` is the direction
 
 - **Tissue**: bright, pink-beige skin (bright-field) with multi-scale smooth texture (three
   noise bands: broad mottling, mid grain, fine cellular grain); a network of 2–3 families of faint,
-  fragmented, wandering skin lines (3–9 % contrast) that flatten out in the compressed tissue
+  fragmented, wandering skin lines (5–14 % contrast) that flatten out in the compressed tissue
   right at the rim; 15–60 small dark pores/follicles, plus 2–6 close to the rim (6–40 px
   outside it); a tilt and vignetting of the illumination and a slight colour cast.
 - **The hole**: r1 = 20–45 % of the frame height, r2/r1 = 0.6–1, any angle, anywhere with a
@@ -849,16 +849,21 @@ the top-left pixel). Angles run from +x towards +y. `angle_deg` is the direction
 - **The rim** is s(φ)·(r1 cos φ, r2 sin φ), rotated by the angle and shifted to the centre,
   with s(φ) = 1 + Σ ε_k sin(kφ + ψ_k) over 1–4 harmonics k in 3..10 and Σ ε_k = 0.4–2.5 %,
   φ the ellipse's parametric angle.
-- **Cracks** (tier `cracks`, about 75 % of the frames): 1–6 radial tears. Each starts ON the rim
+- **Cracks** (tier `cracks`, 75 % of the frames: the kinds of frame follow low-discrepancy
+  sequences of the index, so any run of frames has close to 75 % with cracks, 15 % dark-field
+  and 50 % with a ring): 1–6 radial tears. Each starts ON the rim
   (its centre line leaves the rim at a random point) and runs out into the tissue as a smooth
   random curve whose direction stays within ±30° of the rim's outward normal everywhere (the
-  start within ±22°). Length 8–70 % of r1, or 10–30 px for about 30 % of them. Full width at the
-  rim 2–8 px (at most 35 % of the length for short ones). Two tip shapes: a **wedge** (about
+  start within ±22°). Length 8–70 % of r1, or 10–30 px for about 30 % of them. Nominal full
+  width at the rim 2–8 px (3–8 px for cracks of 60 px or more, at most 35 % of the length for
+  short ones); the edges are ragged: the width wanders by ±12–30 % along the tear, at two
+  scales, and the centre line jitters sideways by a fraction of a pixel. Two tip shapes: a **wedge** (about
   60 %), whose width falls as (1 − t/L)^p, p = 0.6–1.3, to zero at the tip, and a **blunt**
   end (about 40 %), whose width falls only by 20–50 % along the crack and which ends in a round
   cap. The tear's level is 40–95 % of the way from the tissue's level to the hole's (then
-  modulated ±15 % by a smooth texture along it). Cracks keep ≥ 12 px apart and ≥ 12 px from
-  the frame's edge. About 18 % of the cracks longer than 60 px have a small **branch** (15–35 %
+  modulated ±15 % by a smooth texture along it), in the hole's tint; about half the cracks have
+  faint brighter lips (3–8 %) along both edges. Cracks start ≥ 0.25·r1 apart along the rim,
+  keep ≥ 12 px from each other and ≥ 12 px from the frame's edge. About 18 % of the cracks longer than 60 px have a small **branch** (15–35 %
   of the crack's length, 25–45° off it, starting 30–70 % along it).
 - **Distractors that are not cracks**: wrinkles near the rim (0–3 per frame, 1.5–4 px wide,
   stronger than the skin lines, mostly tangential, some crossing near the rim at up to ±70° off
