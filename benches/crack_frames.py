@@ -6,8 +6,9 @@
     python3 benches/crack_frames.py --self-check
 
 Writes DIR/holes/*.jpg (some *.png), DIR/truth.csv (one row per frame), DIR/distractors.csv
-(the wrinkles, hairs and pores that are NOT cracks, for diagnosing false cracks) and
-DIR/README.md, which defines every column. Deterministic for a seed: frame i depends only on
+(the wrinkles, hairs and pores that are NOT cracks, for diagnosing false cracks),
+DIR/crack_details.csv (each crack's tip shape, darkness, width at the rim) and DIR/README.md,
+which defines every column. --preview adds DIR/preview/*.png with the truth drawn on the frames. Deterministic for a seed: frame i depends only on
 (seed, i, size).
 
 Needs numpy and pillow. Without them the script makes a virtual environment under
@@ -918,7 +919,31 @@ limit, not an error of the truth.
 """
 
 
-def generate(out, count, seed, width, height, quiet=False):
+def save_preview(img, info, path, scale=0.5):
+    """A downscaled PNG with the truth drawn on it: the base ellipse (cyan), each crack's centre
+    line (green) from its start (yellow) to its tip (red), and the distractors' closest
+    approach to the rim (blue: wrinkles, hairs, pores; magenta: branches)."""
+    from PIL import ImageDraw
+    im = Image.fromarray(img).convert("RGB")
+    w, h = im.size
+    im = im.resize((max(1, int(w * scale)), max(1, int(h * scale))), Image.BILINEAR)
+    dr = ImageDraw.Draw(im)
+    rim = info["rim"]
+    base = Rim(rim.cx, rim.cy, rim.r1, rim.r2, rim.theta, [])
+    ell = base.point(np.linspace(0, TAU, 720)) * scale
+    dr.line([tuple(p) for p in ell], fill=(0, 220, 255), width=1)
+    for c in info["cracks"]:
+        pts = c["pts"] * scale
+        dr.line([tuple(p) for p in pts], fill=(0, 255, 0), width=1)
+        for (x, y), col in (((c["x0"], c["y0"]), (255, 255, 0)), ((c["x1"], c["y1"]), (255, 0, 0))):
+            dr.ellipse([x * scale - 2, y * scale - 2, x * scale + 2, y * scale + 2], outline=col)
+    for kind, x0, y0, x1, y1, clear, nx, ny in info["distractors"]:
+        col = (255, 0, 255) if kind == "branch" else (60, 120, 255)
+        dr.rectangle([nx * scale - 3, ny * scale - 3, nx * scale + 3, ny * scale + 3], outline=col)
+    im.save(path)
+
+
+def generate(out, count, seed, width, height, quiet=False, preview=False):
     out = Path(out)
     holes = out / "holes"
     if holes.exists():
@@ -931,6 +956,9 @@ def generate(out, count, seed, width, height, quiet=False):
         path = save_image(img, holes / ("crack_%03d" % i), info)
         name = "holes/" + path.name
         rows.append(truth_row(name, info))
+        if preview:
+            (out / "preview").mkdir(exist_ok=True)
+            save_preview(img, info, out / "preview" / (path.stem + ".png"))
         for kind, x0, y0, x1, y1, clear, nx, ny in info["distractors"]:
             drows.append(dict(file=name, kind=kind, x0="%.2f" % x0, y0="%.2f" % y0,
                               x1="%.2f" % x1, y1="%.2f" % y1, rim_clearance_px="%.2f" % clear,
@@ -1078,6 +1106,8 @@ def main():
     ap.add_argument("--size", default="1600x1200", help="WxH in px")
     ap.add_argument("--self-check", action="store_true", help="render a few frames and verify the truth")
     ap.add_argument("--check-frames", type=int, default=8, help="frames rendered by --self-check")
+    ap.add_argument("--preview", action="store_true",
+                    help="also write DIR/preview/*.png: half-size frames with the truth drawn on them")
     args = ap.parse_args()
     try:
         width, height = (int(v) for v in args.size.lower().split("x"))
@@ -1090,7 +1120,7 @@ def main():
     if not args.out:
         ap.error("--out is required (or --self-check)")
     t = time.perf_counter()
-    rows = generate(args.out, args.count, args.seed, width, height)
+    rows = generate(args.out, args.count, args.seed, width, height, preview=args.preview)
     n = sum(int(r["crack_count"]) for r in rows)
     print("wrote %d frames (%d with cracks, %d cracks) to %s in %.1f s"
           % (len(rows), sum(r["tier"] == "cracks" for r in rows), n, args.out, time.perf_counter() - t))
