@@ -125,6 +125,7 @@ def main():
     status = {}
     per_frame = []
     missing = []
+    by_class = {}
     for name, t in sorted(truth.items()):
         m = meas.get(name)
         if m is None:
@@ -140,6 +141,17 @@ def main():
         pairs = match(ell, tc, fc)
         n_true += len(tc)
         n_found_ok += len(pairs)
+        hit = {p[0] for p in pairs}
+        for i, c in enumerate(tc):
+            d = details.get((name, i), {})
+            keys = ["length <= 30 px" if c["length"] <= 30 else "length > 30 px"]
+            if d.get("peak_contrast"):
+                keys.append("peak contrast < 0.25" if float(d["peak_contrast"]) < 0.25 else "peak contrast >= 0.25")
+            if d.get("tip"):
+                keys.append("tip " + d["tip"])
+            for k in keys:
+                n, h = by_class.get(k, (0, 0))
+                by_class[k] = (n + 1, h + (i in hit))
         false = [j for j in range(len(fc)) if j not in {p[1] for p in pairs}]
         missed = [i for i in range(len(tc)) if i not in {p[0] for p in pairs}]
         n_false += len(false)
@@ -155,8 +167,9 @@ def main():
                 notes.append("crack %d length %.1f vs %.1f px" % (i, fc[j]["length"], tc[i]["length"]))
         for i in missed:
             d = details.get((name, i), {})
-            notes.append("missed crack %d (%.0f px, width %.1f px, %s, darkness %s)"
-                         % (i, tc[i]["length"], tc[i]["width"], d.get("tip", "?"), d.get("darkness", "?")))
+            notes.append("missed crack %d (%.0f px, width %.1f px, %s, darkness %s, peak contrast %s)"
+                         % (i, tc[i]["length"], tc[i]["width"], d.get("tip", "?"), d.get("darkness", "?"),
+                            d.get("peak_contrast", "?")))
         for j in false:
             f = fc[j]
             near = ""
@@ -192,6 +205,7 @@ def main():
           % (frames, sum(1 for t in truth.values() if t["tier"] == "cracks"), len(missing),
              ", ".join("%s %d" % kv for kv in sorted(status.items()))))
     print("true cracks: %d, found: %d (%.1f %%)" % (n_true, n_found_ok, 100.0 * n_found_ok / max(n_true, 1)))
+    print("  found by class: " + "; ".join("%s %d/%d" % (k, h, n) for k, (n, h) in sorted(by_class.items())))
     print("false cracks: %d (%.2f per 10 frames)" % (n_false, 10.0 * n_false / max(frames, 1)))
     print("length error of matched cracks: median |err| %.1f %% / %.1f px, p90 %.1f %% / %.1f px, "
           "median signed %+.1f px; short cracks (<= 30 px): median |err| %.1f px (n=%d)"

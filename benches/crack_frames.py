@@ -874,8 +874,9 @@ the top-left pixel). Angles run from +x towards +y. `angle_deg` is the direction
   dark-field, with a faint shine). Tier `no_cracks` frames have none at all.
   `distractors.csv` lists them (kind, end points, the closest approach to the rim in px, a
   negative value meaning it crosses the hole, and the point of that closest approach).
-  `crack_details.csv` gives per crack its tip shape, darkness (0.4–0.95), width at the rim and
-  whether it has a branch, for diagnosing misses.
+  `crack_details.csv` gives per crack its tip shape, darkness (0.4–0.95), width at the rim,
+  whether it has a branch, and `peak_contrast`: darkness × erf(w / (2√2·σ)), the depth of the
+  blurred tear at its mean width w as a share of the tissue-to-hole step, for diagnosing misses.
 - **Optics**: Gaussian blur σ = 0.8–2.5 px (`blur_px`), Gaussian read noise plus shot noise,
   8-bit; JPEG quality 78–95 (about 88 % of the frames) or PNG.
 
@@ -967,7 +968,9 @@ def generate(out, count, seed, width, height, quiet=False, preview=False):
             crows.append(dict(file=name, index=k, tip="blunt" if c["blunt"] else "wedge",
                               darkness="%.3f" % c["dark"], width_at_rim_px="%.2f" % c["w0"],
                               length_px="%.2f" % c["length"], width_px="%.2f" % c["width"],
-                              has_branch=int(c.get("branch", False))))
+                              has_branch=int(c.get("branch", False)),
+                              peak_contrast="%.3f" % (c["dark"] * math.erf(
+                                  c["width"] / (2 * math.sqrt(2) * info["blur"])))))
         if not quiet:
             print("%s  cracks=%d  %.1fs" % (name, len(info["cracks"]), time.perf_counter() - t0),
                   flush=True)
@@ -982,7 +985,7 @@ def generate(out, count, seed, width, height, quiet=False, preview=False):
         w.writerows(drows)
     with open(out / "crack_details.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=["file", "index", "tip", "darkness", "width_at_rim_px",
-                                          "length_px", "width_px", "has_branch"])
+                                          "length_px", "width_px", "has_branch", "peak_contrast"])
         w.writeheader()
         w.writerows(crows)
     (out / "README.md").write_text(README_TEXT.format(count=count, seed=seed, size="%dx%d" % (width, height)))
