@@ -119,6 +119,7 @@ def main():
     n_true = n_found_ok = n_false = 0
     len_err_pct, len_err_px, len_err_signed = [], [], []
     short_err_px = []
+    tip_err, start_err, width_err = [], [], []
     span_err = {"cracks": [], "no_cracks": []}
     area_rim = {"cracks": [], "no_cracks": []}
     area_ell = {"cracks": [], "no_cracks": []}
@@ -161,6 +162,10 @@ def main():
             len_err_px.append(abs(e))
             len_err_signed.append(e)
             len_err_pct.append(100 * abs(e) / tc[i]["length"])
+            tip_err.append(math.hypot(fc[j]["x1"] - tc[i]["x1"], fc[j]["y1"] - tc[i]["y1"]))
+            start_err.append(math.hypot(fc[j]["x0"] - tc[i]["x0"], fc[j]["y0"] - tc[i]["y0"]))
+            if tc[i]["width"] > 0:
+                width_err.append(fc[j]["width"] - tc[i]["width"])
             if tc[i]["length"] <= 30:
                 short_err_px.append(abs(e))
             if abs(e) > max(2.0, 0.10 * tc[i]["length"]):
@@ -211,6 +216,9 @@ def main():
           "median signed %+.1f px; short cracks (<= 30 px): median |err| %.1f px (n=%d)"
           % (med(len_err_pct), med(len_err_px), pct(len_err_pct, 0.9), pct(len_err_px, 0.9),
              med(len_err_signed), med(short_err_px), len(short_err_px)))
+    print("matched cracks: median start error %.1f px, median tip error %.1f px (p90 %.1f), "
+          "median width error %+.2f px"
+          % (med(start_err), med(tip_err), pct(tip_err, 0.9), med(width_err)))
     for tier in ("cracks", "no_cracks"):
         se = span_err[tier]
         print("crack span error (%s frames): median |err| %.2f %%, max |err| %.2f %%, median signed %+.2f %% (n=%d)"
