@@ -47,8 +47,20 @@ const MAX_LATERAL_PX: f64 = 1.5;
 /// A crack's overall direction is within this angle of the rim's normal where it starts (°).
 const MAX_OBLIQUITY_DEG: f64 = 55.0;
 /// Longer than this multiple of the hole's semi-major axis, a dark line is a hair or a furrow
-/// that passes the rim, not a crack that ends in the tissue.
-const MAX_LENGTH_R1: f64 = 1.2;
+/// that passes the rim, not a crack that ends in the tissue. Azar et al. measure a tear of
+/// about 1.5× the needle's diameter across a hole about as wide as the needle: cracks of about
+/// half the hole's radius on either side; this allows twice that.
+const MAX_LENGTH_R1: f64 = 1.0;
+/// A trace whose direction has turned further than this from the rim's normal has met a hair
+/// or a wrinkle: the crack ends there (°).
+const MAX_TURN_DEG: f64 = 60.0;
+/// A crack leaves the rim as one dark valley: between the rim and the seed ring it is nowhere
+/// shallower than this fraction of its depth on the ring (a pore just outside the rim has
+/// tissue between the two).
+const MIN_JOIN_FRACTION: f64 = 0.3;
+/// A crack is longer than this multiple of its width where it crosses the seed ring: a pore or
+/// a speck beside the rim is about as long as it is wide.
+const MIN_ELONGATION: f64 = 2.0;
 /// The shortest crack reported, in units of the edge blur σ (and never under 5 px): shorter
 /// valleys are notches of the rim.
 const MIN_LENGTH_BLURS: f64 = 3.0;
@@ -95,6 +107,8 @@ struct RingStats {
     contrast: f64,
     /// Robust SD of the ring's samples about the tissue's running level.
     noise: f64,
+    /// Robust SD of the grey levels inside the hole, near the rim, from one sample to the next.
+    hole_noise: f64,
 }
 
 fn find<P: GreyPixel>(gray: &GreyImage<P>, fit: &HoleFit) -> Vec<Crack> {
@@ -270,10 +284,41 @@ fn ring_stats<P: GreyPixel>(
         let hole = view.level(e.center_x_px, e.center_y_px)?;
         crate::stats::median(&tissue) - hole
     };
+    let hole_noise = hole_noise(view, ring);
     (contrast > 0.0 && noise.is_finite()).then_some(RingStats {
         contrast,
         noise: noise.max(1e-4),
+        hole_noise: if hole_noise.is_finite() {
+            hole_noise.max(1e-4)
+        } else {
+            noise
+        },
     })
+}
+
+/// How far inside the rim the hole's noise is read (px, beyond 3 blur σ).
+const HOLE_NOISE_DEPTH_PX: f64 = 6.0;
+
+/// The noise of the hole's interior near the rim: the robust SD of the differences of
+/// neighbouring samples on a ring inside the rim, over √2 (slow shading cancels), as the
+/// profiles of [`ALONG_PX`] average it.
+fn hole_noise<P: GreyPixel>(view: &View<P>, ring: &[RingSample]) -> f64 {
+    let depth = 3.0 * view.blur_px + HOLE_NOISE_DEPTH_PX;
+    let inner: Vec<Option<f64>> = ring
+        .iter()
+        .map(|s| {
+            let p = (
+                s.rim_xy.0 - depth * s.normal.0,
+                s.rim_xy.1 - depth * s.normal.1,
+            );
+            mean_along(view, p, (-s.normal.0, -s.normal.1), &ALONG_PX)
+        })
+        .collect();
+    let diffs: Vec<f64> = inner
+        .windows(2)
+        .filter_map(|w| Some(w[1]? - w[0]?))
+        .collect();
+    crate::stats::mad_sigma(&diffs) / std::f64::consts::SQRT_2
 }
 
 /// The tissue's level along the ring: a running median, blind to a crack's narrow valley.
@@ -289,6 +334,8 @@ struct Seed {
     index: usize,
     /// Depth below the tissue's running level.
     depth: f64,
+    /// Full width at half depth along the ring (px).
+    width_px: f64,
     sample: RingSample,
 }
 
@@ -314,10 +361,12 @@ fn seeds(
             let d = depth[i];
             d >= floor && d >= depth[(i + n - 1) % n] && d > depth[(i + 1) % n]
         })
-        .filter(|&i| valley_width(&depth, i) <= max_width)
-        .map(|i| Seed {
+        .map(|i| (i, valley_width(&depth, i)))
+        .filter(|&(_, width)| width <= max_width)
+        .map(|(i, width_px)| Seed {
             index: i,
             depth: depth[i],
+            width_px,
             sample: ring[i],
         })
         .collect();
@@ -371,7 +420,7 @@ struct Step {
 /// The outcome of following a valley outwards.
 struct Trace {
     steps: Vec<Step>,
-    /// The trace left the frame before the valley ended.
+    /// The trace left the frame, or ran on past the longest crack, before the valley ended.
     truncated: bool,
 }
 
@@ -383,8 +432,11 @@ fn trace<P: GreyPixel>(
     seed: &Seed,
 ) -> Option<Crack> {
     let max_len = MAX_LENGTH_R1 * fit.ellipse.r1_px;
-    let path = follow(view, stats, seed, max_len)?;
-    if path.truncated || path.steps.last()?.s >= max_len {
+    if !joins_rim(view, seed) {
+        return None;
+    }
+    let path = follow(view, &fit.ellipse, stats, seed, max_len)?;
+    if path.truncated {
         return None;
     }
     let start = start_on_rim(&fit.ellipse, rim, &path.steps[0]);
@@ -397,8 +449,30 @@ fn trace<P: GreyPixel>(
     );
     let cos = (chord.0 * normal.0 + chord.1 * normal.1) / chord.0.hypot(chord.1).max(1e-9);
     let radial = cos >= MAX_OBLIQUITY_DEG.to_radians().cos();
-    (crack.length_px >= min_len && radial && !continues_inside(view, stats, seed, &path))
-        .then_some(crack)
+    let elongated = crack.length_px >= MIN_ELONGATION * seed.width_px;
+    (crack.length_px >= min_len
+        && elongated
+        && radial
+        && !continues_inside(view, stats, seed, &path))
+    .then_some(crack)
+}
+
+/// Whether the seed's valley reaches the rim: deep at every pixel between the rim's blurred
+/// edge and the seed ring, measured across the normal.
+fn joins_rim<P: GreyPixel>(view: &View<P>, seed: &Seed) -> bool {
+    let (rim, ring) = (seed.sample.rim_xy, seed.sample.xy);
+    let normal = seed.sample.normal;
+    let reach = (ring.0 - rim.0).hypot(ring.1 - rim.1);
+    let mut d = (1.5 * view.blur_px).max(2.0);
+    while d < reach {
+        let p = (rim.0 + d * normal.0, rim.1 + d * normal.1);
+        match profile_valley(view, p, normal) {
+            Some(v) if v.depth >= MIN_JOIN_FRACTION * seed.depth => {}
+            _ => return false,
+        }
+        d += 1.0;
+    }
+    true
 }
 
 /// Half-width of the profile read across the path (px, plus 2 blur σ): a crack's valley and the
@@ -414,10 +488,14 @@ const DIRECTION_GAIN: f64 = 0.35;
 
 fn follow<P: GreyPixel>(
     view: &View<P>,
+    hole: &Ellipse,
     stats: &RingStats,
     seed: &Seed,
     max_len: f64,
 ) -> Option<Trace> {
+    let normal = seed.sample.normal;
+    let max_turn_cos = MAX_TURN_DEG.to_radians().cos();
+    let mut farthest = f64::NEG_INFINITY;
     let mut dir = seed.sample.normal;
     let mut at = seed.sample.xy;
     // The ring sits this far from the rim: the trace's arc length counts from the rim.
@@ -438,10 +516,9 @@ fn follow<P: GreyPixel>(
         let next = (at.0 + STEP_PX * dir.0, at.1 + STEP_PX * dir.1);
         s += STEP_PX;
         if s > max_len {
-            steps.append(&mut pending);
             return Some(Trace {
                 steps,
-                truncated: false,
+                truncated: true,
             });
         }
         let Some(v) = profile_valley(view, next, dir) else {
@@ -457,6 +534,17 @@ fn follow<P: GreyPixel>(
             depth: v.depth,
             dark_area: v.dark_area,
         };
+        // A crack runs away from the hole and curves gently; a trace that turns back or
+        // sideways has left it for a hair or a wrinkle.
+        let away = hole.signed_distance(v.xy.0, v.xy.1);
+        let turned = dir.0 * normal.0 + dir.1 * normal.1 < max_turn_cos;
+        if turned || away < farthest - 2.0 * STEP_PX {
+            return Some(Trace {
+                steps,
+                truncated: false,
+            });
+        }
+        farthest = farthest.max(away);
         if v.depth >= track_floor {
             steps.append(&mut pending);
             steps.push(step);
@@ -595,18 +683,26 @@ fn tip_arc_length(steps: &[Step], rim_depth: f64, blur_px: f64) -> f64 {
         .iter()
         .rposition(|s| s.depth >= TAIL_FIT_DEPTHS.1 * rim_depth)
         .unwrap_or(0);
+    // The first fall only: a trace that goes on along a faint furrow past the tip must not
+    // stretch the line.
     let tail: Vec<&Step> = steps[last_deep..]
         .iter()
-        .filter(|s| s.depth >= TAIL_FIT_DEPTHS.0 * rim_depth)
+        .take_while(|s| s.depth >= TAIL_FIT_DEPTHS.0 * rim_depth)
         .collect();
-    let end = steps.last().map_or(0.0, |s| s.s);
+    let end = steps[last_deep..]
+        .iter()
+        .find(|s| s.depth < TAIL_FIT_DEPTHS.0 * rim_depth)
+        .or(steps.last())
+        .map_or(0.0, |s| s.s);
     let half = half_depth_arc(&steps[last_deep..], 0.5 * rim_depth).unwrap_or(end);
     let span = tail.last().map_or(0.0, |s| s.s) - tail.first().map_or(0.0, |s| s.s);
     if tail.len() < 4 || span < BLUNT_TAIL_BLURS * blur_px {
         return half;
     }
     match line_zero(&tail) {
-        Some(z) if z >= half => z.min(end + span),
+        // The line falls from 0.75 to 0.15 of the depth over `span`: its zero lies a quarter
+        // of that beyond; twice that, and the blur, bound the extrapolation.
+        Some(z) if z >= half => z.min(end + 0.5 * span + 2.0 * blur_px),
         _ => half,
     }
 }
@@ -680,11 +776,11 @@ fn path_length(start: (f64, f64), steps: &[Step], s: f64) -> f64 {
 
 /// How far inside the hole a hair lying across the rim is looked for (px, beyond 3 blur σ).
 const INSIDE_PROBE_PX: [f64; 6] = [4.0, 7.0, 10.0, 13.0, 16.0, 19.0];
-/// A hair is dark against the hole: by this many noise SDs of a profile sample (which
-/// averages [`ALONG_PX`])…
-const HAIR_NOISE_SIGMAS: f64 = 3.0;
-/// … and by this fraction of the hole's contrast.
-const HAIR_DEPTH_FRACTION: f64 = 0.05;
+/// A hair is dark against the hole: by this many SDs of the hole's own noise…
+const HAIR_NOISE_SIGMAS: f64 = 4.0;
+/// … and by this fraction of the hole's contrast (a hair over a dark hole is only a little
+/// darker than it).
+const HAIR_DEPTH_FRACTION: f64 = 0.02;
 
 /// Whether the valley goes on inside the hole, darker than the hole around it: a hair that
 /// lies across the rim, not a crack that ends there.
@@ -706,8 +802,7 @@ fn continues_inside<P: GreyPixel>(
     let back = (-dir.0, -dir.1);
     let from = seed.sample.rim_xy;
     let reach = 3.0 * view.blur_px;
-    let floor = (HAIR_NOISE_SIGMAS * stats.noise / (ALONG_PX.len() as f64).sqrt())
-        .max(HAIR_DEPTH_FRACTION * stats.contrast);
+    let floor = (HAIR_NOISE_SIGMAS * stats.hole_noise).max(HAIR_DEPTH_FRACTION * stats.contrast);
     let deep = INSIDE_PROBE_PX
         .iter()
         .filter_map(|d| {
