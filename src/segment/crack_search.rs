@@ -782,8 +782,9 @@ const HAIR_NOISE_SIGMAS: f64 = 4.0;
 /// darker than it).
 const HAIR_DEPTH_FRACTION: f64 = 0.02;
 
-/// Whether the valley goes on inside the hole, darker than the hole around it: a hair that
-/// lies across the rim, not a crack that ends there.
+/// Whether the path goes on inside the hole as a line, darker or brighter than the hole around
+/// it: a hair that lies across the rim (lit, it is usually the brighter), not a crack that
+/// ends there.
 fn continues_inside<P: GreyPixel>(
     view: &View<P>,
     stats: &RingStats,
@@ -803,13 +804,18 @@ fn continues_inside<P: GreyPixel>(
     let from = seed.sample.rim_xy;
     let reach = 3.0 * view.blur_px;
     let floor = (HAIR_NOISE_SIGMAS * stats.hole_noise).max(HAIR_DEPTH_FRACTION * stats.contrast);
+    let inverted = View {
+        gray: view.gray,
+        sign: -view.sign,
+        blur_px: view.blur_px,
+    };
     let deep = INSIDE_PROBE_PX
         .iter()
-        .filter_map(|d| {
-            let p = (from.0 + (reach + d) * back.0, from.1 + (reach + d) * back.1);
-            profile_valley(view, p, back)
+        .filter(|d| {
+            let p = (from.0 + (reach + *d) * back.0, from.1 + (reach + *d) * back.1);
+            let line = |v: &View<P>| profile_valley(v, p, back).is_some_and(|v| v.depth >= floor);
+            line(view) || line(&inverted)
         })
-        .filter(|v| v.depth >= floor)
         .count();
     // Two thirds of the probes: a highlight or a speck inside the hole is not a hair.
     3 * deep >= 2 * INSIDE_PROBE_PX.len()
@@ -847,8 +853,9 @@ mod tests {
         pts: Vec<(f64, f64)>,
         width: fn(f64) -> f64,
         darkness: f32,
-        /// Also drawn inside the hole, darker than it (a hair).
+        /// Also drawn inside the hole (a hair), at the level `inside`.
         over_hole: bool,
+        inside: f32,
     }
 
     /// A frame: tissue, a dark elliptic hole, dark lines, 4×4 supersampled, blurred by σ = 1.5 px
@@ -894,7 +901,7 @@ mod tests {
                                 if !in_hole {
                                     v = TISSUE - l.darkness * (TISSUE - HOLE);
                                 } else if l.over_hole {
-                                    v = 0.6 * HOLE;
+                                    v = l.inside;
                                 }
                             }
                         }
@@ -949,6 +956,7 @@ mod tests {
             width: |f| 5.0 * (1.0 - f),
             darkness: 0.8,
             over_hole: false,
+            inside: HOLE,
         };
         let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
         assert_eq!(cracks.len(), 1, "{cracks:?}");
@@ -976,6 +984,7 @@ mod tests {
             width: |_| 3.0,
             darkness: 0.7,
             over_hole: false,
+            inside: HOLE,
         };
         let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
         assert_eq!(cracks.len(), 1, "{cracks:?}");
@@ -991,6 +1000,7 @@ mod tests {
             width: |_| 2.0,
             darkness: 0.06,
             over_hole: false,
+            inside: HOLE,
         };
         // A hair lying across the hole and the rim, darker than the hole inside it.
         let hair = Line {
@@ -998,6 +1008,15 @@ mod tests {
             width: |_| 3.0,
             darkness: 0.8,
             over_hole: true,
+            inside: 0.6 * HOLE,
+        };
+        // A lit hair, brighter than the hole it crosses.
+        let lit_hair = Line {
+            pts: vec![(330.0, 360.0), (120.0, 20.0)],
+            width: |_| 2.5,
+            darkness: 0.7,
+            over_hole: true,
+            inside: 2.0 * HOLE,
         };
         // A wrinkle along the rim, 6 px outside it.
         let (a, b) = (4.3, 5.1);
@@ -1013,8 +1032,9 @@ mod tests {
             width: |_| 2.5,
             darkness: 0.7,
             over_hole: false,
+            inside: HOLE,
         };
-        let (_, cracks) = cracks_of(&frame(420, 380, &e, &[furrow, hair, wrinkle]));
+        let (_, cracks) = cracks_of(&frame(420, 380, &e, &[furrow, hair, lit_hair, wrinkle]));
         assert!(cracks.is_empty(), "{cracks:?}");
     }
 
