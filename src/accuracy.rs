@@ -1,5 +1,7 @@
 //! Accuracy of measurements against ground truth (from `orifice synth` or hand-checked frames).
 
+pub mod cracks;
+
 use crate::measurement::{Measurement, Status};
 use serde::Serialize;
 use std::collections::HashMap;

@@ -25,6 +25,7 @@ mod rim;
 
 use crate::ellipse::Ellipse;
 use crate::measurement::{Measurement, Status};
+use crate::segment::cracks::Crack;
 use near_rim::{compressed_ring, rim_wrinkles, Ring};
 use reframe::{Reframe, ReframeKind};
 use rim::{Rim, RimShape};
@@ -123,6 +124,10 @@ pub struct Truth {
     pub hard: bool,
     /// `;`-separated list of what was drawn.
     pub features: String,
+    /// The radial cracks, in the frame's pixels: each starts on the rim and ends where its
+    /// width reaches zero. Cracks the picture does not show whole are drawn but left out (see
+    /// the features `crack_hidden` and `crack_cut`).
+    pub cracks: Vec<Crack>,
 }
 
 /// Errors of [`write_set`].
@@ -191,7 +196,7 @@ pub fn truth_csv(truths: &[Truth]) -> String {
 
 impl Truth {
     /// The truth as a measurement row: status `ok`, a zero residual, the visible fraction of
-    /// the rim as coverage and the drawn features as flags.
+    /// the rim as coverage, the drawn features as flags and the cracks' columns.
     pub fn to_measurement(&self) -> Measurement {
         let mut m = Measurement::empty(&self.file, Some(self.velocity_mm_s), Status::Ok);
         m.set_ellipse(&self.ellipse, Some(self.px_per_mm));
@@ -203,6 +208,7 @@ impl Truth {
             self.irregularity_pct,
             Some(self.px_per_mm),
         );
+        m.set_cracks(&self.ellipse, &self.cracks, Some(self.px_per_mm));
         m
     }
 }
@@ -860,6 +866,9 @@ struct Rendered {
     /// The crop and shrink applied, if any (used by the tests).
     #[allow(dead_code)]
     reframe: Option<Reframe>,
+    /// Every crack drawn, in the frame before any crop (used by the tests).
+    #[allow(dead_code)]
+    cracks: Vec<DrawnCrack>,
     noise: NoiseParams,
     /// Nominal contrast: hole/tissue (bright field) or tissue/hole (dark field).
     #[allow(dead_code)]
@@ -1047,17 +1056,20 @@ fn render_core(seed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Rendere
             features.push("hair_stubs");
         }
     }
+    let mut drawn_cracks = Vec::new();
     if kn.decorations {
         let target = 1.0 + (look.hole_over_tissue() - 1.0) * 0.75;
-        if cracks(
+        drawn_cracks = cracks(
             &mut alb,
             (w, h),
             &rim,
+            hole.ellipse.r1_px,
+            hole.px_per_mm,
             vel_idx,
             target,
             &mut rng_for(fseed, 9),
-        ) > 0
-        {
+        );
+        if !drawn_cracks.is_empty() {
             features.push("cracks");
         }
     }
@@ -1093,7 +1105,7 @@ fn render_core(seed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Rendere
     if composite_hole(&mut ch, (w, h), &hole_draw, &mut rng_for(fseed, 11)) {
         features.push("highlights");
     }
-    let visible_fraction = occlude_rim(
+    let (visible_fraction, hidden) = occlude_rim(
         &mut ch,
         (w, h),
         &geo,
@@ -1153,6 +1165,13 @@ fn render_core(seed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Rendere
     if opts.small {
         features.push("small");
     }
+    let crack_truth = crack_truth(
+        &drawn_cracks,
+        &hidden,
+        reframe.as_ref(),
+        (planes.w, planes.h),
+        &mut features,
+    );
 
     let truth = hole_truth(
         index,
@@ -1164,6 +1183,7 @@ fn render_core(seed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Rendere
             visible_fraction,
             hard,
             features: features.join(";"),
+            cracks: crack_truth,
         },
     );
     Rendered {
@@ -1172,6 +1192,7 @@ fn render_core(seed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Rendere
         cov,
         rim,
         reframe,
+        cracks: drawn_cracks,
         noise,
         contrast: look.contrast,
     }
@@ -1261,45 +1282,155 @@ fn follicles(
     stubs
 }
 
-/// Radial cracks from the rim outwards, more and longer at low velocity; returns how many.
+/// Cracks per frame at each of [`VELOCITIES_MM_S`] (inclusive ranges): more at low velocity.
+const CRACK_COUNTS: [(usize, usize); 4] = [(3, 7), (2, 5), (1, 3), (0, 2)];
+/// The shortest crack, as a fraction of the hole's r1.
+const CRACK_MIN_LENGTH_R1: f64 = 0.05;
+/// The longest crack at each velocity, as a fraction of r1: with two cracks opposite each other
+/// along the major axis, 0.6·r1 each gives a span of 3.2·r1, about 1.5× the hole's diameter as
+/// Azar et al. report at slow insertion; faster insertions tear less.
+const CRACK_MAX_LENGTH_R1: [f64; 4] = [0.60, 0.45, 0.35, 0.25];
+/// Full width of a crack at the rim (px), at [`CRACK_REFERENCE_PX_PER_MM`]; it scales with the
+/// frame's resolution, within [`CRACK_WIDTH_SCALE`].
+const CRACK_WIDTH_PX: (f64, f64) = (1.5, 6.0);
+/// The resolution at which [`CRACK_WIDTH_PX`] holds (about the default frames' median).
+const CRACK_REFERENCE_PX_PER_MM: f64 = 300.0;
+/// Bounds of the width's scale factor px_per_mm / [`CRACK_REFERENCE_PX_PER_MM`].
+const CRACK_WIDTH_SCALE: (f64, f64) = (0.5, 1.5);
+/// A crack is at least this many times as long as it is wide at the rim: a wedge, not a notch.
+const CRACK_MIN_ASPECT: f64 = 3.0;
+/// How far each stroke starts inside the rim (px), so that it joins the hole without a gap;
+/// the hole covers that part, and the truth starts on the rim.
+const CRACK_JOIN_PX: f64 = 2.5;
+/// Step of a crack's centre line (px).
+const CRACK_STEP_PX: f64 = 1.5;
+/// Largest angle between a crack's first step and the rim's normal (rad).
+const CRACK_MAX_DEVIATION_RAD: f64 = 0.45;
+/// Largest total turn of a crack from its start to its tip (rad): gentle curvature.
+const CRACK_MAX_TURN_RAD: f64 = 0.35;
+/// Standard deviation of the random wiggle of a crack's direction over its whole length (rad).
+const CRACK_WIGGLE_RAD: f64 = 0.08;
+/// Least distance between two cracks' starts, as a fraction of r1: they stay apart, so each
+/// has one start and one tip.
+const CRACK_MIN_SEPARATION_R1: f64 = 0.25;
+
+/// One drawn crack: its truth (source-frame px) and the rim parameter it leaves from.
+#[derive(Debug, Clone)]
+struct DrawnCrack {
+    crack: Crack,
+    /// The rim's parametric angle at the start.
+    t: f64,
+    /// The centre line from the start to the tip (source-frame px; used by the tests).
+    #[cfg_attr(not(test), allow(dead_code))]
+    path: Vec<(f64, f64)>,
+}
+
+/// Radial cracks from the rim outwards, as needle tears in skin look: each starts on the rim,
+/// runs outwards roughly along the rim's normal with a gentle curve, and is a dark wedge of
+/// constant darkness (`target`: towards the hole's level) whose full width falls linearly from
+/// its width at the rim to zero at its tip. More and longer at low velocity (see
+/// [`CRACK_COUNTS`], [`CRACK_MAX_LENGTH_R1`]).
+///
+/// Returns each crack's truth: the start where the centre line leaves the rim (the stroke
+/// itself begins [`CRACK_JOIN_PX`] inside it), the tip where the width reaches zero, the
+/// length of the centre line between them and the mean full width over it (half the width at
+/// the rim, for a linear taper).
+#[allow(clippy::too_many_arguments)]
 fn cracks(
     alb: &mut [f32],
     (w, h): (usize, usize),
     rim: &Rim,
+    r1_px: f64,
+    px_per_mm: f64,
     vel_idx: usize,
     target: f32,
     cr: &mut Pcg64Mcg,
-) -> usize {
-    let (lo, hi) = [(3, 7), (2, 5), (1, 3), (0, 2)][vel_idx];
+) -> Vec<DrawnCrack> {
+    let (lo, hi) = CRACK_COUNTS[vel_idx];
     let n = cr.random_range(lo..=hi);
-    let len_scale = [1.0, 0.8, 0.65, 0.55][vel_idx];
+    let width_scale =
+        (px_per_mm / CRACK_REFERENCE_PX_PER_MM).clamp(CRACK_WIDTH_SCALE.0, CRACK_WIDTH_SCALE.1);
+    let mut drawn: Vec<DrawnCrack> = Vec::with_capacity(n);
     for _ in 0..n {
-        let t = uf(cr, 0.0, 2.0 * PI);
-        let (px, py) = rim.point(t);
-        let (nx, ny) = rim.normal(t);
-        let mut dir = ny.atan2(nx) + 0.25 * gauss(cr);
-        let len = uf(cr, 12.0, 70.0) * len_scale;
-        let hw0 = uf32(cr, 0.8, 1.7);
-        let s0 = uf32(cr, 0.7, 1.0);
-        let (mut x, mut y) = (px - 2.5 * nx, py - 2.5 * ny);
-        let steps = ((len + 2.5) / 1.5).ceil() as usize;
-        let mut s = Stroke {
-            pts: vec![],
-            hw: vec![],
-            st: vec![],
+        // A start clear of the others (a few tries, else this crack is not drawn).
+        let Some(t) = (0..8).map(|_| uf(cr, 0.0, 2.0 * PI)).find(|&t| {
+            let p = rim.point(t);
+            drawn.iter().all(|d| {
+                let q = d.crack.start_px;
+                (p.0 - q.0).hypot(p.1 - q.1) >= CRACK_MIN_SEPARATION_R1 * r1_px
+            })
+        }) else {
+            continue;
         };
-        for k in 0..=steps {
-            let f = k as f32 / steps as f32;
-            s.pts.push([x as f32, y as f32]);
-            s.hw.push(hw0 * (1.0 - 0.75 * f));
-            s.st.push(s0 * (1.0 - 0.85 * f));
-            dir += 0.12 * gauss(cr);
-            x += 1.5 * dir.cos();
-            y += 1.5 * dir.sin();
-        }
-        apply_stroke_scalar(alb, w, h, &s, target);
+        let width = uf(cr, CRACK_WIDTH_PX.0, CRACK_WIDTH_PX.1) * width_scale;
+        let fraction = uf(cr, CRACK_MIN_LENGTH_R1, CRACK_MAX_LENGTH_R1[vel_idx]);
+        let length = (fraction * r1_px).max(CRACK_MIN_ASPECT * width);
+        let deviation = (0.2 * gauss(cr)).clamp(-CRACK_MAX_DEVIATION_RAD, CRACK_MAX_DEVIATION_RAD);
+        let turn = uf(cr, -CRACK_MAX_TURN_RAD, CRACK_MAX_TURN_RAD);
+        let strength = uf32(cr, 0.7, 1.0);
+        let (crack, stroke) = crack_path(rim, t, (deviation, turn), length, width, strength, cr);
+        apply_stroke_scalar(alb, w, h, &stroke, target);
+        let path = stroke.pts[1..]
+            .iter()
+            .map(|p| (p[0] as f64, p[1] as f64))
+            .collect();
+        drawn.push(DrawnCrack { crack, t, path });
     }
-    n
+    drawn
+}
+
+/// A crack's centre line from the rim point at `t`, as its truth and the stroke that draws it:
+/// the first step leaves at `deviation` from the rim's normal, the direction turns by `turn`
+/// evenly over the length with a small random wiggle, and the half-width falls linearly from
+/// `width / 2` on the rim to 0 at the tip. The stroke's first point lies [`CRACK_JOIN_PX`]
+/// inside the rim, along the normal, at the full width.
+fn crack_path(
+    rim: &Rim,
+    t: f64,
+    (deviation, turn): (f64, f64),
+    length: f64,
+    width: f64,
+    strength: f32,
+    cr: &mut Pcg64Mcg,
+) -> (Crack, Stroke) {
+    let start = rim.point(t);
+    let (nx, ny) = rim.normal(t);
+    let steps = (length / CRACK_STEP_PX).ceil().max(2.0) as usize;
+    let ds = length / steps as f64;
+    let wiggle = CRACK_WIGGLE_RAD / (steps as f64).sqrt();
+    let half = 0.5 * width;
+    let mut stroke = Stroke {
+        pts: vec![[
+            (start.0 - CRACK_JOIN_PX * nx) as f32,
+            (start.1 - CRACK_JOIN_PX * ny) as f32,
+        ]],
+        hw: vec![half as f32],
+        st: vec![strength],
+    };
+    let (mut x, mut y) = start;
+    let mut dir = ny.atan2(nx) + deviation;
+    let mut path = 0.0;
+    for k in 0..=steps {
+        stroke.pts.push([x as f32, y as f32]);
+        stroke.hw.push((half * (1.0 - k as f64 / steps as f64)) as f32);
+        stroke.st.push(strength);
+        if k == steps {
+            break;
+        }
+        let (sx, sy) = (ds * dir.cos(), ds * dir.sin());
+        x += sx;
+        y += sy;
+        path += sx.hypot(sy);
+        dir += turn / steps as f64 + wiggle * gauss(cr);
+    }
+    let crack = Crack {
+        start_px: start,
+        tip_px: (x, y),
+        length_px: path,
+        // The mean of a linear taper from `width` to 0.
+        width_px: half,
+    };
+    (crack, stroke)
 }
 
 /// The tissue's colour planes: albedo times the tissue colour, with a blotchy redness.
@@ -1478,7 +1609,8 @@ fn highlights(d: &HoleDraw, hr: &mut Pcg64Mcg) -> Vec<f32> {
 }
 
 /// Hard frames: a flap and hairs over the rim. Returns the visible fraction of the (base
-/// ellipse's) perimeter, by arc length, and adds what it drew to `features`.
+/// ellipse's) perimeter, by arc length, and which of its [`OCCLUSION_SAMPLES`] samples (at
+/// parameters 2π(k + ½)/n) are hidden, and adds what it drew to `features`.
 #[allow(clippy::too_many_arguments)]
 fn occlude_rim(
     ch: &mut [Vec<f32>; 3],
@@ -1489,8 +1621,8 @@ fn occlude_rim(
     dark_field: bool,
     fseed: u64,
     features: &mut Vec<&str>,
-) -> f64 {
-    let perim = perimeter_samples(geo, 3600);
+) -> (f64, Vec<bool>) {
+    let perim = perimeter_samples(geo, OCCLUSION_SAMPLES);
     let mut hidden = vec![false; perim.len()];
     if occlude {
         let mut fr = rng_for(fseed, 12);
@@ -1509,7 +1641,53 @@ fn occlude_rim(
         .filter(|(_, h)| !**h)
         .map(|(p, _)| p.2)
         .sum();
-    vis / total
+    (vis / total, hidden)
+}
+
+/// Samples of the rim's perimeter on which occlusion is judged.
+const OCCLUSION_SAMPLES: usize = 3600;
+
+/// The cracks' truth in the final frame's pixels. Left out of it, though drawn:
+/// - a crack whose start is hidden by the flap or a hair (hard frames): the picture does not
+///   show where it leaves the rim (feature `crack_hidden`);
+/// - a crack whose tip lies outside the final frame, cut by the frame's edge or a tight crop:
+///   the picture does not show where it ends (feature `crack_cut`).
+///
+/// Points move with the crop and shrink as the ellipse does; lengths and widths shrink with the
+/// frame.
+fn crack_truth(
+    drawn: &[DrawnCrack],
+    hidden: &[bool],
+    reframe: Option<&Reframe>,
+    (w, h): (usize, usize),
+    features: &mut Vec<&str>,
+) -> Vec<Crack> {
+    let n = hidden.len();
+    let (mut any_hidden, mut any_cut) = (false, false);
+    let mut kept = Vec::with_capacity(drawn.len());
+    for d in drawn {
+        let k = ((d.t.rem_euclid(2.0 * PI) / (2.0 * PI) * n as f64) as usize).min(n - 1);
+        if hidden[k] {
+            any_hidden = true;
+            continue;
+        }
+        let c = reframe.map_or(d.crack, |r| r.map_crack(&d.crack));
+        let inside = |(x, y): (f64, f64)| {
+            (0.0..=(w - 1) as f64).contains(&x) && (0.0..=(h - 1) as f64).contains(&y)
+        };
+        if !inside(c.tip_px) {
+            any_cut = true;
+            continue;
+        }
+        kept.push(c);
+    }
+    if any_hidden {
+        features.push("crack_hidden");
+    }
+    if any_cut {
+        features.push("crack_cut");
+    }
+    kept
 }
 
 /// What the truth records about the drawing, beyond the geometry.
@@ -1517,6 +1695,8 @@ struct FrameFacts {
     visible_fraction: f64,
     hard: bool,
     features: String,
+    /// The cracks' truth, in the final frame's pixels.
+    cracks: Vec<Crack>,
 }
 
 /// The frame's truth, in the final frame's pixels: the base ellipse for an exact rim, the
@@ -1554,6 +1734,7 @@ fn hole_truth(
         visible_fraction: facts.visible_fraction,
         hard: facts.hard,
         features: facts.features,
+        cracks: facts.cracks,
     }
 }
 
@@ -2088,8 +2269,10 @@ mod tests {
         format!("{:x}", hasher.finalize())
     }
 
-    /// The frames made without the newer options must stay byte-identical: the committed samples
-    /// and the accuracy tests depend on them. The digests were taken before those options existed.
+    /// The frames made without the newer options must stay byte-identical: the accuracy tests
+    /// depend on them. The digests were taken before those options existed, and retaken when the
+    /// cracks became wedges with a truth (issue 16): frame 3 (100 mm/s) draws no crack and kept
+    /// its digest. The committed samples were made before that change.
     #[test]
     fn default_hard_and_bright_frames_are_unchanged() {
         let sized = |hard: bool, bright_hole: bool| SynthOptions {
@@ -2103,17 +2286,17 @@ mod tests {
             (
                 sized(false, false),
                 0,
-                "a7aa3516526ead9d19b1c0dbf934465ac7489db7dc88fed36f539f254a0adf87",
+                "6d8f0530f466034f459e71d767d3c0615e592e2bf145f0e70e8c16b15b53e26d",
             ),
             (
                 sized(false, false),
                 1,
-                "ee600a02e7cc2ba618741806c28a1e6ff5b5abb03d6cdffc798a12ec0d9004a9",
+                "5da98275dd9a39305b6f6553df22a13809d8856f7e6778cdcd50a0761bb41681",
             ),
             (
                 sized(true, false),
                 2,
-                "5870c2579e50d3a3deaba9776d9eb17eabd6b6739bbb7fda77de47191e44e7d3",
+                "8c3199cc0e17f952bfc288bcfdc7769ee3b5241ce990eede0684f225cd1b0ffc",
             ),
             (
                 sized(false, true),
@@ -2123,7 +2306,7 @@ mod tests {
             (
                 SynthOptions::default(),
                 5,
-                "a6b87dc6842a84af356aeb72cbc050ad546f81bd67057185046ed5ff642993ff",
+                "c8d59269b99945d4965ca4538ce96d92b33cfaac72fdd56fc940934af74f336f",
             ),
         ];
         let all: Vec<String> = cases
@@ -2307,7 +2490,7 @@ mod tests {
         let csv = truth_csv(&[]);
         assert_eq!(
             csv.lines().next().unwrap(),
-            "file,velocity_mm_s,status,center_x_px,center_y_px,r1_px,r2_px,angle_deg,px_per_mm,r1_mm,r2_mm,area_mm2,fit_rms_px,rim_coverage,flags,message,area_rim_px2,area_rim_mm2,irregularity_pct,r1_se_px,r2_se_px,area_se_px2,r1_se_mm,r2_se_mm,area_se_mm2,source"
+            "file,velocity_mm_s,status,center_x_px,center_y_px,r1_px,r2_px,angle_deg,px_per_mm,r1_mm,r2_mm,area_mm2,fit_rms_px,rim_coverage,flags,message,area_rim_px2,area_rim_mm2,irregularity_pct,r1_se_px,r2_se_px,area_se_px2,r1_se_mm,r2_se_mm,area_se_mm2,source,crack_count,crack_length_px,crack_length_mm,crack_span_px,crack_span_mm,cracks"
         );
     }
 
@@ -2591,5 +2774,185 @@ mod tests {
             "r1 {}",
             t.ellipse.r1_px
         );
+    }
+
+    /// A frame with the decorations (cracks among them) on a plain, evenly lit tissue.
+    const DECORATED: Knobs = Knobs {
+        decorations: true,
+        ..CLEAN
+    };
+
+    #[test]
+    fn crack_truth_starts_on_the_rim_and_is_no_shorter_than_its_chord() {
+        let mut seen = 0;
+        for idx in 0..16 {
+            let opts = SynthOptions {
+                irregular: idx % 2 == 1,
+                hard: idx % 3 == 2,
+                ..small(false)
+            };
+            let r = render_core(81, idx, &opts, DECORATED);
+            assert!(r.reframe.is_none());
+            for c in &r.truth.cracks {
+                seen += 1;
+                let on_rim = r.rim.sdist(c.start_px.0, c.start_px.1);
+                assert!(on_rim.abs() < 0.05, "frame {idx}: start {on_rim} px off the rim");
+                let chord = (c.tip_px.0 - c.start_px.0).hypot(c.tip_px.1 - c.start_px.1);
+                assert!(c.length_px >= chord - 1e-9, "{c:?}");
+                assert!(c.length_px < 1.05 * chord, "gently curved: {c:?}");
+                let r1 = r.truth.ellipse.r1_px;
+                assert!(c.length_px <= 0.61 * r1 || c.length_px <= 3.0 * 2.0 * c.width_px + 1e-9);
+            }
+            // Every drawn crack leaves the rim outwards and keeps going out.
+            for d in &r.cracks {
+                let s: Vec<f64> = d.path.iter().map(|p| r.rim.sdist(p.0, p.1)).collect();
+                assert!(s.windows(2).all(|w| w[1] > w[0]), "frame {idx}: {s:?}");
+            }
+        }
+        assert!(seen >= 20, "only {seen} cracks");
+    }
+
+    #[test]
+    fn crack_truth_row_has_the_crack_columns() {
+        let opts = small(false);
+        let r = render_core(82, 0, &opts, DECORATED);
+        let t = &r.truth;
+        assert!(!t.cracks.is_empty(), "4 mm/s frames have 3–7 cracks");
+        let m = t.to_measurement();
+        assert_eq!(m.crack_count, Some(t.cracks.len() as u32));
+        let back = m.crack_list().unwrap();
+        for (a, b) in back.iter().zip(&t.cracks) {
+            assert!((a.length_px - b.length_px).abs() <= 0.005 + 1e-9);
+        }
+        let want = crate::segment::cracks::span_px(&t.ellipse, &t.cracks);
+        assert_eq!(m.crack_span_px, Some(want));
+        assert!(m.crack_span_mm.is_some());
+        // A frame without cracks still says so: count 0, the span the major axis.
+        let clean = render_core(82, 0, &opts, CLEAN).truth.to_measurement();
+        assert_eq!(clean.crack_count, Some(0));
+        assert_eq!(clean.crack_span_px, Some(2.0 * clean.r1_px.unwrap()));
+    }
+
+    #[test]
+    fn crack_truth_follows_tight_crops_and_small_frames() {
+        let mut kept = 0;
+        for idx in 0..16 {
+            let opts = SynthOptions {
+                tight: idx % 2 == 0,
+                small: idx % 4 != 0,
+                irregular: true,
+                width: Some(800),
+                height: Some(600),
+                ..Default::default()
+            };
+            let r = render_core(91, idx, &opts, DECORATED);
+            let f = r.reframe.unwrap();
+            let (w, h) = (r.planes.w as f64, r.planes.h as f64);
+            let k = f.factor as f64;
+            let back = |(x, y): (f64, f64)| {
+                (
+                    x * k + f.x0 as f64 + (k - 1.0) / 2.0,
+                    y * k + f.y0 as f64 + (k - 1.0) / 2.0,
+                )
+            };
+            let mut truth = r.truth.cracks.iter();
+            for d in &r.cracks {
+                let m = f.map_crack(&d.crack);
+                let inside = (0.0..=w - 1.0).contains(&m.tip_px.0)
+                    && (0.0..=h - 1.0).contains(&m.tip_px.1);
+                if !inside {
+                    assert!(r.truth.features.contains("crack_cut"));
+                    continue;
+                }
+                let t = truth.next().expect("a crack inside the frame is in the truth");
+                assert_eq!(*t, m);
+                kept += 1;
+                let (sx, sy) = back(t.start_px);
+                assert!(r.rim.sdist(sx, sy).abs() < 0.05, "start off the rim");
+                assert!((t.length_px * k - d.crack.length_px).abs() < 1e-9);
+                assert!((t.width_px * k - d.crack.width_px).abs() < 1e-9);
+            }
+            assert!(truth.next().is_none());
+        }
+        assert!(kept >= 10, "only {kept} cracks survived the crops");
+    }
+
+    #[test]
+    fn slow_insertions_tear_more_and_longer() {
+        let base = Ellipse::new(200.0, 150.0, 100.0, 70.0, 0.4);
+        let rim = Rim::exact(base);
+        let (mut count, mut length) = ([0usize; 4], [0.0f64; 4]);
+        for seed in 0..200 {
+            for v in [0, 3] {
+                let mut alb = vec![1.0f32; 400 * 300];
+                let mut rng = rng_for(seed, 9);
+                let drawn = cracks(&mut alb, (400, 300), &rim, 100.0, 300.0, v, 0.5, &mut rng);
+                count[v] += drawn.len();
+                length[v] += drawn.iter().map(|d| d.crack.length_px).sum::<f64>();
+                for d in &drawn {
+                    let fraction = d.crack.length_px / 100.0;
+                    let most = CRACK_MAX_LENGTH_R1[v];
+                    assert!((0.05..=most).contains(&fraction), "{fraction}");
+                    let width = 2.0 * d.crack.width_px;
+                    assert!((1.5..=6.0).contains(&width), "{width} px at the rim");
+                }
+            }
+        }
+        let mean = |v: usize| length[v] / count[v] as f64;
+        assert!(count[0] > 2 * count[3], "{count:?}");
+        assert!(mean(0) > 1.5 * mean(3), "{} vs {}", mean(0), mean(3));
+    }
+
+    #[test]
+    fn a_rendered_crack_is_darker_than_the_tissue_beside_it() {
+        let mut judged = 0;
+        for idx in 0..8 {
+            let r = render_core(83, idx * 4, &small(false), DECORATED);
+            let (w, h, pl) = (r.planes.w, r.planes.h, &r.planes.ch);
+            let lum = |(x, y): (f64, f64)| {
+                let (i, j) = (x.round(), y.round());
+                if i < 0.0 || j < 0.0 || i >= w as f64 || j >= h as f64 {
+                    return None;
+                }
+                let o = j as usize * w + i as usize;
+                Some(luma([pl[0][o], pl[1][o], pl[2][o]]) as f64)
+            };
+            for (c, d) in r.cracks.iter().enumerate() {
+                let n = d.path.len();
+                let (mut centre, mut side) = (0.0, 0.0);
+                // The wider half of the wedge, clear of the rim's blur.
+                for k in (n / 8).max(1)..n / 2 {
+                    let (x, y) = d.path[k];
+                    let (a, b) = (d.path[k - 1], d.path[k + 1]);
+                    let (tx, ty) = (b.0 - a.0, b.1 - a.1);
+                    let tl = tx.hypot(ty);
+                    let off = 2.0 * d.crack.width_px + 6.0;
+                    let (ox, oy) = (-ty / tl * off, tx / tl * off);
+                    let sides = [(x + ox, y + oy), (x - ox, y - oy)];
+                    // Beside it is tissue: out of the hole's blur and clear of other cracks.
+                    let clear = |p: (f64, f64)| {
+                        r.rim.sdist(p.0, p.1) > 6.0
+                            && r.cracks.iter().enumerate().all(|(e, o)| {
+                                e == c
+                                    || o.path.iter().all(|q| (q.0 - p.0).hypot(q.1 - p.1) > 8.0)
+                            })
+                    };
+                    let (Some(m), Some(s0), Some(s1)) = (lum((x, y)), lum(sides[0]), lum(sides[1]))
+                    else {
+                        continue;
+                    };
+                    if r.rim.sdist(x, y) < 3.0 || !sides.iter().all(|&p| clear(p)) {
+                        continue;
+                    }
+                    centre += m;
+                    side += 0.5 * (s0 + s1);
+                }
+                if side > 0.0 {
+                    assert!(centre < 0.97 * side, "frame {idx} crack {c}: {centre} vs {side}");
+                    judged += 1;
+                }
+            }
+        }
+        assert!(judged >= 15, "{judged} cracks judged");
     }
 }

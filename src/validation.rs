@@ -17,6 +17,7 @@ use crate::batch::{measure_image, MeasureConfig};
 use crate::calibrate::Scale;
 use crate::image_io;
 use crate::measurement::{Measurement, Status};
+use crate::segment::cracks::{self, Crack};
 use crate::Ellipse;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -42,6 +43,12 @@ struct TruthRow {
     ellipse: Option<Ellipse>,
     mask_area_px: Option<f64>,
     px_per_mm: Option<f64>,
+    /// The true cracks, when the table has a `cracks` column (see [`cracks::decode`]).
+    cracks: Option<Vec<Crack>>,
+    /// The table's own `crack_span_px`, when given.
+    crack_span_px: Option<f64>,
+    /// The row's `tier`, when given: which kind of frame it is.
+    tier: Option<String>,
 }
 
 /// The result of one set.
@@ -138,17 +145,46 @@ pub fn evaluate_set(
     if rows.iter().all(|r| r.mask_area_px.is_some()) {
         return Ok((SetReport::Masks(mask_report(&rows, &measured)), measured));
     }
-    let truth: Vec<Measurement> = rows
-        .iter()
-        .map(|t| {
-            let mut m = Measurement::empty(&t.file, None, Status::Ok);
-            if let Some(e) = t.ellipse {
-                m.set_ellipse(&e, None);
-            }
-            m
-        })
-        .collect();
+    let truth: Vec<Measurement> = rows.iter().map(truth_measurement).collect();
     Ok((SetReport::Frames(evaluate(&truth, &measured)), measured))
+}
+
+/// A set's frames measured, beside their truth as measurement rows (ellipse, and the crack
+/// columns when the table has them), each with its `tier` (empty when not given).
+#[derive(Debug, Clone)]
+pub struct MeasuredSet {
+    /// The truth rows, in the table's order.
+    pub truth: Vec<Measurement>,
+    /// The measured rows, in the same order.
+    pub measured: Vec<Measurement>,
+    /// Each row's `tier`.
+    pub tiers: Vec<String>,
+}
+
+/// Measures every frame of a set as [`evaluate_set`] does, and returns the rows beside their
+/// truth: for frames with true cracks (`truth.csv` with a `cracks` column, in the cell format
+/// of [`cracks::encode`]), such as `benches/crack_frames.py` makes.
+pub fn measure_set(dir: &Path, cfg: &MeasureConfig) -> Result<MeasuredSet, ValidationError> {
+    let rows = read_truth(dir)?;
+    Ok(MeasuredSet {
+        measured: rows.iter().map(|t| measure_row(t, cfg)).collect(),
+        truth: rows.iter().map(truth_measurement).collect(),
+        tiers: rows.iter().map(|t| t.tier.clone().unwrap_or_default()).collect(),
+    })
+}
+
+/// A truth row as a measurement: its ellipse, and its cracks with the table's own span when
+/// it gives one.
+fn truth_measurement(t: &TruthRow) -> Measurement {
+    let mut m = Measurement::empty(&t.file, None, Status::Ok);
+    if let Some(e) = t.ellipse {
+        m.set_ellipse(&e, None);
+        if let Some(cs) = &t.cracks {
+            m.set_cracks(&e, cs, None);
+            m.crack_span_px = t.crack_span_px.or(m.crack_span_px);
+        }
+    }
+    m
 }
 
 fn measure_row(t: &TruthRow, cfg: &MeasureConfig) -> Measurement {
@@ -217,12 +253,30 @@ fn read_truth(dir: &Path) -> Result<Vec<TruthRow>, ValidationError> {
             }
             _ => None,
         };
+        let cracks = match rec.get("cracks") {
+            None => None,
+            Some(cell) => {
+                let cs = cracks::decode(cell).map_err(|e| bad(&format!("`cracks`: {e}")))?;
+                match num("crack_count") {
+                    Some(n) if n != cs.len() as f64 => {
+                        return Err(bad(&format!(
+                            "`crack_count` is {n} but `cracks` holds {}",
+                            cs.len()
+                        )))
+                    }
+                    _ => Some(cs),
+                }
+            }
+        };
         let located = locate(dir, &file).ok_or_else(|| bad(&format!("{file} not found")))?;
         rows.push(TruthRow {
             // Only a manifest sets the scale (and with it the needle's size prior): a truth
             // table's own px_per_mm may belong to objects that are not needle holes.
             px_per_mm: scales.get(&file).copied(),
             mask_area_px: num("area_px"),
+            cracks,
+            crack_span_px: num("crack_span_px"),
+            tier: rec.get("tier").cloned().filter(|t| !t.is_empty()),
             file,
             path: located,
             ellipse,
@@ -304,5 +358,36 @@ mod tests {
             err.contains("nope.png not found") && err.contains("row 2"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn crack_truth_is_read_with_its_cells_and_checked_against_its_count() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir(dir.path().join("holes")).unwrap();
+        std::fs::write(dir.path().join("holes/a.png"), b"").unwrap();
+        let header = "file,center_x_px,center_y_px,r1_px,r2_px,angle_deg,area_px2,crack_count,\
+                      crack_length_px,crack_span_px,cracks,blur_px,tier";
+        let write = |row: &str| {
+            std::fs::write(dir.path().join("truth.csv"), format!("{header}\n{row}\n")).unwrap()
+        };
+        write("a.png,50,50,20,10,0,628.3,1,10,41,70 50 80 50 10 2,1.2,cracks");
+        let rows = read_truth(dir.path()).unwrap();
+        let cs = rows[0].cracks.as_ref().unwrap();
+        assert_eq!((cs.len(), cs[0].tip_px), (1, (80.0, 50.0)));
+        assert_eq!(rows[0].tier.as_deref(), Some("cracks"));
+        let m = truth_measurement(&rows[0]);
+        assert_eq!((m.crack_count, m.crack_span_px), (Some(1), Some(41.0)));
+        write("a.png,50,50,20,10,0,628.3,2,10,41,70 50 80 50 10 2,1.2,cracks");
+        let err = read_truth(dir.path()).unwrap_err().to_string();
+        assert!(err.contains("`crack_count` is 2"), "{err}");
+        // No crack columns: no crack truth, and no crack columns in the truth row.
+        std::fs::write(
+            dir.path().join("truth.csv"),
+            "file,center_x_px,center_y_px,r1_px,r2_px,angle_deg\na.png,50,50,20,10,0\n",
+        )
+        .unwrap();
+        let rows = read_truth(dir.path()).unwrap();
+        assert!(rows[0].cracks.is_none());
+        assert_eq!(truth_measurement(&rows[0]).crack_count, None);
     }
 }

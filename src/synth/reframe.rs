@@ -12,6 +12,7 @@ use rand_pcg::Pcg64Mcg;
 
 use super::{uf, Planes};
 use crate::ellipse::Ellipse;
+use crate::segment::cracks::Crack;
 
 /// Share of the frame side a tight crop gives the hole, per axis.
 const TIGHT_FILL: (f64, f64) = (0.75, 0.90);
@@ -122,6 +123,28 @@ impl Reframe {
         )
         .scaled(1.0 / self.factor as f64)
     }
+
+    /// A source-frame point in the final frame's pixels.
+    pub(super) fn map_point(&self, (x, y): (f64, f64)) -> (f64, f64) {
+        let k = self.factor as f64;
+        let centre_shift = (k - 1.0) / 2.0;
+        (
+            (x - self.x0 as f64 - centre_shift) / k,
+            (y - self.y0 as f64 - centre_shift) / k,
+        )
+    }
+
+    /// A source-frame crack in the final frame's pixels: its points move as the ellipse's
+    /// centre does, its length and width shrink with the frame.
+    pub(super) fn map_crack(&self, c: &Crack) -> Crack {
+        let k = self.factor as f64;
+        Crack {
+            start_px: self.map_point(c.start_px),
+            tip_px: self.map_point(c.tip_px),
+            length_px: c.length_px / k,
+            width_px: c.width_px / k,
+        }
+    }
 }
 
 /// The integer shrink factor that brings `r1_px` nearest a target drawn from 15–50 px, within
@@ -180,6 +203,17 @@ mod tests {
         let m = r.map_ellipse(&e);
         assert!((m.center_x_px - 6.0).abs() < 1e-12 && (m.center_y_px - 5.0).abs() < 1e-12);
         assert!((m.r1_px - 2.0).abs() < 1e-12 && (m.r2_px - 1.0).abs() < 1e-12);
+        // A crack from the ellipse's centre moves with it and shrinks by the factor.
+        let c = Crack {
+            start_px: (24.0, 18.0),
+            tip_px: (30.0, 18.0),
+            length_px: 6.3,
+            width_px: 1.5,
+        };
+        let mc = r.map_crack(&c);
+        assert_eq!(mc.start_px, (m.center_x_px, m.center_y_px));
+        assert!((mc.tip_px.0 - 8.0).abs() < 1e-12 && (mc.tip_px.1 - 5.0).abs() < 1e-12);
+        assert!((mc.length_px - 2.1).abs() < 1e-12 && (mc.width_px - 0.5).abs() < 1e-12);
     }
 
     #[test]
