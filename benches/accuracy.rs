@@ -14,18 +14,49 @@
 //! wrinkles) alone, hard, in tight crops and as small frames. Irregular rims are judged against
 //! their least-squares ellipse (π·r1·r2 of the truth row), as every frame is.
 //!
+//! Each kind's table is followed by its cracks (issue 16; see `orifice::accuracy::cracks`): the
+//! true cracks, the share found, false cracks per 10 frames, the length and span errors, and
+//! the hole's area error on frames with cracks and without. Until `measure` searches for cracks
+//! (its rows' `crack_count` empty) it says "crack search not run".
+//!
 //! With `--validation DIR`, it then measures every set under DIR (any folder with a
 //! `truth.csv`: frames from another generator, real crops with annotated outlines; see
 //! `orifice::validation`) and prints the same table, or for annotated crops the ratio of
-//! measured to annotated area.
+//! measured to annotated area. With `--crack-frames DIR` it measures the frames of DIR's
+//! `truth.csv` (true cracks in its `cracks` column, frames under `DIR/holes/`, as
+//! `benches/crack_frames.py` makes them) and prints the area table and the crack section, for
+//! all frames and per `tier`.
 
+use orifice::accuracy::cracks::evaluate_cracks;
 use orifice::accuracy::{coverage, evaluate, measure_synthetic_frame, FrameError};
 use orifice::batch::MeasureConfig;
 use orifice::synth::SynthOptions;
 use std::time::Instant;
 
+const HELP: &str = "\
+orifice accuracy benchmark: measure synthetic frames with exact truth
+
+    cargo bench --bench accuracy -- [OPTIONS]
+
+Options:
+    --count N            frames per kind (default 40)
+    --seed N             seed of the frames (default 2026)
+    --kinds LIST         comma-separated kinds to run (default all): standard, hard,
+                         dark-field, irregular, irregular-hard, tight, small; `none` runs
+                         only the folders below
+    --frames             print every frame's errors
+    --validation DIR     also measure every set under DIR (folders with a truth.csv)
+    --crack-frames DIR   also measure the frames of DIR/truth.csv with true cracks (another
+                         generator's, e.g. benches/crack_frames.py) and print the crack figures
+    --help               this text
+";
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    if args.iter().any(|a| a == "--help" || a == "-h") {
+        print!("{HELP}");
+        return;
+    }
     let value = |flag: &str, default: u64| {
         args.iter()
             .position(|a| a == flag)
@@ -36,6 +67,21 @@ fn main() {
     let count = value("--count", 40) as u32;
     let seed = value("--seed", 2026);
     let per_frame = args.iter().any(|a| a == "--frames");
+    let folder = |flag: &str| -> Option<std::path::PathBuf> {
+        let i = args.iter().position(|a| a == flag)?;
+        match args.get(i + 1) {
+            Some(dir) => Some(dir.into()),
+            None => {
+                eprintln!("{flag} needs a folder");
+                std::process::exit(2);
+            }
+        }
+    };
+    let kinds: Option<Vec<String>> = args
+        .iter()
+        .position(|a| a == "--kinds")
+        .and_then(|i| args.get(i + 1))
+        .map(|v| v.split(',').map(str::to_string).collect());
     let cfg = MeasureConfig::default();
     println!("orifice accuracy benchmark: {count} frames per kind, seed {seed}\n");
     // The standard and hard frames together, for the standard errors' coverage.
@@ -88,6 +134,9 @@ fn main() {
             },
         ),
     ] {
+        if kinds.as_ref().is_some_and(|k| !k.iter().any(|k| k == name)) {
+            continue;
+        }
         let mut truth = Vec::new();
         let mut measured = Vec::new();
         let mut seconds = 0.0;
@@ -107,6 +156,10 @@ fn main() {
         }
         let report = evaluate(&truth, &measured);
         print!("{}", report.summary.to_text(name));
+        print!(
+            "{}",
+            evaluate_cracks(&truth, &measured, &report.frames).to_text(name)
+        );
         if matches!(name, "standard" | "hard") {
             pooled.extend(report.frames.iter().cloned());
         }
@@ -130,17 +183,94 @@ fn main() {
             println!();
         }
     }
-    println!(
-        "standard and hard together: truth within ±1.96 SE in {:.0} % of {} frames\n",
-        100.0 * coverage(&pooled),
-        pooled.len()
-    );
-    if let Some(i) = args.iter().position(|a| a == "--validation") {
-        let Some(dir) = args.get(i + 1) else {
-            eprintln!("--validation needs a folder");
+    if !pooled.is_empty() {
+        println!(
+            "standard and hard together: truth within ±1.96 SE in {:.0} % of {} frames\n",
+            100.0 * coverage(&pooled),
+            pooled.len()
+        );
+    }
+    if let Some(dir) = folder("--validation") {
+        validation(&dir, &cfg, per_frame);
+    }
+    if let Some(dir) = folder("--crack-frames") {
+        crack_frames(&dir, &cfg, per_frame);
+    }
+}
+
+/// The area table and the crack section on another generator's frames with true cracks, for
+/// all of them and per tier.
+fn crack_frames(dir: &std::path::Path, cfg: &MeasureConfig, per_frame: bool) {
+    let clock = Instant::now();
+    let set = match orifice::validation::measure_set(dir, cfg) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("{e}");
             std::process::exit(2);
+        }
+    };
+    let ms = 1000.0 * clock.elapsed().as_secs_f64() / set.truth.len().max(1) as f64;
+    println!("crack frames under {}\n", dir.display());
+    let mut tiers: Vec<&str> = set.tiers.iter().map(String::as_str).collect();
+    tiers.sort_unstable();
+    tiers.dedup();
+    let all = ["all"];
+    let groups = if tiers.len() > 1 {
+        [&all[..], &tiers[..]].concat()
+    } else {
+        all.to_vec()
+    };
+    for tier in groups {
+        let pick = |rows: &[orifice::measurement::Measurement]| -> Vec<_> {
+            rows.iter()
+                .zip(&set.tiers)
+                .filter(|(_, t)| tier == "all" || t.as_str() == tier)
+                .map(|(r, _)| r.clone())
+                .collect()
         };
-        validation(std::path::Path::new(dir), &cfg, per_frame);
+        let (truth, measured) = (pick(&set.truth), pick(&set.measured));
+        let report = evaluate(&truth, &measured);
+        print!("{}", report.summary.to_text(tier));
+        print!(
+            "{}\n",
+            evaluate_cracks(&truth, &measured, &report.frames).to_text(tier)
+        );
+    }
+    // The truth's own span against orifice's span of the same ellipse and cracks: a different
+    // convention would show up as a span error that is not the search's.
+    let differ = set
+        .truth
+        .iter()
+        .filter(|t| {
+            let (Some(e), Ok(cs), Some(given)) = (t.ellipse(), t.crack_list(), t.crack_span_px)
+            else {
+                return false;
+            };
+            let ours = orifice::segment::cracks::span_px(&e, &cs);
+            (given - ours).abs() > 0.01 * ours
+        })
+        .count();
+    if differ > 0 {
+        println!(
+            "note: on {differ} frames the truth's crack_span_px differs by more than 1 % from \
+             orifice's span of the truth's own ellipse and cracks (span errors above use the \
+             truth's)\n"
+        );
+    }
+    println!("time per frame (read + decode + measure, 1 thread): {ms:.1} ms\n");
+    if per_frame {
+        for (t, m) in set.truth.iter().zip(&set.measured) {
+            println!(
+                "  {:40} {:>8} cracks true {:>2} found {:>2}  span true {:>8.1} found {:>8.1} px",
+                t.file,
+                m.status.to_string(),
+                t.crack_count.map_or("-".into(), |c| c.to_string()),
+                m.crack_count.map_or("-".into(), |c| c.to_string()),
+                t.crack_span_px.unwrap_or(f64::NAN),
+                m.crack_span_px.unwrap_or(f64::NAN),
+            );
+        }
+        println!();
     }
 }
 

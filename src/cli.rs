@@ -54,6 +54,14 @@ pub enum Command {
     /// Fit an ellipse to rim points traced by hand (a CSV with columns x,y, or an ImageJ .roi).
     Fit(FitArgs),
     /// Generate synthetic microscope frames with exact ground truth (truth.csv, manifest.csv).
+    ///
+    /// Frames have radial cracks, more and longer at low velocity (3–7 up to 60 % of r1 at
+    /// 4 mm/s, 0–2 up to 25 % at 100 mm/s): dark wedges from the rim outwards, 1.5–6 px wide at
+    /// the rim (at 300 px/mm; scaled with the resolution) and narrowing to nothing at the tip.
+    /// truth.csv gives them in the crack columns of measurements.csv: each crack's start on the
+    /// rim, tip, length along it and mean width. A crack whose start is hidden (--hard) or whose
+    /// tip lies outside the frame is drawn but left out of the truth (flags crack_hidden,
+    /// crack_cut).
     Synth(SynthArgs),
     /// Compare a measurements.csv with a truth.csv: area and centre errors.
     Evaluate(EvaluateArgs),

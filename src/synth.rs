@@ -1412,7 +1412,9 @@ fn crack_path(
     let mut path = 0.0;
     for k in 0..=steps {
         stroke.pts.push([x as f32, y as f32]);
-        stroke.hw.push((half * (1.0 - k as f64 / steps as f64)) as f32);
+        stroke
+            .hw
+            .push((half * (1.0 - k as f64 / steps as f64)) as f32);
         stroke.st.push(strength);
         if k == steps {
             break;
@@ -2796,7 +2798,10 @@ mod tests {
             for c in &r.truth.cracks {
                 seen += 1;
                 let on_rim = r.rim.sdist(c.start_px.0, c.start_px.1);
-                assert!(on_rim.abs() < 0.05, "frame {idx}: start {on_rim} px off the rim");
+                assert!(
+                    on_rim.abs() < 0.05,
+                    "frame {idx}: start {on_rim} px off the rim"
+                );
                 let chord = (c.tip_px.0 - c.start_px.0).hypot(c.tip_px.1 - c.start_px.1);
                 assert!(c.length_px >= chord - 1e-9, "{c:?}");
                 assert!(c.length_px < 1.05 * chord, "gently curved: {c:?}");
@@ -2858,13 +2863,15 @@ mod tests {
             let mut truth = r.truth.cracks.iter();
             for d in &r.cracks {
                 let m = f.map_crack(&d.crack);
-                let inside = (0.0..=w - 1.0).contains(&m.tip_px.0)
-                    && (0.0..=h - 1.0).contains(&m.tip_px.1);
+                let inside =
+                    (0.0..=w - 1.0).contains(&m.tip_px.0) && (0.0..=h - 1.0).contains(&m.tip_px.1);
                 if !inside {
                     assert!(r.truth.features.contains("crack_cut"));
                     continue;
                 }
-                let t = truth.next().expect("a crack inside the frame is in the truth");
+                let t = truth
+                    .next()
+                    .expect("a crack inside the frame is in the truth");
                 assert_eq!(*t, m);
                 kept += 1;
                 let (sx, sy) = back(t.start_px);
@@ -2933,8 +2940,7 @@ mod tests {
                     let clear = |p: (f64, f64)| {
                         r.rim.sdist(p.0, p.1) > 6.0
                             && r.cracks.iter().enumerate().all(|(e, o)| {
-                                e == c
-                                    || o.path.iter().all(|q| (q.0 - p.0).hypot(q.1 - p.1) > 8.0)
+                                e == c || o.path.iter().all(|q| (q.0 - p.0).hypot(q.1 - p.1) > 8.0)
                             })
                     };
                     let (Some(m), Some(s0), Some(s1)) = (lum((x, y)), lum(sides[0]), lum(sides[1]))
@@ -2948,7 +2954,10 @@ mod tests {
                     side += 0.5 * (s0 + s1);
                 }
                 if side > 0.0 {
-                    assert!(centre < 0.97 * side, "frame {idx} crack {c}: {centre} vs {side}");
+                    assert!(
+                        centre < 0.97 * side,
+                        "frame {idx} crack {c}: {centre} vs {side}"
+                    );
                     judged += 1;
                 }
             }

@@ -169,7 +169,10 @@ pub fn measure_set(dir: &Path, cfg: &MeasureConfig) -> Result<MeasuredSet, Valid
     Ok(MeasuredSet {
         measured: rows.iter().map(|t| measure_row(t, cfg)).collect(),
         truth: rows.iter().map(truth_measurement).collect(),
-        tiers: rows.iter().map(|t| t.tier.clone().unwrap_or_default()).collect(),
+        tiers: rows
+            .iter()
+            .map(|t| t.tier.clone().unwrap_or_default())
+            .collect(),
     })
 }
 

@@ -142,8 +142,7 @@ pub fn evaluate_cracks(
         s.found += pairs.len();
         let false_here = found.len() - pairs.len();
         s.false_cracks += false_here;
-        if t
-            .flag_list()
+        if t.flag_list()
             .iter()
             .any(|f| matches!(*f, "crack_cut" | "crack_hidden"))
         {
@@ -216,6 +215,9 @@ impl CrackSummary {
             ));
         }
         let area = |v: &[f64]| {
+            if v.is_empty() {
+                return "no frame".to_string();
+            }
             let abs: Vec<f64> = {
                 let mut a: Vec<f64> = v.iter().map(|e| e.abs()).collect();
                 a.sort_by(f64::total_cmp);
@@ -304,7 +306,10 @@ mod tests {
 
     #[test]
     fn the_summary_counts_found_false_and_length_errors() {
-        let t = [crack((100.0, 0.0), 0.0, 40.0), crack((-100.0, 0.0), 180.0, 10.0)];
+        let t = [
+            crack((100.0, 0.0), 0.0, 40.0),
+            crack((-100.0, 0.0), 180.0, 10.0),
+        ];
         let truth = vec![row("a", &t, true), row("b", &[], true)];
         let found_a = [
             crack((101.0, 0.0), 3.0, 41.0),   // 2.5 %
@@ -314,7 +319,10 @@ mod tests {
         let measured = vec![row("a", &found_a, true), row("b", &found_b, true)];
         let areas = super::super::evaluate(&truth, &measured).frames;
         let s = evaluate_cracks(&truth, &measured, &areas);
-        assert_eq!((s.true_cracks, s.found, s.false_cracks, s.searched), (2, 2, 1, 2));
+        assert_eq!(
+            (s.true_cracks, s.found, s.false_cracks, s.searched),
+            (2, 2, 1, 2)
+        );
         assert_eq!(s.length_within_target, 2);
         assert!((s.length_error_pct[1] - 15.0).abs() < 1e-9);
         assert_eq!(s.area_error_with_cracks_pct, vec![0.0]);

@@ -254,7 +254,10 @@ mod tests {
         // A long one does: from its tip to the farthest point of the hole.
         let long = [crack((0.0, 60.0), (0.0, 240.0))];
         let s = span_px(&hole, &long);
-        assert!((s - far(&hole, (0.0, 240.0))).abs() < 0.05 && s > 299.0, "{s}");
+        assert!(
+            (s - far(&hole, (0.0, 240.0))).abs() < 0.05 && s > 299.0,
+            "{s}"
+        );
         // Two cracks along the major axis: tip to tip.
         let two = [
             crack((100.0, 0.0), (160.0, 0.0)),
