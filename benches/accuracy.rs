@@ -229,11 +229,16 @@ fn crack_frames(dir: &std::path::Path, cfg: &MeasureConfig, per_frame: bool) {
                 .collect()
         };
         let (truth, measured) = (pick(&set.truth), pick(&set.measured));
+        let title = if tier == "all" {
+            "all".to_string()
+        } else {
+            format!("tier {tier}")
+        };
         let report = evaluate(&truth, &measured);
-        print!("{}", report.summary.to_text(tier));
-        print!(
-            "{}\n",
-            evaluate_cracks(&truth, &measured, &report.frames).to_text(tier)
+        print!("{}", report.summary.to_text(&title));
+        println!(
+            "{}",
+            evaluate_cracks(&truth, &measured, &report.frames).to_text(&title)
         );
     }
     // The truth's own span against orifice's span of the same ellipse and cracks: a different
