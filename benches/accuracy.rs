@@ -44,7 +44,7 @@ Options:
     --kinds LIST         comma-separated kinds to run (default all): standard, hard,
                          dark-field, irregular, irregular-hard, tight, small; `none` runs
                          only the folders below
-    --frames             print every frame's errors
+    --frames             print every frame's errors (and cracks found/true)
     --validation DIR     also measure every set under DIR (folders with a truth.csv)
     --crack-frames DIR   also measure the frames of DIR/truth.csv with true cracks (another
                          generator's, e.g. benches/crack_frames.py) and print the crack figures
@@ -168,15 +168,21 @@ fn main() {
             1000.0 * seconds / count as f64
         );
         if per_frame {
-            for (f, t) in report.frames.iter().zip(&truth) {
+            for ((f, t), m) in report.frames.iter().zip(&truth).zip(&measured) {
+                let count = |r: &orifice::measurement::Measurement| {
+                    r.crack_count.map_or("-".to_string(), |c| c.to_string())
+                };
                 println!(
-                    "  {:24} {:>8} area {:>+8.3} % ± {:>6.3} %  centre {:>6.3} px  r1 {:>6.1} px  {}",
+                    "  {:24} {:>8} area {:>+8.3} % ± {:>6.3} %  centre {:>6.3} px  r1 {:>6.1} px  \
+                     cracks {}/{}  {}",
                     f.file,
                     f.status.to_string(),
                     f.area_error_pct.unwrap_or(f64::NAN),
                     f.area_se_pct.unwrap_or(f64::NAN),
                     f.center_error_px.unwrap_or(f64::NAN),
                     t.r1_px.unwrap_or(f64::NAN),
+                    count(m),
+                    count(t),
                     t.flags
                 );
             }

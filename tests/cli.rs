@@ -12,7 +12,8 @@ use std::path::{Path, PathBuf};
 
 const HEADER: &str = "file,velocity_mm_s,status,center_x_px,center_y_px,r1_px,r2_px,angle_deg,\
 px_per_mm,r1_mm,r2_mm,area_mm2,fit_rms_px,rim_coverage,flags,message,area_rim_px2,area_rim_mm2,\
-irregularity_pct,r1_se_px,r2_se_px,area_se_px2,r1_se_mm,r2_se_mm,area_se_mm2,source";
+irregularity_pct,r1_se_px,r2_se_px,area_se_px2,r1_se_mm,r2_se_mm,area_se_mm2,source,\
+crack_count,crack_length_px,crack_length_mm,crack_span_px,crack_span_mm,cracks";
 
 type Row = BTreeMap<String, String>;
 

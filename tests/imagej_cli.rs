@@ -343,7 +343,7 @@ fn measure_takes_a_persons_rois_for_the_frames_they_name() {
         .lines()
         .next()
         .unwrap()
-        .ends_with(",area_se_mm2,source"));
+        .ends_with(",area_se_mm2,source,crack_count,crack_length_px,crack_length_mm,crack_span_px,crack_span_mm,cracks"));
     let record: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
     let rois = &record["parameters"]["rois"];
