@@ -140,7 +140,8 @@ fn decode_one(index: usize, part: &str) -> Result<Crack, CrackCellError> {
 
 /// Sum of the cracks' lengths (px).
 pub fn total_length_px(cracks: &[Crack]) -> f64 {
-    cracks.iter().map(|c| c.length_px).sum()
+    // A fold from +0, not `sum`, whose empty sum is −0 and would print as "-0".
+    cracks.iter().fold(0.0, |acc, c| acc + c.length_px)
 }
 
 /// Points on the ellipse used to find its farthest point from a crack tip.
