@@ -682,12 +682,20 @@ struct StrokeField {
     st: Vec<f32>,
     /// |distance to centre line| / half-width.
     across: Vec<f32>,
+    /// Half-width at the nearest point of the centre line.
+    hw: Vec<f32>,
 }
 
 impl StrokeField {
+    /// The pixel's coverage: the overlap of the pixel's span [d − ½, d + ½] across the stroke
+    /// with the stroke's [−hw, hw] (d the distance to the centre line). For strokes at least a
+    /// pixel wide that is ½ − (d − hw), clamped to [0, 1]; narrower ones cover 2·hw at most, so
+    /// a wedge's darkness falls to nothing at its tip.
     #[inline]
     fn cov(&self, i: usize) -> f32 {
-        (0.5 - self.sd[i]).clamp(0.0, 1.0)
+        let hw = self.hw[i];
+        let d = self.sd[i] + hw;
+        ((d + 0.5).min(hw) - (d - 0.5).max(-hw)).clamp(0.0, 1.0)
     }
 }
 
@@ -719,6 +727,7 @@ fn stroke_field(s: &Stroke, fw: usize, fh: usize) -> Option<StrokeField> {
         sd: vec![f32::INFINITY; w * h],
         st: vec![0.0; w * h],
         across: vec![1.0; w * h],
+        hw: vec![0.0; w * h],
     };
     for k in 0..s.pts.len() - 1 {
         let (p, q) = (s.pts[k], s.pts[k + 1]);
@@ -752,6 +761,7 @@ fn stroke_field(s: &Stroke, fw: usize, fh: usize) -> Option<StrokeField> {
                     f.sd[i] = sdv;
                     f.st[i] = sp + (sq - sp) * t;
                     f.across[i] = dist / hw.max(0.3);
+                    f.hw[i] = hw;
                 }
             }
         }
@@ -2273,8 +2283,8 @@ mod tests {
 
     /// The frames made without the newer options must stay byte-identical: the accuracy tests
     /// depend on them. The digests were taken before those options existed, and retaken when the
-    /// cracks became wedges with a truth (issue 16): frame 3 (100 mm/s) draws no crack and kept
-    /// its digest. The committed samples were made before that change.
+    /// cracks became wedges with a truth and strokes narrower than a pixel got their exact
+    /// coverage (issue 16): frame 3 (100 mm/s) draws no crack and kept its digest. The committed samples were made before that change.
     #[test]
     fn default_hard_and_bright_frames_are_unchanged() {
         let sized = |hard: bool, bright_hole: bool| SynthOptions {
@@ -2288,17 +2298,17 @@ mod tests {
             (
                 sized(false, false),
                 0,
-                "6d8f0530f466034f459e71d767d3c0615e592e2bf145f0e70e8c16b15b53e26d",
+                "272604e40a4e3bdb171b899bb126af58dd75c56c70fb9a78c610ee0f98b9750a",
             ),
             (
                 sized(false, false),
                 1,
-                "5da98275dd9a39305b6f6553df22a13809d8856f7e6778cdcd50a0761bb41681",
+                "8eb986354f8f80aa87df364a72e3ac41e5d636fe5fd7e80487de4e550af9cb23",
             ),
             (
                 sized(true, false),
                 2,
-                "8c3199cc0e17f952bfc288bcfdc7769ee3b5241ce990eede0684f225cd1b0ffc",
+                "4894f0b9ed0106540d908ad9dfae9c7e5cf00d8a5deb169b91d170302343d95c",
             ),
             (
                 sized(false, true),
@@ -2308,7 +2318,7 @@ mod tests {
             (
                 SynthOptions::default(),
                 5,
-                "c8d59269b99945d4965ca4538ce96d92b33cfaac72fdd56fc940934af74f336f",
+                "b81bb565d5386712b0034a41aedd056bcd98903b71fc05115425dab9806b42f1",
             ),
         ];
         let all: Vec<String> = cases
