@@ -73,6 +73,9 @@ pub struct CrackSummary {
     pub length_error_pct: Vec<f64>,
     /// |found − true length| of matched cracks (px), sorted.
     pub length_error_px: Vec<f64>,
+    /// (found − true length) / true length of matched cracks (%), sorted: positive when the
+    /// search runs past the tip.
+    pub length_error_signed_pct: Vec<f64>,
     /// Matched cracks within [`LENGTH_TARGET_PCT`] or [`LENGTH_TARGET_PX`].
     pub length_within_target: usize,
     /// |measured − true span| / true span (%) on searched frames with a true crack, sorted.
@@ -112,6 +115,7 @@ pub fn evaluate_cracks(
         false_on_incomplete_truth: 0,
         length_error_pct: Vec::new(),
         length_error_px: Vec::new(),
+        length_error_signed_pct: Vec::new(),
         length_within_target: 0,
         span_error_pct: Vec::new(),
         area_error_with_cracks_pct: Vec::new(),
@@ -154,6 +158,7 @@ pub fn evaluate_cracks(
             let pct = 100.0 * px / a;
             s.length_error_px.push(px);
             s.length_error_pct.push(pct);
+            s.length_error_signed_pct.push(100.0 * (b - a) / a);
             s.length_within_target +=
                 usize::from(pct <= LENGTH_TARGET_PCT || px <= LENGTH_TARGET_PX);
         }
@@ -167,6 +172,7 @@ pub fn evaluate_cracks(
     for v in [
         &mut s.length_error_pct,
         &mut s.length_error_px,
+        &mut s.length_error_signed_pct,
         &mut s.span_error_pct,
         &mut s.area_error_with_cracks_pct,
         &mut s.area_error_without_cracks_pct,
@@ -200,9 +206,11 @@ impl CrackSummary {
                 self.false_on_incomplete_truth,
             ));
             out.push_str(&format!(
-                "  |length error| median {:.2} % / {:.2} px; within {} % or {} px: {:.0} % of {n}\n",
+                "  |length error| median {:.2} % / {:.2} px (signed median {:+.2} %); within {} % \
+                 or {} px: {:.0} % of {n}\n",
                 percentile(&self.length_error_pct, 0.5),
                 percentile(&self.length_error_px, 0.5),
+                percentile(&self.length_error_signed_pct, 0.5),
                 LENGTH_TARGET_PCT,
                 LENGTH_TARGET_PX,
                 100.0 * self.length_within_target as f64 / n.max(1) as f64,
@@ -325,6 +333,7 @@ mod tests {
         );
         assert_eq!(s.length_within_target, 2);
         assert!((s.length_error_pct[1] - 15.0).abs() < 1e-9);
+        assert!((s.length_error_signed_pct[0] + 15.0).abs() < 1e-9);
         assert_eq!(s.area_error_with_cracks_pct, vec![0.0]);
         assert_eq!(s.span_error_pct.len(), 1, "only frames with a true crack");
         let text = s.to_text("x");
