@@ -187,13 +187,12 @@ impl CrackSummary {
     /// detection rates of zero.
     pub fn to_text(&self, title: &str) -> String {
         let mut out = format!(
-            "{title} cracks: {} true in {} frames ({} with a crack)\n",
+            "cracks ({title}): {} true in {} frames ({} with a crack)\n",
             self.true_cracks, self.frames, self.frames_with_cracks
         );
         if self.searched == 0 {
             out.push_str("  crack search not run (no measured row has a crack_count)\n");
         } else {
-            let n = self.length_error_pct.len();
             out.push_str(&format!(
                 "  found {} of {} ({:.1} %) on {} searched frames; false cracks {} ({:.2} per 10 \
                  frames; {} on frames whose truth left a crack out)\n",
@@ -205,6 +204,9 @@ impl CrackSummary {
                 10.0 * self.false_cracks as f64 / self.searched as f64,
                 self.false_on_incomplete_truth,
             ));
+        }
+        if self.searched > 0 && !self.length_error_pct.is_empty() {
+            let n = self.length_error_pct.len();
             out.push_str(&format!(
                 "  |length error| median {:.2} % / {:.2} px (signed median {:+.2} %); within {} % \
                  or {} px: {:.0} % of {n}\n",
@@ -215,6 +217,8 @@ impl CrackSummary {
                 LENGTH_TARGET_PX,
                 100.0 * self.length_within_target as f64 / n.max(1) as f64,
             ));
+        }
+        if self.searched > 0 && !self.span_error_pct.is_empty() {
             out.push_str(&format!(
                 "  |span error| median {:.2} %  p90 {:.2} % ({} frames with a crack)\n",
                 percentile(&self.span_error_pct, 0.5),
