@@ -460,3 +460,39 @@ fn unreadable_files_are_named() {
         &["twice.csv: line 3: 4 mm/s is listed twice (first on line 2)"],
     );
 }
+
+/// The committed example (samples/toughness: model force curves, a measured synth batch with
+/// cracks) gives a toughness at every velocity with cracks, and a note, not a number, where no
+/// frame has one.
+#[test]
+fn the_committed_example_runs() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/toughness");
+    let o = toughness(&[
+        s(&dir.join("measurements.csv")),
+        "--curves",
+        s(&dir.join("curves.csv")),
+        "--format",
+        "csv",
+    ]);
+    assert_eq!(o.code, 0, "{}", o.stderr);
+    let rows: Vec<Vec<&str>> = o.stdout.lines().map(|l| l.split(',').collect()).collect();
+    let col = |name: &str| rows[0].iter().position(|c| *c == name).unwrap();
+    let (v, j, a) = (
+        col("velocity_mm_s"),
+        col("toughness_j_m2"),
+        col("crack_length_mean_mm"),
+    );
+    assert_eq!(rows.len(), 5, "{}", o.stdout);
+    for r in &rows[1..] {
+        let mean_a: f64 = r[a].parse().unwrap();
+        if mean_a > 0.0 {
+            let toughness: f64 = r[j].parse().unwrap();
+            assert!(toughness.is_finite() && toughness > 0.0, "{r:?}");
+        } else {
+            assert_eq!(r[j], "", "no crack, no number: {r:?}");
+            let velocity: f64 = r[v].parse().unwrap();
+            let note = format!("{velocity} mm/s: no crack");
+            assert!(o.stderr.contains(&note), "{}", o.stderr);
+        }
+    }
+}
