@@ -812,7 +812,10 @@ fn continues_inside<P: GreyPixel>(
     let deep = INSIDE_PROBE_PX
         .iter()
         .filter(|d| {
-            let p = (from.0 + (reach + *d) * back.0, from.1 + (reach + *d) * back.1);
+            let p = (
+                from.0 + (reach + *d) * back.0,
+                from.1 + (reach + *d) * back.1,
+            );
             let line = |v: &View<P>| profile_valley(v, p, back).is_some_and(|v| v.depth >= floor);
             line(view) || line(&inverted)
         })
