@@ -571,6 +571,8 @@ pub struct MeasureConfig {
     /// Look for radial cracks around each measured hole (`--no-cracks` turns it off; the crack
     /// columns are then empty).
     pub cracks: bool,
+    /// How the crack search tells cracks from furrows.
+    pub crack_options: segment::CrackOptions,
     /// Make each decoded frame's thumbnail for the review page (`report.html`), which the run
     /// then writes. Not a setting of the rows: run.json does not record it.
     pub report: bool,
@@ -608,6 +610,7 @@ impl Default for MeasureConfig {
             backend: crate::backend::BackendKind::default(),
             max_area_se_pct: DEFAULT_MAX_AREA_SE_PCT,
             cracks: true,
+            crack_options: Default::default(),
             report: false,
             manual: HashMap::new(),
         }
@@ -799,7 +802,7 @@ pub fn measure_image(
     match found {
         Ok(Detection::Found(mut fit)) => {
             if cfg.cracks {
-                fit.cracks = segment::find_cracks(grey, &fit);
+                fit.cracks = segment::find_cracks(grey, &fit, &cfg.crack_options);
                 row.set_cracks(&fit.ellipse, &fit.cracks, px_per_mm);
             }
             row.set_ellipse(&fit.ellipse, px_per_mm);

@@ -518,6 +518,15 @@ pub struct MeasureArgs {
     /// Do not look for radial cracks around the holes: the crack columns stay empty.
     #[arg(long)]
     pub no_cracks: bool,
+    /// The shallowest crack, in % of the hole's contrast (tissue minus hole) where it leaves
+    /// the rim: shallower dark lines are taken for the skin's own furrows. Raise it for skin
+    /// with dark furrows, lower it for faint cracks.
+    #[arg(
+        long,
+        value_name = "PCT",
+        default_value_t = 100.0 * orifice::segment::crack_search::DEFAULT_MIN_DEPTH_FRACTION
+    )]
+    pub crack_min_depth_pct: f64,
 }
 
 /// What `--imagej-rois` writes per frame.
@@ -689,6 +698,13 @@ impl MeasureArgs {
         positive(self.velocity, "--velocity")?;
         positive(Some(self.needle_diameter_mm), "--needle-diameter-mm")?;
         positive(Some(self.max_area_se_pct), "--max-area-se-pct")?;
+        if !(0.0..100.0).contains(&self.crack_min_depth_pct) {
+            return Err(format!(
+                "--crack-min-depth-pct must be at least 0 and below 100, not {}",
+                self.crack_min_depth_pct
+            )
+            .into());
+        }
         if self.inputs.is_empty() && self.manifest.is_none() {
             return Err("give at least one image file or folder, or --manifest".into());
         }
@@ -743,6 +759,9 @@ impl MeasureArgs {
                 backend,
                 max_area_se_pct: self.max_area_se_pct,
                 cracks: !self.no_cracks,
+                crack_options: orifice::segment::CrackOptions {
+                    min_depth_fraction: self.crack_min_depth_pct / 100.0,
+                },
                 report: !self.no_report,
                 manual: Default::default(),
             },

@@ -1912,4 +1912,21 @@ fn measure_finds_a_crack_writes_cracks_csv_and_no_cracks_turns_it_off() {
         "the search leaves the hole alone"
     );
     assert!(!off.join("cracks.csv").exists());
+
+    let o = measure(&[
+        s(&photos),
+        "--crack-min-depth-pct",
+        "150",
+        "--out",
+        s(&tmp.path().join("bad")),
+    ]);
+    assert_eq!(o.code, 2, "{}", o.stderr);
+    assert!(o.stderr.contains("--crack-min-depth-pct"), "{}", o.stderr);
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(record["parameters"]["cracks"], true);
+    assert_eq!(
+        record["parameters"]["crack_options"]["min_depth_fraction"],
+        0.12
+    );
 }

@@ -288,6 +288,8 @@ pub(crate) struct Parameters {
     max_area_se_pct: f64,
     /// Whether the crack search ran (`--no-cracks` turns it off).
     cracks: bool,
+    /// Its settings.
+    crack_options: crate::segment::CrackOptions,
     /// Who decoded and measured the frames (`rust` or `opencv`).
     backend: crate::backend::BackendKind,
     /// The OpenCV library's version, when it did.
@@ -805,6 +807,7 @@ fn parameters(opts: &MeasureOptions, rois: Option<FileRecord>) -> Parameters {
         jobs: opts.jobs,
         max_area_se_pct: opts.config.max_area_se_pct,
         cracks: opts.config.cracks,
+        crack_options: opts.config.crack_options,
         backend: opts.config.backend,
         opencv_version: crate::build_info::backend_library_version(opts.config.backend),
         imagej_rois: opts.imagej_rois,

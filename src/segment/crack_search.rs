@@ -18,8 +18,9 @@
 //!    off, where the depth halves.
 //! 4. **What is not a crack.** A valley that continues inside the hole is a hair lying across
 //!    the rim; one that runs on for more than a hole's radius is a hair or a furrow; one that
-//!    runs along the rim is a wrinkle; a shallow one (less than [`MIN_DEPTH_FRACTION`] of the
-//!    hole's contrast) is a skin furrow, which the tissue has everywhere.
+//!    runs along the rim is a wrinkle; a shallow one (less than
+//!    [`CrackOptions::min_depth_fraction`] of the hole's contrast) is a skin furrow, which the
+//!    tissue has everywhere.
 //!
 //! Every length scales with the edge's optical blur and the hole's size; depths are in units
 //! of the hole's contrast and the image's own noise.
@@ -31,9 +32,26 @@ use crate::image_io::{Grey, GreyImage, GreyPixel};
 
 /// A seed or a step is a valley when it is at least this many noise SDs deep…
 const NOISE_SIGMAS: f64 = 4.0;
-/// … and a crack's depth where it leaves the rim is at least this fraction of the hole's
-/// contrast (tissue minus hole): the tissue's own furrows are shallower.
-pub const MIN_DEPTH_FRACTION: f64 = 0.12;
+/// Default of [`CrackOptions::min_depth_fraction`].
+pub const DEFAULT_MIN_DEPTH_FRACTION: f64 = 0.12;
+
+/// How the crack search tells a crack from the tissue's own furrows.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct CrackOptions {
+    /// A crack's depth where it leaves the rim is at least this fraction of the hole's contrast
+    /// (tissue minus hole); the tissue's furrows are shallower. How dark a skin's furrows are
+    /// depends on the skin and the light: raising it drops furrows that meet the rim and faint
+    /// cracks with them (see the README's crack figures at 0.12 and 0.2).
+    pub min_depth_fraction: f64,
+}
+
+impl Default for CrackOptions {
+    fn default() -> Self {
+        CrackOptions {
+            min_depth_fraction: DEFAULT_MIN_DEPTH_FRACTION,
+        }
+    }
+}
 /// A traced step still belongs to the crack while it is at least this fraction of the crack's
 /// depth at the rim deep: the tail of a tapering crack is followed down to a fifth.
 const TRACK_FRACTION: f64 = 0.2;
@@ -74,11 +92,11 @@ const TISSUE_WINDOW_PX: usize = 30;
 const SEED_SEPARATION_PX: f64 = 6.0;
 
 /// Find the cracks that leave the rim of `fit` in the frame it was measured on.
-pub fn find_cracks(grey: &Grey, fit: &HoleFit) -> Vec<Crack> {
+pub fn find_cracks(grey: &Grey, fit: &HoleFit, opts: &CrackOptions) -> Vec<Crack> {
     match grey {
-        Grey::U8(g) => find(g, fit),
-        Grey::U16(g) => find(g, fit),
-        Grey::F32(g) => find(g, fit),
+        Grey::U8(g) => find(g, fit, opts),
+        Grey::U16(g) => find(g, fit, opts),
+        Grey::F32(g) => find(g, fit, opts),
     }
 }
 
@@ -109,9 +127,11 @@ struct RingStats {
     noise: f64,
     /// Robust SD of the grey levels inside the hole, near the rim, from one sample to the next.
     hole_noise: f64,
+    /// The shallowest crack, as a fraction of `contrast`.
+    min_depth_fraction: f64,
 }
 
-fn find<P: GreyPixel>(gray: &GreyImage<P>, fit: &HoleFit) -> Vec<Crack> {
+fn find<P: GreyPixel>(gray: &GreyImage<P>, fit: &HoleFit, opts: &CrackOptions) -> Vec<Crack> {
     let view = View {
         gray,
         sign: if fit.polarity == Polarity::Bright {
@@ -124,7 +144,7 @@ fn find<P: GreyPixel>(gray: &GreyImage<P>, fit: &HoleFit) -> Vec<Crack> {
     let rim = RimOffsets::of(fit);
     let ring = seed_ring(&view, &fit.ellipse, &rim);
     let tissue = running_tissue(&ring);
-    let Some(stats) = ring_stats(&view, fit, &ring, &tissue) else {
+    let Some(stats) = ring_stats(&view, fit, &ring, &tissue, opts) else {
         return Vec::new();
     };
     let seeds = seeds(&ring, &tissue, &stats, view.blur_px);
@@ -260,6 +280,7 @@ fn ring_stats<P: GreyPixel>(
     fit: &HoleFit,
     ring: &[RingSample],
     tissue: &[Option<f64>],
+    opts: &CrackOptions,
 ) -> Option<RingStats> {
     let residuals: Vec<f64> = ring
         .iter()
@@ -293,6 +314,7 @@ fn ring_stats<P: GreyPixel>(
         } else {
             noise
         },
+        min_depth_fraction: opts.min_depth_fraction,
     })
 }
 
@@ -354,7 +376,7 @@ fn seeds(
             _ => f64::NEG_INFINITY,
         })
         .collect();
-    let floor = (NOISE_SIGMAS * stats.noise).max(MIN_DEPTH_FRACTION * stats.contrast);
+    let floor = (NOISE_SIGMAS * stats.noise).max(stats.min_depth_fraction * stats.contrast);
     let max_width = MAX_SEED_WIDTH_PX + 3.0 * blur_px;
     let mut found: Vec<Seed> = (0..n)
         .filter(|&i| {
@@ -653,7 +675,9 @@ const BLUNT_TAIL_BLURS: f64 = 3.0;
 fn crack_of(start: (f64, f64), steps: &[Step], stats: &RingStats, blur_px: f64) -> Option<Crack> {
     let head = &steps[..(steps.len() / 3).max(1)];
     let rim_depth = crate::stats::median(&head.iter().map(|s| s.depth).collect::<Vec<_>>());
-    if rim_depth < MIN_DEPTH_FRACTION * stats.contrast || rim_depth < NOISE_SIGMAS * stats.noise {
+    if rim_depth < stats.min_depth_fraction * stats.contrast
+        || rim_depth < NOISE_SIGMAS * stats.noise
+    {
         return None;
     }
     let tip_s = tip_arc_length(steps, rim_depth, blur_px);
@@ -930,7 +954,7 @@ mod tests {
         let Ok(Detection::Found(fit)) = find_hole_in(grey, &SegmentOptions::default()) else {
             panic!("the hole is found");
         };
-        let cracks = find_cracks(grey, &fit);
+        let cracks = find_cracks(grey, &fit, &CrackOptions::default());
         (fit, cracks)
     }
 

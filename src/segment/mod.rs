@@ -12,8 +12,8 @@
 
 pub mod background;
 pub mod candidates;
-pub(crate) mod crack_search;
-pub use crack_search::find_cracks;
+pub mod crack_search;
+pub use crack_search::{find_cracks, CrackOptions};
 pub mod cracks;
 pub mod labelling;
 pub mod morphology;
