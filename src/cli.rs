@@ -702,8 +702,7 @@ impl MeasureArgs {
             return Err(format!(
                 "--crack-min-depth-pct must be at least 0 and below 100, not {}",
                 self.crack_min_depth_pct
-            )
-            .into());
+            ));
         }
         if self.inputs.is_empty() && self.manifest.is_none() {
             return Err("give at least one image file or folder, or --manifest".into());
