@@ -83,12 +83,7 @@ pub fn read_manifest(path: &Path) -> Result<Manifest, ConfigError> {
         path: path.to_path_buf(),
         message,
     };
-    let mut reader = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .flexible(false)
-        .from_path(path)
-        .map_err(|e| bad(e.to_string()))?;
-    let headers = reader.headers().map_err(|e| bad(e.to_string()))?.clone();
+    let (mut reader, headers) = crate::export::open_csv(path).map_err(bad)?;
     let col = |name: &str| crate::export::csv_column(&headers, name, false).map_err(bad);
     let file_col = col("file")?.ok_or_else(|| {
         let found: Vec<&str> = headers.iter().collect();

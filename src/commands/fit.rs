@@ -68,11 +68,7 @@ pub fn read_points(path: &Path) -> Result<Vec<(f64, f64)>, FitCommandError> {
         path: path.display().to_string(),
         message,
     };
-    let mut r = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_path(path)
-        .map_err(|e| bad(e.to_string()))?;
-    let headers = r.headers().map_err(|e| bad(e.to_string()))?.clone();
+    let (mut r, headers) = crate::export::open_csv(path).map_err(bad)?;
     let col = |n: &str| crate::export::csv_column(&headers, n, true).map_err(bad);
     let (Some(xc), Some(yc)) = (col("x")?, col("y")?) else {
         return Err(bad("needs columns named `x` and `y`".into()));

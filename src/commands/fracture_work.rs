@@ -39,11 +39,7 @@ pub struct FractureWork {
 /// Read a curve with columns `depth_mm, force_n` (other columns ignored).
 pub fn read_curve(path: &Path) -> Result<ForceCurve, String> {
     let bad = |m: String| format!("{}: {m}", path.display());
-    let mut r = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_path(path)
-        .map_err(|e| bad(e.to_string()))?;
-    let h = r.headers().map_err(|e| bad(e.to_string()))?.clone();
+    let (mut r, h) = crate::export::open_csv(path).map_err(bad)?;
     let col = |n: &str| crate::export::csv_column(&h, n, false).map_err(bad);
     let (Some(dc), Some(fc)) = (col("depth_mm")?, col("force_n")?) else {
         return Err(bad("needs columns `depth_mm` and `force_n`".into()));

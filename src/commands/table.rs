@@ -100,11 +100,7 @@ pub fn read_for_table_with_header(
         path: path.display().to_string(),
         message,
     };
-    let mut r = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_path(path)
-        .map_err(|e| bad(e.to_string()))?;
-    let headers = r.headers().map_err(|e| bad(e.to_string()))?.clone();
+    let (mut r, headers) = export::open_csv(path).map_err(bad)?;
     let col = |n: &str| export::csv_column(&headers, n, false).map_err(bad);
     let mut missing = Vec::new();
     for c in REQUIRED_COLUMNS {

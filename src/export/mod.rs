@@ -235,6 +235,18 @@ pub fn write_measurements(path: &Path, rows: &[Measurement]) -> Result<(), Write
     write_atomic(path, |w| w.write_all(&bytes))
 }
 
+/// Open a CSV file as every reader of orifice does: cells trimmed, the first line the header,
+/// every line as long as it. Returns the reader and the header; the error is the csv crate's
+/// message, for the caller to put after the file's name in its own error type.
+pub fn open_csv(path: &Path) -> Result<(csv::Reader<std::fs::File>, csv::StringRecord), String> {
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_path(path)
+        .map_err(|e| e.to_string())?;
+    let headers = reader.headers().map_err(|e| e.to_string())?.clone();
+    Ok((reader, headers))
+}
+
 /// The position of the column `name` in the header of a CSV file orifice reads (compared
 /// exactly, or ignoring ASCII case where that reader does), or an error when two columns have
 /// the name: which of them a reader would take is a guess, and two `px_per_mm` columns in a
