@@ -797,7 +797,12 @@ pub fn measure_image(
     match found {
         Ok(Detection::Found(mut fit)) => {
             if cfg.cracks {
-                fit.cracks = segment::find_cracks(grey, &fit, &cfg.crack_options);
+                let search = segment::find_cracks(grey, &fit, &cfg.crack_options);
+                fit.cracks = search.cracks;
+                if search.cut_by_frame > 0 {
+                    fit.flags.push(segment::Flag::CrackAtBorder);
+                    fit.flags.sort();
+                }
                 row.set_cracks(&fit.ellipse, &fit.cracks, px_per_mm);
             }
             row.set_ellipse(&fit.ellipse, px_per_mm);

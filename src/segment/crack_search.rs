@@ -92,7 +92,7 @@ const TISSUE_WINDOW_PX: usize = 30;
 const SEED_SEPARATION_PX: f64 = 6.0;
 
 /// Find the cracks that leave the rim of `fit` in the frame it was measured on.
-pub fn find_cracks(grey: &Grey, fit: &HoleFit, opts: &CrackOptions) -> Vec<Crack> {
+pub fn find_cracks(grey: &Grey, fit: &HoleFit, opts: &CrackOptions) -> CrackSearch {
     match grey {
         Grey::U8(g) => find(g, fit, opts),
         Grey::U16(g) => find(g, fit, opts),
@@ -131,7 +131,7 @@ struct RingStats {
     min_depth_fraction: f64,
 }
 
-fn find<P: GreyPixel>(gray: &GreyImage<P>, fit: &HoleFit, opts: &CrackOptions) -> Vec<Crack> {
+fn find<P: GreyPixel>(gray: &GreyImage<P>, fit: &HoleFit, opts: &CrackOptions) -> CrackSearch {
     let view = View {
         gray,
         sign: if fit.polarity == Polarity::Bright {
@@ -145,15 +145,18 @@ fn find<P: GreyPixel>(gray: &GreyImage<P>, fit: &HoleFit, opts: &CrackOptions) -
     let ring = seed_ring(&view, &fit.ellipse, &rim);
     let tissue = running_tissue(&ring);
     let Some(stats) = ring_stats(&view, fit, &ring, &tissue, opts) else {
-        return Vec::new();
+        return CrackSearch::default();
     };
-    let seeds = seeds(&ring, &tissue, &stats, view.blur_px);
-    let mut cracks: Vec<Crack> = seeds
-        .iter()
-        .filter_map(|seed| trace(&view, fit, &rim, &stats, seed))
-        .collect();
-    drop_duplicates(&mut cracks, view.blur_px);
-    cracks
+    let mut search = CrackSearch::default();
+    for seed in seeds(&ring, &tissue, &stats, view.blur_px) {
+        match trace(&view, fit, &rim, &stats, &seed) {
+            Traced::Crack(c) => search.cracks.push(c),
+            Traced::CutByFrame => search.cut_by_frame += 1,
+            Traced::NotACrack => {}
+        }
+    }
+    drop_duplicates(&mut search.cracks, view.blur_px);
+    search
 }
 
 /// The located rim's distance outside the ellipse (px) around the perimeter, smoothed over
@@ -439,11 +442,39 @@ struct Step {
     dark_area: f64,
 }
 
+/// How a trace ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum End {
+    /// The valley faded, turned or turned back: a crack's tip, or where it met something else.
+    Faded,
+    /// The profile left the frame before the valley ended.
+    Frame,
+    /// The valley ran on past the longest crack.
+    RanOn,
+}
+
 /// The outcome of following a valley outwards.
 struct Trace {
     steps: Vec<Step>,
-    /// The trace left the frame, or ran on past the longest crack, before the valley ended.
-    truncated: bool,
+    end: End,
+}
+
+/// What a seed turned out to be.
+enum Traced {
+    Crack(Crack),
+    /// A crack by every test that could be made, but the frame cuts it: its length is unknown.
+    CutByFrame,
+    NotACrack,
+}
+
+/// The cracks around a hole, and how many more the frame's edge cut.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CrackSearch {
+    /// The cracks found, each ending in the tissue.
+    pub cracks: Vec<Crack>,
+    /// Valleys that leave the rim as a crack does but run out of the frame: not counted, since
+    /// their length is unknown (the row is flagged `crack_at_border`).
+    pub cut_by_frame: usize,
 }
 
 fn trace<P: GreyPixel>(
@@ -452,17 +483,31 @@ fn trace<P: GreyPixel>(
     rim: &RimOffsets,
     stats: &RingStats,
     seed: &Seed,
-) -> Option<Crack> {
+) -> Traced {
     let max_len = MAX_LENGTH_R1 * fit.ellipse.r1_px;
     if !joins_rim(view, seed) {
-        return None;
+        return Traced::NotACrack;
     }
-    let path = follow(view, &fit.ellipse, stats, seed, max_len)?;
-    if path.truncated {
-        return None;
+    let Some(path) = follow(view, &fit.ellipse, stats, seed, max_len) else {
+        return Traced::NotACrack;
+    };
+    match path.end {
+        End::RanOn => return Traced::NotACrack,
+        End::Frame => {
+            let deep = rim_depth_of(&path.steps)
+                >= (stats.min_depth_fraction * stats.contrast).max(NOISE_SIGMAS * stats.noise);
+            return if deep && !continues_inside(view, stats, seed, &path) {
+                Traced::CutByFrame
+            } else {
+                Traced::NotACrack
+            };
+        }
+        End::Faded => {}
     }
     let start = start_on_rim(&fit.ellipse, rim, &path.steps[0]);
-    let crack = crack_of(start, &path.steps, stats, view.blur_px)?;
+    let Some(crack) = crack_of(start, &path.steps, stats, view.blur_px) else {
+        return Traced::NotACrack;
+    };
     let min_len = (MIN_LENGTH_BLURS * view.blur_px).max(MIN_LENGTH_PX);
     let normal = seed.sample.normal;
     let chord = (
@@ -472,11 +517,15 @@ fn trace<P: GreyPixel>(
     let cos = (chord.0 * normal.0 + chord.1 * normal.1) / chord.0.hypot(chord.1).max(1e-9);
     let radial = cos >= MAX_OBLIQUITY_DEG.to_radians().cos();
     let elongated = crack.length_px >= MIN_ELONGATION * seed.width_px;
-    (crack.length_px >= min_len
+    if crack.length_px >= min_len
         && elongated
         && radial
-        && !continues_inside(view, stats, seed, &path))
-    .then_some(crack)
+        && !continues_inside(view, stats, seed, &path)
+    {
+        Traced::Crack(crack)
+    } else {
+        Traced::NotACrack
+    }
 }
 
 /// Whether the seed's valley reaches the rim: deep at every pixel between the rim's blurred
@@ -540,13 +589,13 @@ fn follow<P: GreyPixel>(
         if s > max_len {
             return Some(Trace {
                 steps,
-                truncated: true,
+                end: End::RanOn,
             });
         }
         let Some(v) = profile_valley(view, next, dir) else {
             return Some(Trace {
                 steps,
-                truncated: true,
+                end: End::Frame,
             });
         };
         let moved = (v.xy.0 - at.0, v.xy.1 - at.1);
@@ -563,7 +612,7 @@ fn follow<P: GreyPixel>(
         if turned || away < farthest - 2.0 * STEP_PX {
             return Some(Trace {
                 steps,
-                truncated: false,
+                end: End::Faded,
             });
         }
         farthest = farthest.max(away);
@@ -582,7 +631,7 @@ fn follow<P: GreyPixel>(
             if gap >= MAX_GAP_STEPS {
                 return Some(Trace {
                     steps,
-                    truncated: false,
+                    end: End::Faded,
                 });
             }
             pending.push(step);
@@ -672,9 +721,14 @@ const BLUNT_TAIL_BLURS: f64 = 3.0;
 
 /// The crack of a traced path: its tip from the falling depth, its length along the path, and
 /// its mean width from the dark area across the path.
-fn crack_of(start: (f64, f64), steps: &[Step], stats: &RingStats, blur_px: f64) -> Option<Crack> {
+/// A traced valley's depth near the rim: the median over the first third of its steps.
+fn rim_depth_of(steps: &[Step]) -> f64 {
     let head = &steps[..(steps.len() / 3).max(1)];
-    let rim_depth = crate::stats::median(&head.iter().map(|s| s.depth).collect::<Vec<_>>());
+    crate::stats::median(&head.iter().map(|s| s.depth).collect::<Vec<_>>())
+}
+
+fn crack_of(start: (f64, f64), steps: &[Step], stats: &RingStats, blur_px: f64) -> Option<Crack> {
+    let rim_depth = rim_depth_of(steps);
     if rim_depth < stats.min_depth_fraction * stats.contrast
         || rim_depth < NOISE_SIGMAS * stats.noise
     {
@@ -954,7 +1008,7 @@ mod tests {
         let Ok(Detection::Found(fit)) = find_hole_in(grey, &SegmentOptions::default()) else {
             panic!("the hole is found");
         };
-        let cracks = find_cracks(grey, &fit, &CrackOptions::default());
+        let cracks = find_cracks(grey, &fit, &CrackOptions::default()).cracks;
         (fit, cracks)
     }
 
@@ -1063,6 +1117,26 @@ mod tests {
         };
         let (_, cracks) = cracks_of(&frame(420, 380, &e, &[furrow, hair, lit_hair, wrinkle]));
         assert!(cracks.is_empty(), "{cracks:?}");
+    }
+
+    #[test]
+    fn a_crack_the_frame_cuts_is_not_counted_but_reported() {
+        let e = hole();
+        // From the rim at x ≈ 305 towards the right edge, 34 px away in a 340 px frame.
+        let line = Line {
+            pts: radial(&e, 0.0, 80.0),
+            width: |f| 6.0 * (1.0 - 0.5 * f),
+            darkness: 0.8,
+            over_hole: false,
+            inside: HOLE,
+        };
+        let grey = frame(340, 380, &e, &[line]);
+        let Ok(Detection::Found(fit)) = find_hole_in(&grey, &SegmentOptions::default()) else {
+            panic!("the hole is found");
+        };
+        let search = find_cracks(&grey, &fit, &CrackOptions::default());
+        assert!(search.cracks.is_empty(), "{search:?}");
+        assert_eq!(search.cut_by_frame, 1);
     }
 
     #[test]

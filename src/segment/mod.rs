@@ -13,7 +13,7 @@
 pub mod background;
 pub mod candidates;
 pub mod crack_search;
-pub use crack_search::{find_cracks, CrackOptions};
+pub use crack_search::{find_cracks, CrackOptions, CrackSearch};
 pub mod cracks;
 pub mod labelling;
 pub mod morphology;
@@ -92,6 +92,9 @@ pub enum Flag {
     HighResidual,
     /// With a scale: the hole's size is far from what the needle makes.
     ImplausibleSize,
+    /// A dark line leaves the rim as a crack does but runs out of the frame: its length is
+    /// unknown, so the crack columns do not count it.
+    CrackAtBorder,
 }
 
 /// Below this rim coverage a measurement is flagged `partial_rim`.
@@ -117,6 +120,7 @@ impl Flag {
             Flag::MultipleCandidates => "multiple_candidates",
             Flag::HighResidual => "high_residual",
             Flag::ImplausibleSize => "implausible_size",
+            Flag::CrackAtBorder => "crack_at_border",
         }
     }
 }
