@@ -862,8 +862,8 @@ fn overlay_text(row: &Measurement) -> Vec<String> {
             if let Some(se) = row.area_se_pct() {
                 lines.push(format!("area SE {se:.2} %"));
             }
-            if let Some(line) = crack_text(row) {
-                lines.push(line);
+            if let Some(cracks) = row.crack_summary() {
+                lines.push(format!("cracks {cracks}"));
             }
             if row.status == Status::Review {
                 lines.push(format!("review: {}", row.message));
@@ -872,19 +872,6 @@ fn overlay_text(row: &Measurement) -> Vec<String> {
         _ => lines.push(format!("{}: {}", row.status, row.message)),
     }
     lines
-}
-
-/// The overlay's line on the cracks: how many, their total length and the span.
-fn crack_text(row: &Measurement) -> Option<String> {
-    let n = row.crack_count?;
-    Some(match (row.crack_length_mm, row.crack_span_mm) {
-        (Some(l), Some(s)) => format!("cracks {n}  length {l:.3} mm  span {s:.3} mm"),
-        _ => format!(
-            "cracks {n}  length {:.1} px  span {:.1} px",
-            row.crack_length_px.unwrap_or(0.0),
-            row.crack_span_px.unwrap_or(0.0)
-        ),
-    })
 }
 
 /// What a finished file leaves for the run record.

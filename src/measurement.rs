@@ -311,6 +311,20 @@ impl Measurement {
         self.cracks = cracks::encode(found);
     }
 
+    /// The cracks in a line, for the overlay and the review page: `3, total 1.985 mm, span
+    /// 2.865 mm` (px without a scale); `None` when the search did not run.
+    pub fn crack_summary(&self) -> Option<String> {
+        let n = self.crack_count?;
+        Some(match (self.crack_length_mm, self.crack_span_mm) {
+            (Some(l), Some(s)) => format!("{n}, total {l:.3} mm, span {s:.3} mm"),
+            _ => format!(
+                "{n}, total {:.1} px, span {:.1} px",
+                self.crack_length_px.unwrap_or(0.0),
+                self.crack_span_px.unwrap_or(0.0)
+            ),
+        })
+    }
+
     /// The row's cracks, from its `cracks` column.
     pub fn crack_list(&self) -> Result<Vec<Crack>, cracks::CrackCellError> {
         cracks::decode(&self.cracks)

@@ -942,7 +942,7 @@ fn card(s: &mut String, i: usize, r: &Measurement, input: &ReportInput) {
             .map(|c| format!("{:.0} %", 100.0 * c))
             .unwrap_or_default(),
     );
-    item("cracks", crack_text(r));
+    item("cracks", r.crack_summary().unwrap_or_default());
     item("flags", escape(&r.flags.replace(';', ", ")));
     item("message", escape(&r.message));
     let _ = writeln!(s, "</dl>");
@@ -966,21 +966,6 @@ fn card(s: &mut String, i: usize, r: &Measurement, input: &ReportInput) {
             " disabled title=\"only a measured hole (ok or review) can be accepted\""
         }
     );
-}
-
-/// A card's line on the cracks: their number, total length and the span, in mm with a scale.
-fn crack_text(r: &Measurement) -> String {
-    let Some(n) = r.crack_count else {
-        return String::new();
-    };
-    match (r.crack_length_mm, r.crack_span_mm) {
-        (Some(l), Some(s)) => format!("{n}, total {l:.3} mm, span {s:.3} mm"),
-        _ => format!(
-            "{n}, total {} px, span {} px",
-            num(r.crack_length_px, 1),
-            num(r.crack_span_px, 1)
-        ),
-    }
 }
 
 #[cfg(test)]

@@ -16,11 +16,13 @@
 //!    threshold would end each one early by a share of its length. The tip is where a line
 //!    through the falling depth reaches zero, or, for a blunt end that the blur alone rounds
 //!    off, where the depth halves.
-//! 4. **What is not a crack.** A valley that continues inside the hole is a hair lying across
-//!    the rim; one that runs on for more than a hole's radius is a hair or a furrow; one that
-//!    runs along the rim is a wrinkle; a shallow one (less than
-//!    [`CrackOptions::min_depth_fraction`] of the hole's contrast) is a skin furrow, which the
-//!    tissue has everywhere.
+//! 4. **What is not a crack.** A valley that continues inside the hole as a line of either
+//!    sign is a hair lying across the rim; one that runs on for more than a hole's radius is a
+//!    hair or a furrow; one with tissue between it and the rim, or about as long as it is wide,
+//!    is a pore beside the rim; one that runs along the rim is a wrinkle; a shallow one (less
+//!    than [`CrackOptions::min_depth_fraction`] of the hole's contrast) is a skin furrow, which
+//!    the tissue has everywhere. One that the frame's edge cuts is counted apart
+//!    ([`CrackSearch::cut_by_frame`]): its length is unknown.
 //!
 //! Every length scales with the edge's optical blur and the hole's size; depths are in units
 //! of the hole's contrast and the image's own noise.
@@ -321,6 +323,14 @@ fn ring_stats<P: GreyPixel>(
     })
 }
 
+impl RingStats {
+    /// The shallowest valley that can be a crack: [`NOISE_SIGMAS`] of the noise, and the
+    /// furrows' share of the contrast.
+    fn min_crack_depth(&self) -> f64 {
+        (NOISE_SIGMAS * self.noise).max(self.min_depth_fraction * self.contrast)
+    }
+}
+
 /// How far inside the rim the hole's noise is read (px, beyond 3 blur σ).
 const HOLE_NOISE_DEPTH_PX: f64 = 6.0;
 
@@ -379,7 +389,7 @@ fn seeds(
             _ => f64::NEG_INFINITY,
         })
         .collect();
-    let floor = (NOISE_SIGMAS * stats.noise).max(stats.min_depth_fraction * stats.contrast);
+    let floor = stats.min_crack_depth();
     let max_width = MAX_SEED_WIDTH_PX + 3.0 * blur_px;
     let mut found: Vec<Seed> = (0..n)
         .filter(|&i| {
@@ -494,8 +504,7 @@ fn trace<P: GreyPixel>(
     match path.end {
         End::RanOn => return Traced::NotACrack,
         End::Frame => {
-            let deep = rim_depth_of(&path.steps)
-                >= (stats.min_depth_fraction * stats.contrast).max(NOISE_SIGMAS * stats.noise);
+            let deep = rim_depth_of(&path.steps) >= stats.min_crack_depth();
             return if deep && !continues_inside(view, stats, seed, &path) {
                 Traced::CutByFrame
             } else {
@@ -729,9 +738,7 @@ fn rim_depth_of(steps: &[Step]) -> f64 {
 
 fn crack_of(start: (f64, f64), steps: &[Step], stats: &RingStats, blur_px: f64) -> Option<Crack> {
     let rim_depth = rim_depth_of(steps);
-    if rim_depth < stats.min_depth_fraction * stats.contrast
-        || rim_depth < NOISE_SIGMAS * stats.noise
-    {
+    if rim_depth < stats.min_crack_depth() {
         return None;
     }
     let tip_s = tip_arc_length(steps, rim_depth, blur_px);
