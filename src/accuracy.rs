@@ -240,6 +240,7 @@ pub fn measure_synthetic_bytes(
     let decoded = cfg
         .backend
         .backend()
+        .map_err(|e| e.to_string())
         .and_then(|b| b.decode(bytes, cfg.max_pixels).map_err(|e| e.to_string()));
     match decoded {
         Ok(img) => {

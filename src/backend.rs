@@ -6,7 +6,22 @@
 //! `opencv`.
 
 use crate::image_io::{self, Grey, ImageIoError};
-use crate::segment::{self, Detection, SegmentOptions};
+use crate::segment::{self, Detection, SearchAreaError, SegmentOptions};
+
+/// Why a backend could not search a frame (a frame searched without finding a hole is a
+/// [`Detection::NoHole`], not an error).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BackendError {
+    /// `--backend opencv` in a build without the `opencv` feature.
+    #[error("{OPENCV_NOT_BUILT}")]
+    NotBuilt,
+    /// The frame or its ROI cannot be searched.
+    #[error(transparent)]
+    SearchArea(#[from] SearchAreaError),
+    /// OpenCV itself failed (its own message).
+    #[error("OpenCV failed: {0}")]
+    Opencv(String),
+}
 
 /// Decode a frame and find the hole in it.
 pub trait Backend: Send + Sync {
@@ -15,7 +30,10 @@ pub trait Backend: Send + Sync {
     /// Decode an image file's bytes to grey.
     fn decode(&self, bytes: &[u8], max_pixels: u64) -> Result<Grey, ImageIoError>;
     /// Find and measure the hole.
-    fn find_hole(&self, grey: &Grey, opts: &SegmentOptions) -> Result<Detection, String>;
+    ///
+    /// # Errors
+    /// [`BackendError`] when the frame cannot be searched at all.
+    fn find_hole(&self, grey: &Grey, opts: &SegmentOptions) -> Result<Detection, BackendError>;
 }
 
 /// The pure-Rust pipeline of [`crate::segment`]: JPEG straight to luma, the hole found on a
@@ -33,8 +51,8 @@ impl Backend for RustBackend {
         image_io::decode_grey(bytes, max_pixels)
     }
 
-    fn find_hole(&self, grey: &Grey, opts: &SegmentOptions) -> Result<Detection, String> {
-        segment::find_hole_in(grey, opts)
+    fn find_hole(&self, grey: &Grey, opts: &SegmentOptions) -> Result<Detection, BackendError> {
+        Ok(segment::find_hole_in(grey, opts)?)
     }
 }
 
@@ -54,8 +72,11 @@ pub const OPENCV_NOT_BUILT: &str = "this orifice was built without OpenCV; rebui
      `cargo install --path . --features opencv` (needs OpenCV 4 and libclang, see the README)";
 
 impl BackendKind {
-    /// The backend itself, or why it is not in this build.
-    pub fn backend(self) -> Result<&'static dyn Backend, String> {
+    /// The backend itself.
+    ///
+    /// # Errors
+    /// [`BackendError::NotBuilt`] when it is not in this build.
+    pub fn backend(self) -> Result<&'static dyn Backend, BackendError> {
         match self {
             BackendKind::Rust => Ok(&RustBackend),
             BackendKind::Opencv => opencv_backend(),
@@ -65,12 +86,12 @@ impl BackendKind {
 
 // --- OpenCV hook (branch `opencv`): the only lines of this file that depend on the feature.
 #[cfg(feature = "opencv")]
-fn opencv_backend() -> Result<&'static dyn Backend, String> {
+fn opencv_backend() -> Result<&'static dyn Backend, BackendError> {
     Ok(&crate::opencv_backend::OpencvBackend)
 }
 
 #[cfg(not(feature = "opencv"))]
-fn opencv_backend() -> Result<&'static dyn Backend, String> {
-    Err(OPENCV_NOT_BUILT.to_string())
+fn opencv_backend() -> Result<&'static dyn Backend, BackendError> {
+    Err(BackendError::NotBuilt)
 }
 // --- end of the OpenCV hook.

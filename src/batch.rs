@@ -687,7 +687,7 @@ pub fn measure_file(
     };
     let backend = match cfg.backend.backend() {
         Ok(b) => b,
-        Err(msg) => return fail(msg),
+        Err(e) => return fail(e.to_string()),
     };
     let (sha, img) =
         image_io::load_with(&input.path, |bytes| backend.decode(bytes, cfg.max_pixels));
@@ -828,12 +828,12 @@ pub fn measure_image(
         }
         Ok(Detection::NoHole(reason)) => {
             row.status = Status::NoHole;
-            row.message = reason;
+            row.message = reason.to_string();
             (row, None)
         }
         Err(reason) => {
             row.status = Status::Error;
-            row.message = reason;
+            row.message = reason.to_string();
             (row, None)
         }
     }

@@ -712,7 +712,7 @@ impl MeasureArgs {
             BackendArg::Opencv => orifice::backend::BackendKind::Opencv,
         };
         // A backend missing from this build is a usage error, before any file is touched.
-        backend.backend()?;
+        backend.backend().map_err(|e| e.to_string())?;
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let jobs = match self.jobs {
             Some(0) => return Err("--jobs must be at least 1".into()),

@@ -24,13 +24,13 @@
 //! tolerance). No sub-pixel edge location and no outlier rejection: this is the pipeline the
 //! Rust backend is measured against, kept honest.
 
-use crate::backend::Backend;
+use crate::backend::{Backend, BackendError};
 use crate::ellipse::{check_finite, rms_distance, Ellipse, FitError};
 use crate::image_io::{self, Grey, GreyImage, ImageIoError};
 use crate::segment::rim::{arc_length_parameters, RimPoint};
 use crate::segment::{
-    ClassifiedRimPoint, Detection, Flag, HoleFit, Polarity, Roi, SegmentOptions, HIGH_RESIDUAL_PX,
-    PARTIAL_RIM_COVERAGE,
+    ClassifiedRimPoint, Detection, Flag, HoleFit, NoHoleReason, Polarity, Roi, SegmentOptions,
+    HIGH_RESIDUAL_PX, PARTIAL_RIM_COVERAGE,
 };
 use opencv::core::{self, Mat, Point, Point2f, RotatedRect, Size, Vector};
 use opencv::prelude::*;
@@ -130,11 +130,11 @@ impl Backend for OpencvBackend {
         mat_to_grey(&mat).map_err(decode_error)
     }
 
-    fn find_hole(&self, grey: &Grey, opts: &SegmentOptions) -> Result<Detection, String> {
+    fn find_hole(&self, grey: &Grey, opts: &SegmentOptions) -> Result<Detection, BackendError> {
         let (w, h) = grey.dimensions();
         let roi = crate::segment::searched_area(opts.roi, w, h)?;
         one_opencv_thread();
-        find_hole(grey, roi, opts).map_err(|e| format!("OpenCV failed: {e}"))
+        find_hole(grey, roi, opts).map_err(|e| BackendError::Opencv(e.to_string()))
     }
 }
 
@@ -255,14 +255,9 @@ fn find_hole(grey: &Grey, roi: Roi, opts: &SegmentOptions) -> opencv::Result<Det
             .then(b.weight.total_cmp(&a.weight))
     });
     let Some(best) = cands.first() else {
-        let what = match opts.polarity {
-            Polarity::Auto => "darker or brighter than",
-            Polarity::Dark => "darker than",
-            Polarity::Bright => "brighter than",
-        };
-        return Ok(Detection::NoHole(format!(
-            "no elliptical region {what} the tissue was found (OpenCV: Otsu threshold, contours)"
-        )));
+        return Ok(Detection::NoHole(NoHoleReason::NoContour {
+            polarity: opts.polarity,
+        }));
     };
     Ok(measure(best, &cands, roi, opts))
 }
@@ -544,6 +539,7 @@ fn contrast(e: &Ellipse, pixels: &[u8], roi: Roi) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::segment::SearchAreaError;
 
     fn disc_frame(e: &Ellipse, w: u32, h: u32, dark: bool) -> Grey {
         let (hole, tissue) = if dark { (50u8, 200u8) } else { (200, 50) };
@@ -621,7 +617,12 @@ mod tests {
             }),
             ..Default::default()
         };
-        assert!(OpencvBackend.find_hole(&frame, &tiny).is_err());
+        assert!(matches!(
+            OpencvBackend.find_hole(&frame, &tiny),
+            Err(BackendError::SearchArea(
+                SearchAreaError::RoiTooSmall { .. }
+            ))
+        ));
     }
 
     #[test]

@@ -347,7 +347,7 @@ fn check_image(bytes: &[u8]) -> Result<(), TestCaseError> {
             if let Err(e) =
                 orifice::segment::find_hole_in(&grey, &orifice::segment::SegmentOptions::default())
             {
-                clear(e)?;
+                clear(e.to_string())?;
             }
         }
         Err(e) => clear(e.to_string())?,
@@ -491,7 +491,11 @@ fn a_jpeg_with_a_corrupt_width_is_refused_by_the_hole_search() {
     else {
         panic!("a strip is refused");
     };
-    assert!(err.contains("too elongated"), "{err}");
+    assert!(
+        matches!(err, orifice::segment::SearchAreaError::TooElongated { .. }),
+        "{err:?}"
+    );
+    assert!(err.to_string().contains("too elongated"), "{err}");
 }
 
 #[test]

@@ -160,7 +160,9 @@ fn thumbnail_again(run: &RunInfo, file: &str) -> Result<Thumbnail, String> {
         .parameters
         .max_pixels
         .unwrap_or(crate::image_io::MAX_PIXELS);
-    let backend = crate::backend::BackendKind::Rust.backend()?;
+    let backend = crate::backend::BackendKind::Rust
+        .backend()
+        .map_err(|e| e.to_string())?;
     let (sha, img) = crate::image_io::load_with(Path::new(&input.path), |bytes| {
         backend.decode(bytes, max_pixels)
     });

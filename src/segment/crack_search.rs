@@ -141,7 +141,8 @@ fn find<P: GreyPixel>(gray: &GreyImage<P>, fit: &HoleFit, opts: &CrackOptions) -
         } else {
             1.0
         },
-        blur_px: super::blur_px(fit.rim.iter().filter(|p| p.accepted).map(|p| &p.point)).max(0.7),
+        blur_px: super::refine::blur_px(fit.rim.iter().filter(|p| p.accepted).map(|p| &p.point))
+            .max(0.7),
     };
     let rim = RimOffsets::of(fit);
     let ring = seed_ring(&view, &fit.ellipse, &rim);

@@ -17,11 +17,14 @@ pub use crack_search::{find_cracks, CrackOptions, CrackSearch};
 pub mod cracks;
 pub mod labelling;
 pub mod morphology;
+mod refine;
+pub use refine::RIM_SPACING_PX;
+use refine::{refine, Frame};
 pub mod rim;
 pub mod rim_model;
 pub mod uncertainty;
 
-use crate::ellipse::{fit_robust, Ellipse, RobustOptions};
+use crate::ellipse::{Ellipse, FitError};
 #[cfg(test)]
 use crate::image_io::GrayF32;
 use crate::image_io::{Grey, GreyImage, GreyPixel};
@@ -292,9 +295,127 @@ pub struct Uncertainty {
 pub enum Detection {
     /// A hole was measured.
     Found(HoleFit),
-    /// No plausible hole; the reason is for the `message` column.
-    NoHole(String),
+    /// No plausible hole; its Display is the `message` column.
+    NoHole(NoHoleReason),
 }
+
+/// Why a frame has no hole: which step of the search found nothing it could confirm. The
+/// Display is the sentence the `message` column gives; the fields let a caller tell the cases
+/// apart without reading it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NoHoleReason {
+    /// No region of the polarity searched survived the thresholds and the shape test.
+    #[error("no elliptical region {} the tissue was found", polarity_words(*polarity))]
+    NoCandidate {
+        /// The polarity searched.
+        polarity: Polarity,
+    },
+    /// The best region scores too low to be a hole.
+    #[error("no convincing hole: the best candidate scores {score:.2} (shape, contrast and size)")]
+    WeakCandidate {
+        /// Its score, in [0, 1].
+        score: f64,
+    },
+    /// A rim pass found too few edge points around the candidate.
+    #[error("only {found} rim points found around the candidate at ({x:.0}, {y:.0})")]
+    TooFewRimPoints {
+        /// Points found.
+        found: usize,
+        /// The candidate's centre (px).
+        x: f64,
+        /// The candidate's centre (px).
+        y: f64,
+    },
+    /// The rim points fit no ellipse.
+    #[error("rim does not fit an ellipse: {0}")]
+    RimNotElliptical(FitError),
+    /// The rim found is much larger, smaller or elsewhere than the candidate it was sought
+    /// around: it belongs to something else.
+    #[error(
+        "the rim found does not confirm the candidate at ({x:.0}, {y:.0}): size ratio \
+         {size_ratio:.2}, shift {shift_px:.0} px"
+    )]
+    RimNotConfirmed {
+        /// The candidate's centre (px).
+        x: f64,
+        /// The candidate's centre (px).
+        y: f64,
+        /// Equivalent radius of the rim over the candidate's.
+        size_ratio: f64,
+        /// Distance between their centres (px).
+        shift_px: f64,
+    },
+    /// The rim was found on less than [`MIN_RIM_COVERAGE`] of the perimeter.
+    #[error("rim found on only {coverage_pct:.0} % of the perimeter of the candidate at ({x:.0}, {y:.0})")]
+    TooLittleRim {
+        /// The share of the perimeter found (%).
+        coverage_pct: f64,
+        /// The rim's centre (px).
+        x: f64,
+        /// The rim's centre (px).
+        y: f64,
+    },
+    /// The OpenCV backend found no contour of the polarity searched.
+    #[error(
+        "no elliptical region {} the tissue was found (OpenCV: Otsu threshold, contours)",
+        polarity_words(*polarity)
+    )]
+    NoContour {
+        /// The polarity searched.
+        polarity: Polarity,
+    },
+}
+
+/// "darker than", "brighter than" or both, for the messages.
+fn polarity_words(polarity: Polarity) -> &'static str {
+    match polarity {
+        Polarity::Auto => "darker or brighter than",
+        Polarity::Dark => "darker than",
+        Polarity::Bright => "brighter than",
+    }
+}
+
+/// Why a frame cannot be searched at all (as opposed to searched and found empty).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SearchAreaError {
+    /// The ROI leaves less than 16×16 px of the frame.
+    #[error(
+        "ROI {},{},{},{} leaves less than 16×16 px of the {width}×{height} image",
+        roi.x, roi.y, roi.w, roi.h
+    )]
+    RoiTooSmall {
+        /// The ROI asked for.
+        roi: Roi,
+        /// The frame's width (px).
+        width: u32,
+        /// The frame's height (px).
+        height: u32,
+    },
+    /// The frame is smaller than 16×16 px.
+    #[error("image is {width}×{height} px, too small to measure")]
+    ImageTooSmall {
+        /// The frame's width (px).
+        width: u32,
+        /// The frame's height (px).
+        height: u32,
+    },
+    /// The area is a strip whose reduced image would be too large to search in time.
+    #[error(
+        "the searched area, {width}×{height} px, is too elongated to measure (reduced for the \
+         hole search it keeps {reduced_px} px, above {MAX_REDUCED_PIXELS})"
+    )]
+    TooElongated {
+        /// The area's width (px).
+        width: u32,
+        /// The area's height (px).
+        height: u32,
+        /// Pixels its reduced image would keep.
+        reduced_px: u64,
+    },
+}
+
+/// The smallest side (px) a searched area may have.
+pub const MIN_SEARCH_SIDE_PX: u32 = 16;
 
 /// Candidates scoring below this (the product of shape, contrast, size and border scores, each
 /// in [0, 1]) are not holes.
@@ -302,11 +423,6 @@ const MIN_CANDIDATE_SCORE: f64 = 0.1;
 
 /// Candidates tried, best first, before reporting no hole.
 const MAX_REFINE_ATTEMPTS: usize = 4;
-
-/// Perimeter (px) per normal of the first, guiding rim pass.
-const GUIDE_SPACING_PX: f64 = 6.0;
-/// Perimeter (px) per normal of the final rim pass.
-pub const RIM_SPACING_PX: f64 = 3.0;
 
 /// Longer side of the reduced working image (px).
 pub const REDUCED_SIZE: u32 = 192;
@@ -321,16 +437,18 @@ pub const MAX_REDUCED_PIXELS: u64 = 4 * REDUCED_SIZE as u64 * REDUCED_SIZE as u6
 /// The rectangle a search covers: the ROI clamped to the frame, or the whole frame; an error
 /// when less than 16×16 px would remain, or when it is so elongated that its reduced image
 /// would exceed [`MAX_REDUCED_PIXELS`]. Every backend searches the same area.
-pub fn searched_area(roi: Option<Roi>, fw: u32, fh: u32) -> Result<Roi, String> {
+pub fn searched_area(roi: Option<Roi>, fw: u32, fh: u32) -> Result<Roi, SearchAreaError> {
+    const MIN: u32 = MIN_SEARCH_SIDE_PX;
     let roi = match roi {
         Some(r) => {
             let x1 = (r.x as u64 + r.w as u64).min(fw as u64) as u32;
             let y1 = (r.y as u64 + r.h as u64).min(fh as u64) as u32;
-            if r.x >= fw || r.y >= fh || x1 <= r.x + 16 || y1 <= r.y + 16 {
-                return Err(format!(
-                    "ROI {},{},{},{} leaves less than 16×16 px of the {fw}×{fh} image",
-                    r.x, r.y, r.w, r.h
-                ));
+            if r.x >= fw || r.y >= fh || x1 <= r.x + MIN || y1 <= r.y + MIN {
+                return Err(SearchAreaError::RoiTooSmall {
+                    roi: r,
+                    width: fw,
+                    height: fh,
+                });
             }
             Roi {
                 x: r.x,
@@ -346,23 +464,30 @@ pub fn searched_area(roi: Option<Roi>, fw: u32, fh: u32) -> Result<Roi, String> 
             h: fh,
         },
     };
-    if roi.w < 16 || roi.h < 16 {
-        return Err(format!("image is {fw}×{fh} px, too small to measure"));
+    if roi.w < MIN || roi.h < MIN {
+        return Err(SearchAreaError::ImageTooSmall {
+            width: fw,
+            height: fh,
+        });
     }
     let factor = background::reduction_factor(roi.w, roi.h, REDUCED_SIZE) as u64;
     let reduced_px = (roi.w as u64 / factor) * (roi.h as u64 / factor);
     if reduced_px > MAX_REDUCED_PIXELS {
-        return Err(format!(
-            "the searched area, {}×{} px, is too elongated to measure (reduced for the hole \
-             search it keeps {reduced_px} px, above {MAX_REDUCED_PIXELS})",
-            roi.w, roi.h
-        ));
+        return Err(SearchAreaError::TooElongated {
+            width: roi.w,
+            height: roi.h,
+            reduced_px,
+        });
     }
     Ok(roi)
 }
 
 /// Find and measure the hole in a decoded frame, at its own bit depth.
-pub fn find_hole_in(grey: &Grey, opts: &SegmentOptions) -> Result<Detection, String> {
+///
+/// # Errors
+/// [`SearchAreaError`] when the frame (or its ROI) cannot be searched at all. A frame searched
+/// without finding a hole is `Ok(Detection::NoHole(reason))`.
+pub fn find_hole_in(grey: &Grey, opts: &SegmentOptions) -> Result<Detection, SearchAreaError> {
     match grey {
         Grey::U8(g) => find_hole(g, opts),
         Grey::U16(g) => find_hole(g, opts),
@@ -371,31 +496,18 @@ pub fn find_hole_in(grey: &Grey, opts: &SegmentOptions) -> Result<Detection, Str
 }
 
 /// Find and measure the hole in a grey frame.
+///
+/// # Errors
+/// As [`find_hole_in`].
 pub fn find_hole<P: GreyPixel>(
     gray: &GreyImage<P>,
     opts: &SegmentOptions,
-) -> Result<Detection, String> {
+) -> Result<Detection, SearchAreaError> {
     let (fw, fh) = gray.dimensions();
     let roi = searched_area(opts.roi, fw, fh)?;
     let factor = background::reduction_factor(roi.w, roi.h, REDUCED_SIZE);
     let reduced = background::reduce(gray, roi.x, roi.y, roi.w, roi.h, factor);
     let cands = all_candidates(&reduced, factor, opts);
-    let Some(best) = cands.first() else {
-        let what = match opts.polarity {
-            Polarity::Auto => "darker or brighter than",
-            Polarity::Dark => "darker than",
-            Polarity::Bright => "brighter than",
-        };
-        return Ok(Detection::NoHole(format!(
-            "no elliptical region {what} the tissue was found"
-        )));
-    };
-    if best.score < MIN_CANDIDATE_SCORE {
-        return Ok(Detection::NoHole(format!(
-            "no convincing hole: the best candidate scores {:.2} (shape, contrast and size)",
-            best.score
-        )));
-    }
     let frame = Frame {
         gray,
         reduced: &reduced,
@@ -403,28 +515,46 @@ pub fn find_hole<P: GreyPixel>(
         roi,
         opts,
     };
-    // A candidate whose rim cannot be confirmed (an inner grey level of a shaded hole, say)
-    // hands over to the next: the same hole at another level, or another object.
+    Ok(match best_confirmed(&frame, &cands) {
+        Ok(fit) => Detection::Found(fit),
+        Err(reason) => Detection::NoHole(reason),
+    })
+}
+
+/// The best candidate whose rim is confirmed, widened to the opening that encloses it and with
+/// its rival, or why there is none. A candidate whose rim cannot be confirmed (an inner grey
+/// level of a shaded hole, say) hands over to the next: the same hole at another level, or
+/// another object.
+fn best_confirmed<P: GreyPixel>(
+    frame: &Frame<P>,
+    cands: &[candidates::Candidate],
+) -> Result<HoleFit, NoHoleReason> {
+    let Some(best) = cands.first() else {
+        return Err(NoHoleReason::NoCandidate {
+            polarity: frame.opts.polarity,
+        });
+    };
+    if best.score < MIN_CANDIDATE_SCORE {
+        return Err(NoHoleReason::WeakCandidate { score: best.score });
+    }
     let viable: Vec<&candidates::Candidate> = cands
         .iter()
         .filter(|c| c.score >= MIN_CANDIDATE_SCORE)
         .collect();
     let mut first_reason = None;
     for (i, cand) in viable.iter().take(MAX_REFINE_ATTEMPTS).enumerate() {
-        match refine(&frame, cand, &cands) {
-            Detection::Found(fit) => {
-                let mut fit = widest_confirmed(&frame, fit, &viable[i + 1..], &cands);
-                fit.rival = rival(&frame, &fit, &viable, &cands);
-                return Ok(Detection::Found(fit));
+        match refine(frame, cand, cands) {
+            Ok(fit) => {
+                let mut fit = widest_confirmed(frame, fit, &viable[i + 1..], cands);
+                fit.rival = rival(frame, &fit, &viable, cands);
+                return Ok(fit);
             }
-            Detection::NoHole(reason) => {
+            Err(reason) => {
                 first_reason.get_or_insert(reason);
             }
         }
     }
-    Ok(Detection::NoHole(
-        first_reason.expect("the best candidate was tried"),
-    ))
+    Err(first_reason.expect("the best candidate was tried"))
 }
 
 /// Candidates of every polarity tried, from both flattenings of the illumination, best first.
@@ -473,15 +603,6 @@ fn all_candidates(
 /// the right ones.
 const LEVEL_MIN_AREA_FRACTION: f64 = 0.2;
 
-/// What every rim search of a frame shares.
-struct Frame<'a, P: GreyPixel> {
-    gray: &'a GreyImage<P>,
-    reduced: &'a background::Reduced,
-    factor: usize,
-    roi: Roi,
-    opts: &'a SegmentOptions,
-}
-
 /// A hole measured inside a larger dark (or bright) region may be an inner grey level of the
 /// real hole: shading, a highlight, a hole filling most of the frame. Every weaker candidate
 /// that encloses the measured centre and is larger is measured too, and the one whose rim has
@@ -500,7 +621,7 @@ fn widest_confirmed<P: GreyPixel>(
         if !(larger && e.signed_distance(cx, cy) < 0.0) {
             continue;
         }
-        if let Detection::Found(fit) = refine(frame, cand, all) {
+        if let Ok(fit) = refine(frame, cand, all) {
             if fit.rim_evidence > best.rim_evidence {
                 best = fit;
             }
@@ -533,12 +654,11 @@ fn rival<P: GreyPixel>(
             d > e.r1_px.max(r.r1_px)
         })
         .take(MAX_RIVALS)
-        .filter_map(|c| match refine(frame, c, all) {
-            Detection::Found(fit) => Some(Rival {
+        .filter_map(|c| {
+            refine(frame, c, all).ok().map(|fit| Rival {
                 ellipse: fit.ellipse,
                 evidence_ratio: fit.rim_evidence / found.rim_evidence,
-            }),
-            Detection::NoHole(_) => None,
+            })
         })
         .filter(|r| r.evidence_ratio >= RIVAL_EVIDENCE_RATIO)
         .max_by(|a, b| a.evidence_ratio.total_cmp(&b.evidence_ratio))
@@ -555,332 +675,6 @@ const MAX_RIVALS: usize = 2;
 const ENCLOSING_LOOKAHEAD: usize = 8;
 /// A candidate encloses a measured hole when it contains its centre and is this much larger.
 const ENCLOSING_AREA_RATIO: f64 = 1.3;
-
-impl<P: GreyPixel> Frame<'_, P> {
-    /// A reduced-image ellipse at full resolution.
-    fn full_resolution(&self, e: &Ellipse) -> Ellipse {
-        let k = self.factor as f64;
-        Ellipse::new(
-            self.reduced.to_full(e.center_x_px) + self.roi.x as f64,
-            self.reduced.to_full(e.center_y_px) + self.roi.y as f64,
-            e.r1_px * k,
-            e.r2_px * k,
-            e.angle_rad,
-        )
-    }
-
-    fn bounds(&self) -> (f64, f64, f64, f64) {
-        let r = self.roi;
-        (
-            r.x as f64,
-            r.y as f64,
-            (r.x + r.w) as f64,
-            (r.y + r.h) as f64,
-        )
-    }
-
-    /// Rim points along `n` normals of `guide` (windows moved by `centres`), with the index of
-    /// the normal each was found on; edges weaker than a fifth of the median are left out.
-    fn locate(
-        &self,
-        guide: &Ellipse,
-        n: usize,
-        centres: Option<&[f64]>,
-        half_width_px: f64,
-        outward_sign: f32,
-        coarse: bool,
-    ) -> Vec<(usize, rim::RimPoint)> {
-        let found = rim::search(
-            self.gray,
-            guide,
-            n,
-            centres,
-            &rim::RimSearch {
-                half_width_px,
-                outward_sign,
-                bounds: self.bounds(),
-                coarse,
-            },
-        );
-        consistent_steps(strong_points(&found), outward_sign)
-    }
-}
-
-/// A rim point lies on the step from hole to tissue: the grey levels on its two sides are in
-/// the ratio of the hole's to the tissue's (a ratio that the illumination, common to both
-/// sides, leaves alone). Points whose ratio is far from the median of the rim are on another
-/// step: the edge of a flap over the hole (flap on the inner side), the flap's own outline
-/// over the tissue, a hair's edge, a highlight. Far means beyond [`STEP_SIGMAS`] robust standard
-/// deviations of the ratio, and never closer than [`STEP_MIN_TOLERANCE`] of the contrast.
-fn consistent_steps(
-    points: Vec<(usize, rim::RimPoint)>,
-    outward_sign: f32,
-) -> Vec<(usize, rim::RimPoint)> {
-    let ratio = |p: &rim::RimPoint| {
-        let (dark, bright) = if outward_sign > 0.0 {
-            (p.inner, p.outer)
-        } else {
-            (p.outer, p.inner)
-        };
-        f64::from(dark) / f64::from(bright).max(1e-9)
-    };
-    let ratios: Vec<f64> = points.iter().map(|(_, p)| ratio(p)).collect();
-    if ratios.len() < 12 {
-        return points;
-    }
-    let median = crate::stats::median(&ratios);
-    let deviations: Vec<f64> = ratios.iter().map(|q| (q - median).abs()).collect();
-    let sigma = 1.4826 * crate::stats::median(&deviations);
-    let tolerance = (STEP_SIGMAS * sigma).max(STEP_MIN_TOLERANCE * (1.0 - median).abs());
-    points
-        .into_iter()
-        .zip(ratios)
-        .filter(|(_, q)| (q - median).abs() <= tolerance)
-        .map(|(p, _)| p)
-        .collect()
-}
-
-/// Rim points whose side-to-side grey ratio is within this many robust standard deviations of
-/// the rim's median ratio are on the hole's own step.
-const STEP_SIGMAS: f64 = 4.0;
-/// …and always within this fraction of the rim's contrast (1 − median ratio), for rims so even
-/// that their ratios hardly scatter.
-const STEP_MIN_TOLERANCE: f64 = 0.15;
-
-/// Measure the rim around one candidate: a coarse pass to correct the reduced image's ellipse,
-/// a pass over a band wide enough for the rim's lobes, then a narrow pass along the smooth rim
-/// that pass found (see [`rim_model`]).
-fn refine<P: GreyPixel>(
-    frame: &Frame<P>,
-    best: &candidates::Candidate,
-    cands: &[candidates::Candidate],
-) -> Detection {
-    let mut flags = candidate_flags(best, cands);
-    let e0 = frame.full_resolution(&best.ellipse);
-    let outward_sign = if best.polarity == Polarity::Bright {
-        -1.0
-    } else {
-        1.0
-    };
-    let no_points = |found: usize| {
-        Detection::NoHole(format!(
-            "only {found} rim points found around the candidate at ({:.0}, {:.0})",
-            e0.center_x_px, e0.center_y_px
-        ))
-    };
-    // 1. The guide: the reduced image knows the rim to about a block. Its consensus admits the
-    //    lobes of a torn rim (a share of the radius), since it only has to land near the rim.
-    let k = frame.factor as f64;
-    let n = normals(&e0, GUIDE_SPACING_PX);
-    let points = frame.locate(&e0, n, None, 2.0 * k + 5.0, outward_sign, true);
-    if points.len() < 12 {
-        return no_points(points.len());
-    }
-    let xy: Vec<(f64, f64)> = points.iter().map(|(_, p)| (p.x, p.y)).collect();
-    let radius0 = (e0.r1_px * e0.r2_px).sqrt();
-    let guide = match fit_robust(
-        &xy,
-        &RobustOptions {
-            inlier_threshold_px: (0.5 * rim_model::MAX_IRREGULARITY * radius0).max(2.0),
-            max_trials: 500,
-            seed: 0x0e11_fa5e,
-            min_inlier_fraction: 0.3,
-            geometric: false,
-        },
-    ) {
-        Ok(r) => r.fit.ellipse,
-        Err(e) => return Detection::NoHole(format!("rim does not fit an ellipse: {e}")),
-    };
-    // 2. The whole rim, in a band that holds its lobes.
-    let radius = (guide.r1_px * guide.r2_px).sqrt();
-    let band = rim_model::MAX_IRREGULARITY * radius + BAND_MARGIN_PX;
-    let n = normals(&guide, RIM_SPACING_PX);
-    let points = frame.locate(&guide, n, None, band, outward_sign, false);
-    if points.len() < 12 {
-        return no_points(points.len());
-    }
-    let model_opts = rim_model::RimModelOptions::default();
-    let xy: Vec<(f64, f64)> = points.iter().map(|(_, p)| (p.x, p.y)).collect();
-    let model = match rim_model::fit_rim(&xy, &guide, &model_opts) {
-        Ok(m) => m,
-        Err(e) => return Detection::NoHole(format!("rim does not fit an ellipse: {e}")),
-    };
-    // 3. Along the smooth rim, in a band that follows its scatter: where a hair or a highlight
-    //    hid the rim from the wide pass, the rim's own weaker edge is found here.
-    let guide = model.ellipse;
-    let n = normals(&guide, RIM_SPACING_PX);
-    let params = rim::arc_length_parameters(&guide, n);
-    let centres: Vec<f64> = params.iter().map(|&t| model.lobes.at(t)).collect();
-    let band = (NARROW_BAND_SIGMAS * model.scatter_px).max(MIN_NARROW_BAND_PX);
-    let points = frame.locate(&guide, n, Some(&centres), band, outward_sign, false);
-    if points.len() < 12 {
-        return no_points(points.len());
-    }
-    let xy: Vec<(f64, f64)> = points.iter().map(|(_, p)| (p.x, p.y)).collect();
-    let model = match rim_model::fit_rim(&xy, &guide, &model_opts) {
-        Ok(m) => m,
-        Err(e) => return Detection::NoHole(format!("rim does not fit an ellipse: {e}")),
-    };
-    // The rim of a hole confirms its blob; a rim that wandered far from it belongs to something
-    // else (a follicle's halo, a wrinkle), so there is no hole to report.
-    let ellipse = model.ellipse;
-    let size_ratio = (ellipse.r1_px * ellipse.r2_px / (e0.r1_px * e0.r2_px)).sqrt();
-    let shift = (ellipse.center_x_px - e0.center_x_px).hypot(ellipse.center_y_px - e0.center_y_px);
-    if !(0.67..=1.5).contains(&size_ratio) || shift > 0.5 * radius0 {
-        return Detection::NoHole(format!(
-            "the rim found does not confirm the candidate at ({:.0}, {:.0}): size ratio {size_ratio:.2}, shift {shift:.0} px",
-            e0.center_x_px, e0.center_y_px
-        ));
-    }
-    let accepted = model.accepted.iter().filter(|&&a| a).count();
-    let rim_coverage = accepted as f64 / n as f64;
-    if rim_coverage < MIN_RIM_COVERAGE {
-        return Detection::NoHole(format!(
-            "rim found on only {:.0} % of the perimeter of the candidate at ({:.0}, {:.0})",
-            100.0 * rim_coverage,
-            ellipse.center_x_px,
-            ellipse.center_y_px
-        ));
-    }
-    if rim_coverage < PARTIAL_RIM_COVERAGE {
-        flags.push(Flag::PartialRim);
-    }
-    if model.scatter_px > HIGH_RESIDUAL_PX {
-        flags.push(Flag::HighResidual);
-    }
-    if !inside(&ellipse, frame.roi) {
-        flags.push(Flag::TouchesBorder);
-    }
-    if let Some(r0) = frame.opts.expected_radius_px {
-        let ratio = (ellipse.r1_px * ellipse.r2_px).sqrt() / r0;
-        if !(PLAUSIBLE_SIZE_RATIO.0..=PLAUSIBLE_SIZE_RATIO.1).contains(&ratio) {
-            flags.push(Flag::ImplausibleSize);
-        }
-    }
-    flags.sort();
-    let spacing_px = guide.perimeter_px() / n as f64;
-    let on_rim: Vec<&(usize, rim::RimPoint)> = points
-        .iter()
-        .zip(&model.accepted)
-        .filter_map(|(p, &ok)| ok.then_some(p))
-        .collect();
-    let mut offsets: Vec<Option<f64>> = vec![None; n];
-    let mut rim_evidence = 0.0;
-    for (i, p) in &on_rim {
-        offsets[*i] = Some(ellipse.signed_distance(p.x, p.y));
-        rim_evidence += p.strength as f64 * spacing_px;
-    }
-    // The rim's own parameters on the final ellipse, for its enclosed area.
-    let rim_params: Vec<f64> = params
-        .iter()
-        .zip(&centres)
-        .map(|(&t, &c)| {
-            let (x, y) = guide.point_at(t);
-            let (nx, ny) = guide.outward_normal_at(t);
-            model.parameter_of(x + c * nx, y + c * ny)
-        })
-        .collect();
-    let area_rim_px2 = rim_model::enclosed_area_px2(&model, &rim_params, &offsets);
-    let rim_points: Vec<(usize, f64, f64)> = on_rim.iter().map(|(i, p)| (*i, p.x, p.y)).collect();
-    let uncertainty = uncertainty::uncertainty(&uncertainty::RimEvidence {
-        ellipse: &ellipse,
-        lobes: &model.lobes,
-        points: &rim_points,
-        normal_params: &rim::arc_length_parameters(&ellipse, n),
-        edge_position_se_px: uncertainty::edge_position_se_px(blur_px(
-            on_rim.iter().map(|(_, p)| p),
-        )),
-    });
-    let rim = points
-        .into_iter()
-        .zip(&model.accepted)
-        .map(|((_, point), &accepted)| ClassifiedRimPoint { point, accepted })
-        .collect();
-    Detection::Found(HoleFit {
-        ellipse,
-        fit_rms_px: model.rms_px,
-        rim_coverage,
-        flags,
-        polarity: best.polarity,
-        rim,
-        area_rim_px2,
-        irregularity_pct: 100.0 * model.rms_px / (ellipse.r1_px * ellipse.r2_px).sqrt(),
-        rim_evidence,
-        uncertainty,
-        rival: None,
-        cracks: Vec::new(),
-    })
-}
-
-/// The optical blur (Gaussian σ, px) of the edge the rim points were located on. A step of
-/// contrast C blurred to a Gaussian of standard deviation σ has a steepest slope of
-/// C/(σ√(2π)), so σ = C/(√(2π)·slope), with C the difference of the levels either side; the
-/// median over the points. The rim search's own smoothing, interpolation and difference
-/// stencil ([`rim::SEARCH_BLUR_VARIANCE_PX2`]) are taken out in quadrature.
-pub(crate) fn blur_px<'a>(points: impl Iterator<Item = &'a rim::RimPoint>) -> f64 {
-    let widths: Vec<f64> = points
-        .filter(|p| p.strength > 0.0)
-        .map(|p| {
-            f64::from((p.outer - p.inner).abs())
-                / (std::f64::consts::TAU.sqrt() * f64::from(p.strength))
-        })
-        .collect();
-    if widths.is_empty() {
-        return 0.0;
-    }
-    let width = crate::stats::median(&widths);
-    (width * width - rim::SEARCH_BLUR_VARIANCE_PX2)
-        .max(0.0)
-        .sqrt()
-}
-
-/// Beyond the lobes, the wide pass's band also covers the guide's own error (px).
-const BAND_MARGIN_PX: f64 = 3.0;
-/// The narrow pass searches ± this many of the wide pass's robust standard deviations…
-const NARROW_BAND_SIGMAS: f64 = 5.0;
-/// … and never less than this (px): the edge's own blur moves its maximum by about a pixel.
-const MIN_NARROW_BAND_PX: f64 = 2.0;
-
-/// Normals for one per `spacing_px` of the ellipse's perimeter.
-fn normals(e: &Ellipse, spacing_px: f64) -> usize {
-    ((e.perimeter_px() / spacing_px).round() as usize).clamp(64, 4096)
-}
-
-/// The flags a candidate earns before its rim is measured.
-fn candidate_flags(best: &candidates::Candidate, cands: &[candidates::Candidate]) -> Vec<Flag> {
-    let mut flags = Vec::new();
-    let distinct_rival = cands.iter().filter(|c| !std::ptr::eq(*c, best)).any(|c| {
-        let d = (c.ellipse.center_x_px - best.ellipse.center_x_px)
-            .hypot(c.ellipse.center_y_px - best.ellipse.center_y_px);
-        c.score > RIVAL_SCORE_RATIO * best.score && d > best.ellipse.r1_px.max(c.ellipse.r1_px)
-    });
-    if distinct_rival {
-        flags.push(Flag::MultipleCandidates);
-    }
-    let low_contrast = match best.polarity {
-        Polarity::Bright => best.contrast < 1.0,
-        _ => best.contrast < 0.5,
-    };
-    if low_contrast {
-        flags.push(Flag::LowContrast);
-    }
-    flags
-}
-
-/// Located points whose edge is at least a fifth as strong as the median, with the index of
-/// their normal: weaker maxima are texture where the rim is hidden (under a flap), not the rim.
-fn strong_points(found: &[Option<rim::RimPoint>]) -> Vec<(usize, rim::RimPoint)> {
-    let mut strengths: Vec<f32> = found.iter().flatten().map(|p| p.strength).collect();
-    if strengths.is_empty() {
-        return Vec::new();
-    }
-    let floor = 0.2 * crate::stats::upper_median(&mut strengths);
-    found
-        .iter()
-        .enumerate()
-        .filter_map(|(i, p)| p.filter(|p| p.strength >= floor).map(|p| (i, p)))
-        .collect()
-}
 
 /// Is the ellipse wholly inside the searched area (its axis-aligned bounding box test)? If not,
 /// it is flagged `touches_border`.
@@ -955,7 +749,21 @@ mod tests {
         // The shape tests/fuzz.rs (images_mutated_valid_files) found: a JPEG whose width byte
         // was corrupt decoded to 59688×30 px, and the search took 10 s.
         let err = searched_area(None, 59688, 30).unwrap_err();
-        assert!(err.contains("59688×30 px, is too elongated"), "{err}");
+        assert!(
+            matches!(
+                err,
+                SearchAreaError::TooElongated {
+                    width: 59688,
+                    height: 30,
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+        assert!(
+            err.to_string().contains("59688×30 px, is too elongated"),
+            "{err}"
+        );
         for (w, h) in [
             (287, 287),
             (2048, 1536),
@@ -1034,7 +842,18 @@ mod tests {
     fn a_blank_frame_has_no_hole() {
         let img = GrayF32::from_pixel(640, 480, image::Luma([0.6]));
         match find_hole(&img, &SegmentOptions::default()) {
-            Ok(Detection::NoHole(msg)) => assert!(!msg.is_empty()),
+            Ok(Detection::NoHole(reason)) => {
+                assert_eq!(
+                    reason,
+                    NoHoleReason::NoCandidate {
+                        polarity: Polarity::Auto
+                    }
+                );
+                assert_eq!(
+                    reason.to_string(),
+                    "no elliptical region darker or brighter than the tissue was found"
+                );
+            }
             other => panic!("expected no hole, got {other:?}"),
         }
     }
