@@ -9,6 +9,7 @@
 //! The damping follows D. W. Marquardt (1963) with H. B. Nielsen's update rule (1999).
 
 use super::{check_finite, fit_direct, Ellipse, FitError};
+use nalgebra::{Matrix5, Vector5};
 
 /// Iteration budget (accepted plus rejected steps). Converging runs need 3–30.
 const MAX_ITERATIONS: usize = 200;
@@ -104,8 +105,8 @@ impl Params {
 /// Normal equations of one linearisation: cost = Σ wᵢ dᵢ², JᵀWJ and JᵀWd.
 struct Linearisation {
     cost: f64,
-    jtj: [[f64; 5]; 5],
-    jtr: [f64; 5],
+    jtj: Matrix5<f64>,
+    jtr: Vector5<f64>,
 }
 
 /// Evaluates residuals and their Jacobian at `e`. The local-frame projection needs r1 ≥ r2,
@@ -126,8 +127,8 @@ fn linearise(points: &[(f64, f64)], weights: Option<&[f64]>, e: &Ellipse) -> Lin
     let (s, c) = geo.angle_rad.sin_cos();
     let mut lin = Linearisation {
         cost: 0.0,
-        jtj: [[0.0; 5]; 5],
-        jtr: [0.0; 5],
+        jtj: Matrix5::zeros(),
+        jtr: Vector5::zeros(),
     };
     for (i, &(x, y)) in points.iter().enumerate() {
         let w = weights.map_or(1.0, |w| w[i]);
@@ -151,54 +152,27 @@ fn linearise(points: &[(f64, f64)], weights: Option<&[f64]>, e: &Ellipse) -> Lin
             j.swap(2, 3);
         }
         lin.cost += w * d * d;
+        // The upper triangle only, mirrored once at the end: this loop is the fit's hot path.
         for r in 0..5 {
             lin.jtr[r] += w * j[r] * d;
             for k in r..5 {
-                lin.jtj[r][k] += w * j[r] * j[k];
+                lin.jtj[(r, k)] += w * j[r] * j[k];
             }
         }
     }
-    for r in 0..5 {
-        for k in 0..r {
-            lin.jtj[r][k] = lin.jtj[k][r];
-        }
-    }
+    lin.jtj.fill_lower_triangle_with_upper_triangle();
     lin
 }
 
 /// Cholesky solve of a 5×5 SPD system; `None` if not positive definite.
-fn solve5(a: &[[f64; 5]; 5], b: &[f64; 5]) -> Option<[f64; 5]> {
-    let mut l = [[0.0f64; 5]; 5];
-    for i in 0..5 {
-        for j in 0..=i {
-            let s: f64 = a[i][j] - (0..j).map(|k| l[i][k] * l[j][k]).sum::<f64>();
-            if i == j {
-                if s.is_nan() || s <= 0.0 {
-                    return None;
-                }
-                l[i][i] = s.sqrt();
-            } else {
-                l[i][j] = s / l[j][j];
-            }
-        }
-    }
-    let mut y = [0.0; 5];
-    for i in 0..5 {
-        y[i] = (b[i] - (0..i).map(|k| l[i][k] * y[k]).sum::<f64>()) / l[i][i];
-    }
-    let mut x = [0.0; 5];
-    for i in (0..5).rev() {
-        x[i] = (y[i] - (i + 1..5).map(|k| l[k][i] * x[k]).sum::<f64>()) / l[i][i];
-    }
+fn solve5(a: &Matrix5<f64>, b: &Vector5<f64>) -> Option<Vector5<f64>> {
+    let x = a.cholesky()?.solve(b);
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
-fn levenberg_marquardt(
-    points: &[(f64, f64)],
-    weights: Option<&[f64]>,
-    start: Ellipse,
-) -> Result<super::Fit, FitError> {
-    if ![
+/// The start must be a finite ellipse with positive axes.
+fn check_start(start: &Ellipse) -> Result<(), FitError> {
+    let finite = [
         start.center_x_px,
         start.center_y_px,
         start.r1_px,
@@ -206,11 +180,72 @@ fn levenberg_marquardt(
         start.angle_rad,
     ]
     .iter()
-    .all(|v| v.is_finite())
-        || start.r2_px <= 0.0
-    {
+    .all(|v| v.is_finite());
+    if !finite || start.r2_px <= 0.0 {
         return Err(FitError::NonFinite);
     }
+    Ok(())
+}
+
+/// The damped normal equations (JᵀJ + μD) of Marquardt's scaling D = diag(JᵀJ), floored so a
+/// vanishing column (θ of a near-circle) still gets damped instead of making the system
+/// singular.
+fn damped(jtj: &Matrix5<f64>, mu: f64) -> Matrix5<f64> {
+    let dmax = jtj.diagonal().iter().fold(0.0f64, |m, &v| m.max(v));
+    let mut a = *jtj;
+    for i in 0..5 {
+        a[(i, i)] += mu * a[(i, i)].max(1e-12 * dmax);
+    }
+    a
+}
+
+/// The largest move (px) a step makes: of the centre, of the axes, or of a rim point by the
+/// turn.
+fn step_size_px(delta: &Vector5<f64>, cur: &Ellipse) -> f64 {
+    delta[0]
+        .abs()
+        .max(delta[1].abs())
+        .max(cur.r1_px.max(cur.r2_px) * delta[2].abs().max(delta[3].abs()))
+        .max((cur.r1_px - cur.r2_px).abs() * delta[4].abs())
+}
+
+/// A trial ellipse worth evaluating: finite, positive axes below `max_axis`.
+fn plausible(e: &Ellipse, max_axis: f64) -> bool {
+    e.r1_px.is_finite()
+        && e.r2_px.is_finite()
+        && e.r1_px < max_axis
+        && e.r2_px < max_axis
+        && e.r1_px > 0.0
+        && e.r2_px > 0.0
+}
+
+/// Nielsen's damping update from the gain ratio of actual to predicted reduction. With
+/// (JᵀJ + μD)δ = −g the Gauss–Newton model predicts a drop of −δᵀg + μ δᵀDδ.
+fn damping_after_success(
+    mu: f64,
+    delta: &Vector5<f64>,
+    neg_g: &Vector5<f64>,
+    damping: &Matrix5<f64>,
+    actual: f64,
+) -> f64 {
+    let predicted = delta.dot(neg_g)
+        + (0..5)
+            .map(|i| delta[i] * delta[i] * damping[(i, i)])
+            .sum::<f64>();
+    let rho = if predicted > 0.0 {
+        actual / predicted
+    } else {
+        1.0
+    };
+    mu * (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3))
+}
+
+fn levenberg_marquardt(
+    points: &[(f64, f64)],
+    weights: Option<&[f64]>,
+    start: Ellipse,
+) -> Result<super::Fit, FitError> {
+    check_start(&start)?;
     let extent = data_extent(points, weights);
     let max_axis = MAX_AXIS_FACTOR * extent.max(start.r1_px);
     let total_weight: f64 = weights.map_or(points.len() as f64, |w| w.iter().sum());
@@ -228,53 +263,27 @@ fn levenberg_marquardt(
     let mut converged = lin.cost == 0.0;
     while !converged && iterations < MAX_ITERATIONS {
         iterations += 1;
-        // Marquardt scaling by diag(JᵀJ), floored so a vanishing column (θ of a near-circle)
-        // still gets damped instead of making the system singular.
-        let dmax = (0..5).map(|i| lin.jtj[i][i]).fold(0.0f64, f64::max);
-        let mut a = lin.jtj;
-        for (i, row) in a.iter_mut().enumerate() {
-            row[i] += mu * row[i].max(1e-12 * dmax);
-        }
-        let neg_g = lin.jtr.map(|v| -v);
+        let a = damped(&lin.jtj, mu);
+        let neg_g = -lin.jtr;
         let Some(delta) = solve5(&a, &neg_g) else {
             mu *= nu;
             nu *= 2.0;
             continue;
         };
         let cur = p.ellipse();
-        let step_px = delta[0]
-            .abs()
-            .max(delta[1].abs())
-            .max(cur.r1_px.max(cur.r2_px) * delta[2].abs().max(delta[3].abs()))
-            .max((cur.r1_px - cur.r2_px).abs() * delta[4].abs());
+        let step_px = step_size_px(&delta, &cur);
         let scale = cur.r1_px.max(cur.r2_px);
         let mut trial = p;
-        for (t, d) in trial.0.iter_mut().zip(delta) {
+        for (t, d) in trial.0.iter_mut().zip(delta.iter()) {
             *t += d;
         }
         let te = trial.ellipse();
-        let plausible = te.r1_px.is_finite()
-            && te.r2_px.is_finite()
-            && te.r1_px < max_axis
-            && te.r2_px < max_axis
-            && te.r1_px > 0.0
-            && te.r2_px > 0.0;
-        let tlin = plausible.then(|| linearise(points, weights, &te));
+        let tlin = plausible(&te, max_axis).then(|| linearise(points, weights, &te));
         match tlin {
             Some(t) if t.cost.is_finite() && t.cost <= lin.cost => {
-                // Gain ratio of actual to predicted reduction drives Nielsen's update. With
-                // (JᵀJ + μD)δ = −g the Gauss–Newton model predicts a drop of −δᵀg + μ δᵀDδ.
-                let predicted: f64 = (0..5)
-                    .map(|i| delta[i] * neg_g[i] + delta[i] * delta[i] * (a[i][i] - lin.jtj[i][i]))
-                    .sum();
-                let rho = if predicted > 0.0 {
-                    (lin.cost - t.cost) / predicted
-                } else {
-                    1.0
-                };
-                mu *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
-                nu = 2.0;
                 let reduction = lin.cost - t.cost;
+                mu = damping_after_success(mu, &delta, &neg_g, &(a - lin.jtj), reduction);
+                nu = 2.0;
                 p = trial;
                 lin = t;
                 if step_px <= STEP_TOL * scale

@@ -576,24 +576,15 @@ mod tests {
         ));
     }
 
+    /// The case `cargo bench --bench kernels` times (`fit`): 3000 rim points, 30 % of them
+    /// clutter. The timing lives in the benchmark; here, that the fit is right.
     #[test]
-    fn timing_3000_points_30_percent_outliers() {
+    fn three_thousand_points_with_30_percent_outliers() {
         let truth = Ellipse::new(900.0, 640.0, 210.0, 150.0, 0.8);
         let (pts, _) = contaminated(&truth, 3000, 0.3, 0.5, 42);
-        let opts = RobustOptions::default();
-        // Timing on a shared machine is noisy: report the minimum and the median.
-        let mut ms: Vec<f64> = (0..50)
-            .map(|_| {
-                let t = std::time::Instant::now();
-                std::hint::black_box(fit_robust(std::hint::black_box(&pts), &opts).unwrap());
-                t.elapsed().as_secs_f64() * 1e3
-            })
-            .collect();
-        ms.sort_by(f64::total_cmp);
-        eprintln!(
-            "fit_robust, 3000 points, 30 % outliers: min {:.3} ms, median {:.3} ms per fit",
-            ms[0], ms[25]
-        );
+        let fit = fit_robust(&pts, &RobustOptions::default()).unwrap();
+        // Axes within 0.1 %, the centre within 0.2 px, the angle within 0.01 rad.
+        assert_close(&fit.fit.ellipse, &truth, 1e-3);
     }
 
     fn selected(pts: &[(f64, f64)], mask: &[bool]) -> Vec<(f64, f64)> {
