@@ -24,6 +24,7 @@ mod reframe;
 mod rim;
 
 use crate::ellipse::Ellipse;
+use crate::imageops::{gaussian_kernel, RENDER_RADIUS_SIGMAS};
 use crate::measurement::{Measurement, Status};
 use crate::segment::cracks::Crack;
 use near_rim::{compressed_ring, rim_wrinkles, Ring};
@@ -1139,7 +1140,7 @@ fn render_core(seed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Rendere
     let mut or = rng_for(fseed, 15);
     let sigma = uf32(&mut or, 0.7, 1.8);
     if kn.blur {
-        let kernel = gaussian_kernel(sigma);
+        let kernel = gaussian_kernel(sigma, RENDER_RADIUS_SIGMAS);
         let mut tmp = vec![0f32; w * h];
         for plane in ch.iter_mut() {
             blur_plane(plane, &mut tmp, w, h, &kernel);
@@ -2158,16 +2159,6 @@ fn illuminate(
             }
         }
     }
-}
-
-fn gaussian_kernel(sigma: f32) -> Vec<f32> {
-    let r = (3.5 * sigma).ceil() as i32;
-    let mut k: Vec<f32> = (-r..=r)
-        .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
-        .collect();
-    let s: f32 = k.iter().sum();
-    k.iter_mut().for_each(|v| *v /= s);
-    k
 }
 
 /// Separable blur with clamped borders.

@@ -33,7 +33,8 @@
 //!    ticks without showing them (unresolved divisions whose long ticks were
 //!    found).
 
-use super::{norm_angle_180, sample, CalibrationError, GrayF32, Polarity, TickMark};
+use super::{norm_angle_180, CalibrationError, GrayF32, Polarity, TickMark};
+use crate::imageops::bilinear;
 use crate::stats::median;
 use rustfft::{num_complex::Complex, FftPlanner};
 
@@ -612,7 +613,7 @@ fn profile(img: &GrayF32, band: &Band, va: f64, vb: f64) -> (Vec<f64>, Vec<f64>)
             if x < 0.0 || y < 0.0 || x > (w - 1) as f64 || y > (h - 1) as f64 {
                 continue;
             }
-            sum += sample(img, x, y) as f64;
+            sum += bilinear(img, x, y) as f64;
             cnt += 1;
         }
         if cnt * 10 >= nv * 7 && cnt > 0 {

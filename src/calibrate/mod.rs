@@ -19,6 +19,9 @@ pub use slide::{
 };
 
 pub use crate::image_io::GrayF32;
+/// Whether the ticks or the bar are darker or brighter than the field; a result is never
+/// [`Polarity::Auto`].
+pub use crate::imageops::Polarity;
 
 /// The scale a frame is measured with, and its standard error (0 where none is known: a
 /// manifest's or `--scale`'s value is taken as exact).
@@ -61,24 +64,6 @@ pub fn check_px_per_mm(px_per_mm: f64) -> Result<(), String> {
     }
 }
 
-/// Whether the measured marks are darker or brighter than their background.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Polarity {
-    /// Dark marks on a bright field.
-    Dark,
-    /// Bright marks on a dark field.
-    Bright,
-}
-
-impl std::fmt::Display for Polarity {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Polarity::Dark => write!(f, "dark"),
-            Polarity::Bright => write!(f, "bright"),
-        }
-    }
-}
-
 /// One located tick of a micrometer scale (for an overlay).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TickMark {
@@ -110,28 +95,6 @@ pub enum CalibrationError {
         /// Human-readable description of each candidate.
         candidates: Vec<String>,
     },
-}
-
-/// Bilinear sample with clamping at the borders; pixel centres at integers.
-pub(crate) fn sample(img: &GrayF32, x: f64, y: f64) -> f32 {
-    let (w, h) = img.dimensions();
-    let xm = (w as f64 - 1.0).max(0.0);
-    let ym = (h as f64 - 1.0).max(0.0);
-    let x = x.clamp(0.0, xm);
-    let y = y.clamp(0.0, ym);
-    let x0 = x.floor();
-    let y0 = y.floor();
-    let fx = (x - x0) as f32;
-    let fy = (y - y0) as f32;
-    let x0 = x0 as u32;
-    let y0 = y0 as u32;
-    let x1 = (x0 + 1).min(w - 1);
-    let y1 = (y0 + 1).min(h - 1);
-    let buf = img.as_raw();
-    let at = |xx: u32, yy: u32| buf[(yy as usize) * (w as usize) + xx as usize];
-    let a = at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx;
-    let b = at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx;
-    a * (1.0 - fy) + b * fy
 }
 
 /// Replace non-finite values by 0 and clamp to a sane range, so nothing

@@ -9,7 +9,8 @@
 //! of cross-profiles, and its ends are located at the 50 % crossings of end
 //! profiles sampled on every line across the bar's thickness.
 
-use super::{norm_angle_180, sample, CalibrationError, GrayF32, Polarity};
+use super::{norm_angle_180, CalibrationError, GrayF32, Polarity};
+use crate::imageops::bilinear;
 use crate::stats::median;
 
 /// Result of [`measure_scale_bar`].
@@ -334,7 +335,7 @@ fn measure(img: &GrayF32, c: &Candidate) -> Option<ScaleBarResult> {
     let half_t = 0.5 * c.thickness;
     let at = |centre: (f64, f64), theta: f64, u: f64, v: f64| -> f64 {
         let (ux, uy) = (theta.cos(), theta.sin());
-        sample(img, centre.0 + u * ux - v * uy, centre.1 + u * uy + v * ux) as f64
+        bilinear(img, centre.0 + u * ux - v * uy, centre.1 + u * uy + v * ux) as f64
     };
     // Interior level along the centre line.
     let mut inner: Vec<f64> = Vec::new();

@@ -4,6 +4,7 @@
 //! (16x16 samples per pixel) before the Gaussian blur, so tick centres lie
 //! exactly where [`SlideTruth`] says.
 
+use crate::imageops::{gaussian_blur, RENDER_RADIUS_SIGMAS};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 
@@ -230,42 +231,6 @@ fn rasterize(cov: &mut [f32], w: usize, h: usize, shape: &Shape) {
     }
 }
 
-/// Separable Gaussian blur with clamped borders.
-pub(crate) fn gaussian_blur(src: &[f32], w: usize, h: usize, sigma: f64) -> Vec<f32> {
-    if sigma <= 0.05 || w == 0 || h == 0 {
-        return src.to_vec();
-    }
-    let r = (3.5 * sigma).ceil() as i64;
-    let mut k: Vec<f64> = (-r..=r)
-        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
-        .collect();
-    let s: f64 = k.iter().sum();
-    k.iter_mut().for_each(|v| *v /= s);
-    let mut tmp = vec![0f32; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                let xx = (x as i64 + j as i64 - r).clamp(0, w as i64 - 1) as usize;
-                acc += kv * src[y * w + xx] as f64;
-            }
-            tmp[y * w + x] = acc as f32;
-        }
-    }
-    let mut out = vec![0f32; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                let yy = (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize;
-                acc += kv * tmp[yy * w + x] as f64;
-            }
-            out[y * w + x] = acc as f32;
-        }
-    }
-    out
-}
-
 fn gauss(rng: &mut Pcg64Mcg) -> f64 {
     let u1: f64 = rng.random_range(1e-12..1.0);
     let u2: f64 = rng.random();
@@ -444,7 +409,7 @@ pub fn render_micrometer(seed: u64, opts: &SlideOptions) -> (image::GrayImage, S
             img[i] = v as f32;
         }
     }
-    let mut img = gaussian_blur(&img, w, h, opts.blur_sigma_px);
+    let mut img = gaussian_blur(&img, w, h, opts.blur_sigma_px, RENDER_RADIUS_SIGMAS);
     for v in img.iter_mut() {
         *v += (opts.noise_sigma * gauss(&mut rng)) as f32;
     }
@@ -527,7 +492,7 @@ pub fn render_scale_bar_frame(
         };
         img[i] = v as f32;
     }
-    let mut img = gaussian_blur(&img, w, h, 0.7);
+    let mut img = gaussian_blur(&img, w, h, 0.7, RENDER_RADIUS_SIGMAS);
     for v in img.iter_mut() {
         *v += (0.01 * gauss(&mut rng)) as f32;
     }

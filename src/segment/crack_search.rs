@@ -116,7 +116,7 @@ impl<P: GreyPixel> View<'_, P> {
     fn level(&self, x: f64, y: f64) -> Option<f64> {
         let (w, h) = self.gray.dimensions();
         let inside = x >= 0.0 && y >= 0.0 && x <= f64::from(w) - 1.0 && y <= f64::from(h) - 1.0;
-        inside.then(|| f64::from(self.sign * super::rim::bilinear(self.gray, x, y)))
+        inside.then(|| f64::from(self.sign * crate::imageops::bilinear(self.gray, x, y)))
     }
 }
 
@@ -999,7 +999,8 @@ mod tests {
                 px[y * wu + x] = acc / 16.0;
             }
         }
-        let mut out = crate::calibrate::slide::gaussian_blur(&px, wu, hu, 1.5);
+        let mut out =
+            crate::imageops::gaussian_blur(&px, wu, hu, 1.5, crate::imageops::RENDER_RADIUS_SIGMAS);
         let mut state = 0x9E37_79B9_7F4A_7C15u64;
         for v in &mut out {
             state = state

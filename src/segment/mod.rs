@@ -27,28 +27,8 @@ use crate::image_io::GrayF32;
 use crate::image_io::{Grey, GreyImage, GreyPixel};
 use std::fmt;
 
-/// Which way the hole differs from the tissue around it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Polarity {
-    /// Try both and keep the more convincing hole.
-    #[default]
-    Auto,
-    /// A dark hole on brighter tissue (bright-field light, the usual case).
-    Dark,
-    /// A bright hole on darker tissue (dark-field light).
-    Bright,
-}
-
-impl fmt::Display for Polarity {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Polarity::Auto => "auto",
-            Polarity::Dark => "dark",
-            Polarity::Bright => "bright",
-        })
-    }
-}
+/// Which way the hole differs from the tissue around it (`Auto` in options only).
+pub use crate::imageops::Polarity;
 
 /// A rectangle of the frame in pixels: left, top, width, height.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

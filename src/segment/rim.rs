@@ -11,6 +11,7 @@ use crate::ellipse::Ellipse;
 #[cfg(test)]
 use crate::image_io::GrayF32;
 use crate::image_io::{GreyImage, GreyPixel};
+use crate::imageops::{bilinear, gaussian_taps, normalised, MEASURE_RADIUS_SIGMAS};
 
 /// Where and how to look for the rim.
 #[derive(Debug, Clone, Copy)]
@@ -107,7 +108,14 @@ pub fn search<P: GreyPixel>(
     } else {
         (STEP_PX, &TANGENTIAL_PX)
     };
-    let kernel = gaussian_kernel(SMOOTH_SIGMA_PX / step_px);
+    // Taps in f64, normalised in f32: the order of operations the rim positions were always
+    // measured with, kept so that they stay identical to the last bit.
+    let kernel = normalised(
+        gaussian_taps(SMOOTH_SIGMA_PX / step_px, MEASURE_RADIUS_SIGMAS)
+            .into_iter()
+            .map(|v| v as f32)
+            .collect(),
+    );
     // Sample beyond the window by the kernel's reach plus the difference stencil, so the
     // smoothed derivative inside the window never sees the clamped ends.
     let pad = kernel.len() / 2 + 2;
@@ -218,39 +226,9 @@ pub fn search<P: GreyPixel>(
         .collect()
 }
 
-fn gaussian_kernel(sigma: f64) -> Vec<f32> {
-    let r = (3.0 * sigma).ceil() as isize;
-    let mut k: Vec<f32> = (-r..=r)
-        .map(|i| (-(i as f64).powi(2) / (2.0 * sigma * sigma)).exp() as f32)
-        .collect();
-    let s: f32 = k.iter().sum();
-    k.iter_mut().for_each(|v| *v /= s);
-    k
-}
-
 #[inline]
 fn in_bounds(x: f64, y: f64, (bx0, by0, bx1, by1): (f64, f64, f64, f64)) -> bool {
     x >= bx0 && y >= by0 && x <= bx1 - 1.0 && y <= by1 - 1.0
-}
-
-/// Bilinear sample at a point known to be inside the image with x, y ≥ 0 (clamped to the last
-/// pixel pair beyond it).
-#[inline]
-pub(crate) fn bilinear<P: GreyPixel>(gray: &GreyImage<P>, x: f64, y: f64) -> f32 {
-    let w = gray.width() as usize;
-    let h = gray.height() as usize;
-    // Truncation is the floor: callers keep x and y non-negative.
-    let x0 = (x as usize).min(w.saturating_sub(2));
-    let y0 = (y as usize).min(h.saturating_sub(2));
-    let fx = (x - x0 as f64) as f32;
-    let fy = (y - y0 as f64) as f32;
-    let raw = gray.as_raw();
-    let i = y0 * w + x0;
-    let (p00, p10) = (raw[i].raw_f32(), raw[i + 1].raw_f32());
-    let (p01, p11) = (raw[i + w].raw_f32(), raw[i + w + 1].raw_f32());
-    let top = p00 + fx * (p10 - p00);
-    let bottom = p01 + fx * (p11 - p01);
-    (top + fy * (bottom - top)) * P::UNIT
 }
 
 #[cfg(test)]
