@@ -1183,6 +1183,36 @@ pub fn jonckheere_null_pmf(sizes: &[usize]) -> Vec<f64> {
     pmf
 }
 
+/// The running upper median of `xs` over ±`half` neighbours, the window cut short at both ends
+/// (no wrap, no padding): output i is the value of rank ⌊m/2⌋ of the m values in
+/// `xs[i − half ..= i + half]` ∩ `xs`, so it is always one of the inputs (the upper of the two
+/// middle values where a shortened window holds an even count). A sorted window slides along,
+/// one removal and one insertion a step, in the order of [`f64::total_cmp`].
+pub fn running_upper_median(xs: &[f64], half: usize) -> Vec<f64> {
+    let n = xs.len();
+    let insert = |window: &mut Vec<f64>, v: f64| {
+        let k = window.partition_point(|w| w.total_cmp(&v).is_lt());
+        window.insert(k, v);
+    };
+    let mut window: Vec<f64> = Vec::with_capacity(2 * half + 1);
+    for &v in &xs[..half.min(n)] {
+        insert(&mut window, v);
+    }
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        if let Some(&v) = xs.get(i + half) {
+            insert(&mut window, v);
+        }
+        if i > half {
+            let v = xs[i - half - 1];
+            let k = window.partition_point(|w| w.total_cmp(&v).is_lt());
+            window.remove(k);
+        }
+        out.push(window[window.len() / 2]);
+    }
+    out
+}
+
 /// Test data shared by the statistics and exporter tests.
 #[cfg(test)]
 pub(crate) mod fixtures {
@@ -1950,5 +1980,33 @@ mod tests {
             prop_assert!((rev.statistic - (2.0 * jt.mean - jt.statistic)).abs() < 1e-9);
             prop_assert!((rev.p_increasing - jt.p_decreasing).abs() < 1e-9);
         }
+    }
+
+    proptest! {
+        #[test]
+        fn the_running_upper_median_is_the_upper_median_of_each_cut_window(
+            values in proptest::collection::vec(-100.0f64..100.0, 0..60),
+            half in 0usize..10,
+        ) {
+            let got = running_upper_median(&values, half);
+            prop_assert_eq!(got.len(), values.len());
+            for (i, g) in got.iter().enumerate() {
+                let a = i.saturating_sub(half);
+                let b = (i + half + 1).min(values.len());
+                let mut window = values[a..b].to_vec();
+                window.sort_by(f64::total_cmp);
+                prop_assert_eq!(g.to_bits(), window[window.len() / 2].to_bits());
+            }
+        }
+    }
+
+    #[test]
+    fn the_running_upper_median_ignores_a_lone_spike_and_keeps_the_ends() {
+        let xs = [1.0, 2.0, 50.0, 3.0, 4.0, 5.0];
+        assert_eq!(
+            running_upper_median(&xs, 1),
+            vec![2.0, 2.0, 3.0, 4.0, 4.0, 5.0]
+        );
+        assert_eq!(running_upper_median(&xs, 0), xs.to_vec());
     }
 }

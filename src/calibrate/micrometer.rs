@@ -35,7 +35,7 @@
 
 use super::{norm_angle_180, CalibrationError, GrayF32, Polarity, TickMark};
 use crate::imageops::bilinear;
-use crate::stats::median;
+use crate::stats::{median, running_upper_median};
 use rustfft::{num_complex::Complex, FftPlanner};
 
 /// Options for [`measure_micrometer`].
@@ -959,7 +959,7 @@ fn folded_submultiple(
             continue;
         }
         let level = prof.iter().map(|&p| sign * p).sum::<f64>() / prof.len() as f64;
-        let base = running_median(&prof, win);
+        let base = running_upper_median(&prof, win / 2);
         let mut sum = vec![0.0; nb];
         let mut cnt = vec![0usize; nb];
         for (&u, (&p, &b)) in us.iter().zip(prof.iter().zip(&base)) {
@@ -1027,21 +1027,6 @@ fn folded_submultiple(
     worst
 }
 
-fn running_median(x: &[f64], win: usize) -> Vec<f64> {
-    let n = x.len();
-    let h = win / 2;
-    let mut buf = Vec::with_capacity(win + 1);
-    (0..n)
-        .map(|i| {
-            let a = i.saturating_sub(h);
-            let b = (i + h + 1).min(n);
-            buf.clear();
-            buf.extend_from_slice(&x[a..b]);
-            crate::stats::upper_median(&mut buf)
-        })
-        .collect()
-}
-
 fn comb_at(us: &[f64], s: &[f64], p: f64) -> Option<CombFit> {
     let z = component(us, s, p);
     let phase = -z.arg() * p / (2.0 * std::f64::consts::PI);
@@ -1099,7 +1084,7 @@ fn analyse_candidate(
     // Baseline: running median over a window much longer than any period
     // (removes uneven illumination without creating moats between ticks).
     let win = ((3.0 * pmax / STEP) as usize).max(8);
-    let base = running_median(&prof, win);
+    let base = running_upper_median(&prof, win / 2);
     let d0: Vec<f64> = prof.iter().zip(&base).map(|(a, b)| a - b).collect();
     // Polarity: a row of dark ticks is darker on average than the field
     // around it (image median); if that is unclear, narrow ticks are the
