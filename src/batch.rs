@@ -680,7 +680,7 @@ pub fn measure_file(
                         px_per_mm_se: c.px_per_mm_se,
                     })
                 }
-                Err(msg) => return fail(msg),
+                Err(unknown) => return fail(unknown.to_string()),
             }
         }
         (None, None) => cfg.px_per_mm.map(Scale::exact),

@@ -69,17 +69,78 @@ pub enum CalibrationFileError {
         /// Why.
         source: std::io::Error,
     },
-    /// Not a calibration file.
+    /// Not UTF-8 text.
+    #[error("calibration file {}: not UTF-8 text", path.display())]
+    NotText {
+        /// The file.
+        path: PathBuf,
+    },
+    /// Not a calibration file's TOML.
     #[error("calibration file {}: {message}", path.display())]
-    Invalid {
+    Syntax {
         /// The file.
         path: PathBuf,
         /// What is wrong (TOML's own words, naming the key and line).
         message: String,
     },
+    /// Well-formed, but an entry's scale cannot be used.
+    #[error("calibration file {}: {source}", path.display())]
+    Entry {
+        /// The file.
+        path: PathBuf,
+        /// Which entry, and what is wrong with it.
+        #[source]
+        source: EntryError,
+    },
     /// Could not be written.
     #[error(transparent)]
     Write(#[from] crate::export::WriteError),
+}
+
+/// An entry of a calibration file whose scale cannot be used; `zoom` is its label.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EntryError {
+    /// The scale is zero, negative or not a number.
+    #[error("zoom.{zoom}.px_per_mm must be a positive number, got {px_per_mm}")]
+    NotPositive {
+        /// The entry's label.
+        zoom: String,
+        /// Its scale.
+        px_per_mm: f64,
+    },
+    /// Positive, but outside [`super::PX_PER_MM_RANGE`].
+    #[error("zoom.{zoom}.{source}")]
+    OutOfRange {
+        /// The entry's label.
+        zoom: String,
+        /// The scale and the range.
+        #[source]
+        source: super::ScaleOutOfRange,
+    },
+    /// The standard error is negative or not a number.
+    #[error("zoom.{zoom}.px_per_mm_se must be zero or positive, got {px_per_mm_se}")]
+    BadStandardError {
+        /// The entry's label.
+        zoom: String,
+        /// Its standard error.
+        px_per_mm_se: f64,
+    },
+}
+
+/// A zoom label the calibration file has no entry for.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "zoom `{zoom}` is not in calibration file {} (it has: {})",
+    path.display(),
+    if labels.is_empty() { "no entries".to_string() } else { labels.join(", ") }
+)]
+pub struct UnknownZoom {
+    /// The label asked for.
+    pub zoom: String,
+    /// The file.
+    pub path: PathBuf,
+    /// The labels it has, in order.
+    pub labels: Vec<String>,
 }
 
 /// A loaded calibration file with the hash of its bytes (for run records).
@@ -94,37 +155,37 @@ pub struct LoadedCalibration {
 }
 
 impl LoadedCalibration {
-    /// The entry of a zoom label, or an error message naming the label and those the file has.
-    pub fn entry(&self, zoom: &str) -> Result<&Calibration, String> {
-        self.file.zoom.get(zoom).ok_or_else(|| {
-            let labels: Vec<&str> = self.file.zoom.keys().map(String::as_str).collect();
-            format!(
-                "zoom `{zoom}` is not in calibration file {} (it has: {})",
-                self.path.display(),
-                if labels.is_empty() {
-                    "no entries".to_string()
-                } else {
-                    labels.join(", ")
-                }
-            )
+    /// The entry of a zoom label.
+    ///
+    /// # Errors
+    /// [`UnknownZoom`], naming the label and those the file has.
+    pub fn entry(&self, zoom: &str) -> Result<&Calibration, UnknownZoom> {
+        self.file.zoom.get(zoom).ok_or_else(|| UnknownZoom {
+            zoom: zoom.to_string(),
+            path: self.path.clone(),
+            labels: self.file.zoom.keys().cloned().collect(),
         })
     }
 }
 
-fn validate(file: &CalibrationFile) -> Result<(), String> {
+fn validate(file: &CalibrationFile) -> Result<(), EntryError> {
     for (label, c) in &file.zoom {
+        let zoom = || label.clone();
         if !(c.px_per_mm.is_finite() && c.px_per_mm > 0.0) {
-            return Err(format!(
-                "zoom.{label}.px_per_mm must be a positive number, got {}",
-                c.px_per_mm
-            ));
+            return Err(EntryError::NotPositive {
+                zoom: zoom(),
+                px_per_mm: c.px_per_mm,
+            });
         }
-        super::check_px_per_mm(c.px_per_mm).map_err(|m| format!("zoom.{label}.{m}"))?;
+        super::check_px_per_mm(c.px_per_mm).map_err(|source| EntryError::OutOfRange {
+            zoom: zoom(),
+            source,
+        })?;
         if !(c.px_per_mm_se.is_finite() && c.px_per_mm_se >= 0.0) {
-            return Err(format!(
-                "zoom.{label}.px_per_mm_se must be zero or positive, got {}",
-                c.px_per_mm_se
-            ));
+            return Err(EntryError::BadStandardError {
+                zoom: zoom(),
+                px_per_mm_se: c.px_per_mm_se,
+            });
         }
     }
     Ok(())
@@ -136,13 +197,17 @@ pub fn load(path: &Path) -> Result<LoadedCalibration, CalibrationFileError> {
         path: path.to_path_buf(),
         source,
     })?;
-    let invalid = |message: String| CalibrationFileError::Invalid {
-        path: path.to_path_buf(),
-        message,
-    };
-    let text = std::str::from_utf8(&bytes).map_err(|_| invalid("not UTF-8 text".into()))?;
-    let file: CalibrationFile = toml::from_str(text).map_err(|e| invalid(e.to_string()))?;
-    validate(&file).map_err(invalid)?;
+    let path_buf = || path.to_path_buf();
+    let text = std::str::from_utf8(&bytes)
+        .map_err(|_| CalibrationFileError::NotText { path: path_buf() })?;
+    let file: CalibrationFile = toml::from_str(text).map_err(|e| CalibrationFileError::Syntax {
+        path: path_buf(),
+        message: e.to_string(),
+    })?;
+    validate(&file).map_err(|source| CalibrationFileError::Entry {
+        path: path_buf(),
+        source,
+    })?;
     Ok(LoadedCalibration {
         path: path.to_path_buf(),
         sha256: crate::image_io::sha256_hex(&bytes),
@@ -194,7 +259,10 @@ mod tests {
         assert_eq!(c.entry("1x").unwrap().px_per_mm, 101.0);
         assert_eq!(c.entry("2x").unwrap().px_per_mm, 200.0);
         let err = c.entry("4x").unwrap_err();
-        assert!(err.contains("`4x`") && err.contains("1x, 2x"), "{err}");
+        assert_eq!(err.zoom, "4x");
+        assert_eq!(err.labels, ["1x", "2x"]);
+        let msg = err.to_string();
+        assert!(msg.contains("`4x`") && msg.contains("1x, 2x"), "{msg}");
     }
 
     #[test]
@@ -214,10 +282,21 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("cal.toml");
         std::fs::write(&p, "[zoom.default]\npx_per_mm = -3\npx_per_mm_se = 0\nmethod = \"m\"\nsource_image = \"a\"\nsource_sha256 = \"b\"\ndate = \"c\"\n").unwrap();
-        let err = load(&p).unwrap_err().to_string();
+        let err = load(&p).unwrap_err();
+        assert!(
+            matches!(&err, CalibrationFileError::Entry { source: EntryError::NotPositive { zoom, px_per_mm }, .. }
+                if zoom == "default" && *px_per_mm == -3.0),
+            "{err:?}"
+        );
+        let err = err.to_string();
         assert!(err.contains("zoom.default.px_per_mm"), "{err}");
         std::fs::write(&p, "[zoom.default]\npx_per_mm = 3\n").unwrap();
-        let err = load(&p).unwrap_err().to_string();
+        let err = load(&p).unwrap_err();
+        assert!(
+            matches!(err, CalibrationFileError::Syntax { .. }),
+            "{err:?}"
+        );
+        let err = err.to_string();
         assert!(
             err.contains("cal.toml")
                 && err.contains("missing field")
@@ -227,13 +306,30 @@ mod tests {
         // A positive scale whose millimetre areas are ∞ (tests/fuzz.rs checks every scale it
         // reads with `usable_scale`).
         std::fs::write(&p, "[zoom.default]\npx_per_mm = 5e-324\npx_per_mm_se = 0\n").unwrap();
-        let err = load(&p).unwrap_err().to_string();
+        let err = load(&p).unwrap_err();
+        assert!(
+            matches!(
+                &err,
+                CalibrationFileError::Entry {
+                    source: EntryError::OutOfRange { .. },
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+        let err = err.to_string();
         assert!(
             err.contains("zoom.default.px_per_mm = 5e-324 is outside"),
             "{err}"
         );
         std::fs::write(&p, "this is = = not toml").unwrap();
-        assert!(load(&p).is_err());
+        assert!(matches!(load(&p), Err(CalibrationFileError::Syntax { .. })));
+        std::fs::write(&p, b"[zoom.a]\xff").unwrap();
+        assert!(matches!(
+            load(&p),
+            Err(CalibrationFileError::NotText { .. })
+        ));
+        std::fs::write(&p, "this is = = not toml").unwrap();
         let err = update(&p, "x", entry(1.0)).unwrap_err().to_string();
         assert!(
             err.contains("cal.toml"),

@@ -10,7 +10,10 @@ pub mod micrometer;
 pub mod scale_bar;
 pub mod slide;
 
-pub use file::{Calibration, CalibrationFile, LoadedCalibration, DEFAULT_ZOOM};
+pub use file::{
+    Calibration, CalibrationFile, CalibrationFileError, EntryError, LoadedCalibration, UnknownZoom,
+    DEFAULT_ZOOM,
+};
 pub use micrometer::{measure_micrometer, MicrometerOptions, MicrometerResult};
 pub use scale_bar::{measure_scale_bar, scale_bar_px_per_mm, ScaleBarResult};
 pub use slide::{
@@ -49,18 +52,38 @@ impl Scale {
 /// merely positive scale such as 1e-300 or 1e300 px/mm does not (its area is ∞ or 0 mm²).
 pub const PX_PER_MM_RANGE: std::ops::RangeInclusive<f64> = 1e-6..=1e12;
 
+/// A scale outside [`PX_PER_MM_RANGE`].
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error(
+    "px_per_mm = {px_per_mm:?} is outside {:e} to {:e} px/mm: no microscope gives such a \
+     scale, and a hole's millimetre values would overflow or vanish",
+    PX_PER_MM_RANGE.start(),
+    PX_PER_MM_RANGE.end()
+)]
+pub struct ScaleOutOfRange {
+    /// The scale given (px/mm).
+    pub px_per_mm: f64,
+}
+
 /// Check that a positive scale lies in [`PX_PER_MM_RANGE`]; the error names the value and the
 /// range, for the caller to prefix with where it came from.
-pub fn check_px_per_mm(px_per_mm: f64) -> Result<(), String> {
+///
+/// # Errors
+/// [`ScaleOutOfRange`] for a scale outside the range (NaN included).
+///
+/// # Examples
+/// ```
+/// use orifice::calibrate::check_px_per_mm;
+/// assert!(check_px_per_mm(773.4).is_ok());
+/// let err = check_px_per_mm(1e300).unwrap_err();
+/// assert_eq!(err.px_per_mm, 1e300);
+/// assert!(err.to_string().starts_with("px_per_mm = 1e300 is outside"));
+/// ```
+pub fn check_px_per_mm(px_per_mm: f64) -> Result<(), ScaleOutOfRange> {
     if PX_PER_MM_RANGE.contains(&px_per_mm) {
         Ok(())
     } else {
-        Err(format!(
-            "px_per_mm = {px_per_mm:?} is outside {:e} to {:e} px/mm: no microscope gives such a \
-             scale, and a hole's millimetre values would overflow or vanish",
-            PX_PER_MM_RANGE.start(),
-            PX_PER_MM_RANGE.end()
-        ))
+        Err(ScaleOutOfRange { px_per_mm })
     }
 }
 
