@@ -148,7 +148,6 @@ pub fn run(
         path: path.clone(),
         source,
     })?;
-    let sha = sha.unwrap_or_default();
     let gray = image_io::to_gray_f32(&img);
     let what = match opts.mode {
         CalibrateMode::Micrometer { .. } => "micrometer ticks",
@@ -159,120 +158,167 @@ pub fn run(
         gray.width(),
         gray.height()
     ));
-    let cal_err = |source| CalibrateError::Calibration {
-        path: path.clone(),
-        source,
-    };
-    let (mut report, ticks, bar) = match opts.mode {
-        CalibrateMode::Micrometer { division_um } => {
-            let r = calibrate::measure_micrometer(
-                &gray,
-                &MicrometerOptions {
-                    division_um,
-                    ..Default::default()
-                },
-            )
-            .map_err(cal_err)?;
-            let ticks: Vec<((f64, f64), bool)> =
-                r.ticks.iter().map(|t| (t.centre, t.used)).collect();
-            (
-                CalibrationReport {
-                    px_per_mm: r.px_per_mm,
-                    um_per_px: 1000.0 / r.px_per_mm,
-                    px_per_mm_se: r.px_per_mm_se,
-                    method: "micrometer",
-                    angle_deg: r.angle_deg,
-                    ticks_used: Some(r.ticks_used),
-                    ticks_rejected: Some(r.ticks_rejected),
-                    ticks_missing: Some(r.ticks_missing),
-                    px_per_division: Some(r.px_per_division),
-                    bar_length_px: None,
-                    polarity: r.polarity.to_string(),
-                    image: path.clone(),
-                    image_sha256: sha,
-                    zoom: None,
-                    check: None,
-                },
-                ticks,
-                None,
-            )
-        }
-        CalibrateMode::ScaleBar { bar_um } => {
-            let r = calibrate::measure_scale_bar(&gray).map_err(cal_err)?;
-            let px_per_mm = calibrate::scale_bar_px_per_mm(&r, bar_um);
-            (
-                CalibrationReport {
-                    px_per_mm,
-                    um_per_px: 1000.0 / px_per_mm,
-                    px_per_mm_se: px_per_mm * r.bar_length_se_px / r.bar_length_px,
-                    method: "scale_bar",
-                    angle_deg: r.angle_deg,
-                    ticks_used: None,
-                    ticks_rejected: None,
-                    ticks_missing: None,
-                    px_per_division: None,
-                    bar_length_px: Some(r.bar_length_px),
-                    polarity: r.polarity.to_string(),
-                    image: path.clone(),
-                    image_sha256: sha,
-                    zoom: None,
-                    check: None,
-                },
-                Vec::new(),
-                Some(r.endpoints),
-            )
-        }
-    };
-    if let Some(e) = opts.expect {
-        let difference_pct = 100.0 * (report.px_per_mm - e.px_per_mm) / e.px_per_mm;
-        report.check = Some(Check {
-            verdict: if difference_pct.abs() <= e.tolerance_pct {
-                "PASS"
-            } else {
-                "FAIL"
-            },
-            expected_px_per_mm: e.px_per_mm,
-            tolerance_pct: e.tolerance_pct,
-            difference_pct,
-        });
-    }
+    let (mut report, marks) =
+        measure(&gray, opts.mode, &path, sha.unwrap_or_default()).map_err(|source| {
+            CalibrateError::Calibration {
+                path: path.clone(),
+                source,
+            }
+        })?;
+    report.check = opts.expect.map(|e| e.check(report.px_per_mm));
     if let Some(out) = &opts.out {
-        let zoom = opts
-            .zoom
-            .clone()
-            .unwrap_or_else(|| DEFAULT_ZOOM.to_string());
-        file::update(
-            out,
-            &zoom,
-            file::Calibration {
-                px_per_mm: report.px_per_mm,
-                px_per_mm_se: report.px_per_mm_se,
-                method: report.method.to_string(),
-                source_image: report.image.clone(),
-                source_sha256: report.image_sha256.clone(),
-                date: humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string(),
-            },
-        )?;
-        report.zoom = Some(zoom);
+        let zoom = opts.zoom.as_deref().unwrap_or(DEFAULT_ZOOM);
+        file::update(out, zoom, report.entry(std::time::SystemTime::now()))?;
+        report.zoom = Some(zoom.to_string());
     }
     if let Some(p) = &opts.overlay {
-        let lines = vec![
-            format!("{} ({})", path, report.method),
-            format!(
-                "{:.3} ± {:.3} px/mm   {:.5} µm/px   angle {:.2}°",
-                report.px_per_mm, report.px_per_mm_se, report.um_per_px, report.angle_deg
-            ),
-        ];
-        let pic = overlay::render_marks(&img.to_rgb8(), &ticks, bar, &lines);
-        let mut buf = std::io::Cursor::new(Vec::new());
-        pic.write_to(&mut buf, image::ImageFormat::Png)
-            .expect("PNG encoding into memory");
-        export::write_atomic(p, |w| w.write_all(buf.get_ref()))?;
+        write_overlay(p, &img, &report, &marks)?;
     }
     Ok(report)
 }
 
+/// What the overlay draws: the located ticks (centre, whether the fit used it) or the bar's
+/// end points.
+#[derive(Debug, Clone, Default)]
+struct Marks {
+    ticks: Vec<((f64, f64), bool)>,
+    bar: Option<((f64, f64), (f64, f64))>,
+}
+
+/// Measure the scale in `gray` the way `mode` says; the report has no check, zoom or file yet.
+fn measure(
+    gray: &image_io::GrayF32,
+    mode: CalibrateMode,
+    path: &str,
+    image_sha256: String,
+) -> Result<(CalibrationReport, Marks), CalibrationError> {
+    match mode {
+        CalibrateMode::Micrometer { division_um } => {
+            let opts = MicrometerOptions {
+                division_um,
+                ..Default::default()
+            };
+            let r = calibrate::measure_micrometer(gray, &opts)?;
+            let marks = Marks {
+                ticks: r.ticks.iter().map(|t| (t.centre, t.used)).collect(),
+                bar: None,
+            };
+            Ok((micrometer_report(&r, path, image_sha256), marks))
+        }
+        CalibrateMode::ScaleBar { bar_um } => {
+            let r = calibrate::measure_scale_bar(gray)?;
+            let marks = Marks {
+                ticks: Vec::new(),
+                bar: Some(r.endpoints),
+            };
+            Ok((scale_bar_report(&r, bar_um, path, image_sha256), marks))
+        }
+    }
+}
+
+fn micrometer_report(
+    r: &calibrate::MicrometerResult,
+    path: &str,
+    image_sha256: String,
+) -> CalibrationReport {
+    CalibrationReport {
+        px_per_mm: r.px_per_mm,
+        um_per_px: 1000.0 / r.px_per_mm,
+        px_per_mm_se: r.px_per_mm_se,
+        method: "micrometer",
+        angle_deg: r.angle_deg,
+        ticks_used: Some(r.ticks_used),
+        ticks_rejected: Some(r.ticks_rejected),
+        ticks_missing: Some(r.ticks_missing),
+        px_per_division: Some(r.px_per_division),
+        bar_length_px: None,
+        polarity: r.polarity.to_string(),
+        image: path.to_string(),
+        image_sha256,
+        zoom: None,
+        check: None,
+    }
+}
+
+fn scale_bar_report(
+    r: &calibrate::ScaleBarResult,
+    bar_um: f64,
+    path: &str,
+    image_sha256: String,
+) -> CalibrationReport {
+    let px_per_mm = calibrate::scale_bar_px_per_mm(r, bar_um);
+    CalibrationReport {
+        px_per_mm,
+        um_per_px: 1000.0 / px_per_mm,
+        // The bar's length is the only uncertain input: its relative error is the scale's.
+        px_per_mm_se: px_per_mm * r.bar_length_se_px / r.bar_length_px,
+        method: "scale_bar",
+        angle_deg: r.angle_deg,
+        ticks_used: None,
+        ticks_rejected: None,
+        ticks_missing: None,
+        px_per_division: None,
+        bar_length_px: Some(r.bar_length_px),
+        polarity: r.polarity.to_string(),
+        image: path.to_string(),
+        image_sha256,
+        zoom: None,
+        check: None,
+    }
+}
+
+impl Expectation {
+    /// The check of a measured scale against this expectation: PASS within the tolerance
+    /// (inclusive).
+    pub fn check(&self, measured_px_per_mm: f64) -> Check {
+        let difference_pct = 100.0 * (measured_px_per_mm - self.px_per_mm) / self.px_per_mm;
+        Check {
+            verdict: if difference_pct.abs() <= self.tolerance_pct {
+                "PASS"
+            } else {
+                "FAIL"
+            },
+            expected_px_per_mm: self.px_per_mm,
+            tolerance_pct: self.tolerance_pct,
+            difference_pct,
+        }
+    }
+}
+
+/// Draw the ticks or the bar and two lines of figures onto the photo; write it as PNG.
+fn write_overlay(
+    out: &std::path::Path,
+    img: &image::DynamicImage,
+    report: &CalibrationReport,
+    marks: &Marks,
+) -> Result<(), WriteError> {
+    let lines = vec![
+        format!("{} ({})", report.image, report.method),
+        format!(
+            "{:.3} ± {:.3} px/mm   {:.5} µm/px   angle {:.2}°",
+            report.px_per_mm, report.px_per_mm_se, report.um_per_px, report.angle_deg
+        ),
+    ];
+    let pic = overlay::render_marks(&img.to_rgb8(), &marks.ticks, marks.bar, &lines);
+    let mut buf = std::io::Cursor::new(Vec::new());
+    pic.write_to(&mut buf, image::ImageFormat::Png)
+        .expect("PNG encoding into memory");
+    export::write_atomic(out, |w| w.write_all(buf.get_ref()))
+}
+
 impl CalibrationReport {
+    /// The calibration-file entry of this measurement, dated `now`.
+    pub fn entry(&self, now: std::time::SystemTime) -> file::Calibration {
+        file::Calibration {
+            px_per_mm: self.px_per_mm,
+            px_per_mm_se: self.px_per_mm_se,
+            method: self.method.to_string(),
+            source_image: self.image.clone(),
+            source_sha256: self.image_sha256.clone(),
+            date: humantime::format_rfc3339_seconds(now).to_string(),
+        }
+    }
+
     /// The readable lines printed without `--json`.
     pub fn to_text(&self) -> String {
         use std::fmt::Write;
@@ -318,5 +364,44 @@ impl CalibrationReport {
     /// Whether a check was asked for and failed.
     pub fn failed_check(&self) -> bool {
         self.check.as_ref().is_some_and(|c| c.verdict == "FAIL")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_check_passes_within_the_tolerance_inclusive_either_way() {
+        let e = Expectation {
+            px_per_mm: 800.0,
+            tolerance_pct: 0.5,
+        };
+        assert_eq!(e.check(804.0).verdict, "PASS");
+        assert_eq!(e.check(796.0).verdict, "PASS");
+        let off = e.check(805.0);
+        assert_eq!(off.verdict, "FAIL");
+        assert!((off.difference_pct - 0.625).abs() < 1e-12);
+        assert!((e.check(792.0).difference_pct + 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_scale_bar_report_carries_the_bar_length_error_into_the_scale() {
+        let r = calibrate::ScaleBarResult {
+            bar_length_px: 500.0,
+            bar_length_se_px: 0.5,
+            angle_deg: 0.0,
+            endpoints: ((0.0, 0.0), (500.0, 0.0)),
+            thickness_px: 4.0,
+            polarity: calibrate::Polarity::Bright,
+        };
+        let rep = scale_bar_report(&r, 1000.0, "bar.png", "ab".into());
+        assert_eq!(rep.px_per_mm, calibrate::scale_bar_px_per_mm(&r, 1000.0));
+        assert!((rep.px_per_mm_se / rep.px_per_mm - 1e-3).abs() < 1e-15);
+        assert!((rep.um_per_px * rep.px_per_mm - 1000.0).abs() < 1e-9);
+        assert_eq!((rep.method, rep.polarity.as_str()), ("scale_bar", "bright"));
+        let entry = rep.entry(std::time::UNIX_EPOCH);
+        assert_eq!(entry.date, "1970-01-01T00:00:00Z");
+        assert_eq!(entry.source_image, "bar.png");
     }
 }
