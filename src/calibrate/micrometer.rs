@@ -86,17 +86,77 @@ pub struct MicrometerResult {
 
 const MIN_TICKS: usize = 8;
 
+/// Once a scale is found, spectral peaks weaker than this share of the strongest cannot rival
+/// it (they are its harmonics or clutter).
+const RIVAL_PEAK_POWER: f64 = 0.15;
+/// Spectral peaks within this angle (degrees) of an accepted scale are that scale.
+const SAME_DIRECTION_DEG: f64 = 4.0;
+/// Two results within this angle (degrees) and period ratio are one scale reached twice.
+const SAME_SCALE_DEG: f64 = 3.0;
+const SAME_SCALE_PERIOD: f64 = 0.03;
+/// A second scale scoring above this share of the best makes the answer ambiguous.
+const AMBIGUOUS_SCORE: f64 = 0.5;
+/// The most spectral peaks tried.
+const MAX_PEAKS: usize = 6;
+
 /// Measure the tick spacing of a stage micrometer in `gray`.
+///
+/// # Errors
+/// [`CalibrationError::BadImage`] for invalid options or an image too small;
+/// [`CalibrationError::NoScale`] when no row of at least 8 regular ticks is found;
+/// [`CalibrationError::Ambiguous`] when two scales, or a period and its sub-multiple, are about
+/// equally plausible.
 pub fn measure_micrometer(
     gray: &GrayF32,
     opts: &MicrometerOptions,
 ) -> Result<MicrometerResult, CalibrationError> {
+    let (pmin, pmax) = period_range(gray, opts)?;
+    let img = super::sanitized(gray);
+    let mean = uniform_check(&img)?;
+    let peaks = spectral_peaks(&img, mean as f32, pmin, pmax);
+    if peaks.is_empty() {
+        return Err(CalibrationError::NoScale {
+            what: format!(
+                "no periodic pattern with {pmin:.1}..{pmax:.1} px per division in the image"
+            ),
+        });
+    }
+    let mut results: Vec<(f64, MicrometerResult)> = Vec::new();
+    let mut failures: Vec<String> = Vec::new();
+    let mut ambiguous: Option<CalibrationError> = None;
+    for pk in peaks.iter().take(MAX_PEAKS) {
+        if !results.is_empty() && pk.power < RIVAL_PEAK_POWER * peaks[0].power {
+            break;
+        }
+        // Skip directions already explained by an accepted result.
+        if results
+            .iter()
+            .any(|(_, r)| angle_diff(r.angle_deg, pk.angle_deg) < SAME_DIRECTION_DEG)
+        {
+            continue;
+        }
+        match analyse_peak(&img, pk, pmin, pmax, opts) {
+            Ok((score, r)) => results.push((score, r)),
+            Err(e @ CalibrationError::Ambiguous { .. }) => {
+                if ambiguous.is_none() {
+                    ambiguous = Some(e);
+                }
+            }
+            Err(e) => failures.push(e.to_string()),
+        }
+    }
+    pick_result(results, failures, ambiguous, pmin, pmax)
+}
+
+/// The allowed tick spacing (px), checked along with the division and the image size.
+fn period_range(gray: &GrayF32, opts: &MicrometerOptions) -> Result<(f64, f64), CalibrationError> {
     let (w, h) = gray.dimensions();
     if !(opts.division_um.is_finite() && opts.division_um > 0.0) {
         return Err(CalibrationError::BadImage(
             "division length must be a positive number of micrometres".into(),
         ));
     }
+    // The floor of any period range: 2.5 px is 5 profile samples (STEP = 0.5 px) a period.
     let pmin = opts.min_px_per_division.max(2.5);
     let pmax = opts.max_px_per_division;
     if !(pmin.is_finite() && pmax.is_finite() && pmax > pmin) {
@@ -110,107 +170,104 @@ pub fn measure_micrometer(
             "image {w}x{h} is too small to hold a micrometer scale"
         )));
     }
-    let img = super::sanitized(gray);
+    Ok((pmin, pmax))
+}
+
+/// A standard deviation below this (grey, 0..1) is a uniform image: a tenth of an 8-bit grey
+/// level, below any tick's contrast.
+const UNIFORM_SD: f64 = 1e-4;
+
+/// The image's mean, or an error if it is uniform.
+fn uniform_check(img: &GrayF32) -> Result<f64, CalibrationError> {
     let data = img.as_raw();
     let n = data.len() as f64;
     let mean = data.iter().map(|&v| v as f64).sum::<f64>() / n;
     let var = data.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n;
-    if var.sqrt() < 1e-4 {
+    if var.sqrt() < UNIFORM_SD {
         return Err(CalibrationError::NoScale {
             what: "the image is uniform: no micrometer ticks".into(),
         });
     }
+    Ok(mean)
+}
 
-    let peaks = spectral_peaks(&img, mean as f32, pmin, pmax);
-    if peaks.is_empty() {
-        return Err(CalibrationError::NoScale {
-            what: format!(
-                "no periodic pattern with {pmin:.1}..{pmax:.1} px per division in the image"
-            ),
-        });
-    }
-    let mut results: Vec<(f64, MicrometerResult)> = Vec::new();
-    let mut failures: Vec<String> = Vec::new();
-    let mut ambiguous: Option<CalibrationError> = None;
-    for pk in peaks.iter().take(6) {
-        // Once a scale is found, weak spectral peaks cannot rival it.
-        if !results.is_empty() && pk.power < 0.15 * peaks[0].power {
-            break;
-        }
-        // Skip directions already explained by an accepted result.
-        if results
-            .iter()
-            .any(|(_, r)| angle_diff(r.angle_deg, pk.angle_deg) < 4.0)
-        {
-            continue;
-        }
-        let mut res = analyse_candidate(&img, pk, pmin, pmax, opts);
-        // The strongest peak may be a sub-harmonic (long ticks every 5 or 10):
-        // also locate the band with the highest multiple found.
-        if (pk.alt_period / pk.period - 1.0).abs() > 0.1 {
-            let alt = SpectralPeak {
-                period: pk.alt_period,
-                ..*pk
-            };
-            let res2 = analyse_candidate(&img, &alt, pmin, pmax, opts);
-            let better = match (&res, &res2) {
-                (Ok((a, _)), Ok((b, _))) => b > a,
-                (Err(_), Ok(_)) => true,
-                _ => false,
-            };
-            if better {
-                res = res2;
-            }
-        }
-        // The strongest peak may be the second harmonic of the ticks, whose
-        // demodulation breaks the band into pieces: try twice the period.
-        if res.is_err() && 2.0 * pk.period <= pmax * 1.05 {
-            let dbl = SpectralPeak {
-                period: 2.0 * pk.period,
-                alt_period: 2.0 * pk.period,
-                ..*pk
-            };
-            let res2 = analyse_candidate(&img, &dbl, pmin, pmax, opts);
-            if res2.is_ok() {
-                res = res2;
-            }
-        }
-        // If the period found differs from the one the band was located
-        // with, locate the band again at the period found.
-        let refound = match &res {
-            Ok((_, r)) if (r.px_per_division / pk.period - 1.0).abs() > 0.1 => Some(r.clone()),
-            _ => None,
+/// Analyse one spectral peak, retrying at the periods it may really stand for.
+fn analyse_peak(
+    img: &GrayF32,
+    pk: &SpectralPeak,
+    pmin: f64,
+    pmax: f64,
+    opts: &MicrometerOptions,
+) -> Result<(f64, MicrometerResult), CalibrationError> {
+    let mut res = analyse_candidate(img, pk, pmin, pmax, opts);
+    // The strongest peak may be a sub-harmonic (long ticks every 5 or 10):
+    // also locate the band with the highest multiple found.
+    if (pk.alt_period / pk.period - 1.0).abs() > 0.1 {
+        let alt = SpectralPeak {
+            period: pk.alt_period,
+            ..*pk
         };
-        if let Some(r) = refound {
-            let again = SpectralPeak {
-                angle_deg: r.angle_deg,
-                period: r.px_per_division,
-                alt_period: r.px_per_division,
-                power: pk.power,
-            };
-            let res2 = analyse_candidate(&img, &again, pmin, pmax, opts);
-            if matches!(&res2, Ok((_, r2)) if (r2.px_per_division / r.px_per_division - 1.0).abs() < 0.05)
-            {
-                res = res2;
-            }
-        }
-        match res {
-            Ok((score, r)) => results.push((score, r)),
-            Err(e @ CalibrationError::Ambiguous { .. }) => {
-                if ambiguous.is_none() {
-                    ambiguous = Some(e);
-                }
-            }
-            Err(e) => failures.push(e.to_string()),
+        let res2 = analyse_candidate(img, &alt, pmin, pmax, opts);
+        let better = match (&res, &res2) {
+            (Ok((a, _)), Ok((b, _))) => b > a,
+            (Err(_), Ok(_)) => true,
+            _ => false,
+        };
+        if better {
+            res = res2;
         }
     }
+    // The strongest peak may be the second harmonic of the ticks, whose
+    // demodulation breaks the band into pieces: try twice the period.
+    if res.is_err() && 2.0 * pk.period <= pmax * 1.05 {
+        let dbl = SpectralPeak {
+            period: 2.0 * pk.period,
+            alt_period: 2.0 * pk.period,
+            ..*pk
+        };
+        let res2 = analyse_candidate(img, &dbl, pmin, pmax, opts);
+        if res2.is_ok() {
+            res = res2;
+        }
+    }
+    // If the period found differs from the one the band was located
+    // with, locate the band again at the period found.
+    let refound = match &res {
+        Ok((_, r)) if (r.px_per_division / pk.period - 1.0).abs() > 0.1 => Some(r.clone()),
+        _ => None,
+    };
+    if let Some(r) = refound {
+        let again = SpectralPeak {
+            angle_deg: r.angle_deg,
+            period: r.px_per_division,
+            alt_period: r.px_per_division,
+            power: pk.power,
+        };
+        let res2 = analyse_candidate(img, &again, pmin, pmax, opts);
+        if matches!(&res2, Ok((_, r2)) if (r2.px_per_division / r.px_per_division - 1.0).abs() < 0.05)
+        {
+            res = res2;
+        }
+    }
+    res
+}
+
+/// The best-scoring scale, once per scale; an error if none was found or two are about
+/// equally plausible.
+fn pick_result(
+    mut results: Vec<(f64, MicrometerResult)>,
+    failures: Vec<String>,
+    ambiguous: Option<CalibrationError>,
+    pmin: f64,
+    pmax: f64,
+) -> Result<MicrometerResult, CalibrationError> {
     results.sort_by(|a, b| b.0.total_cmp(&a.0));
     // The same scale reached from two spectral peaks counts once.
     let mut uniq: Vec<(f64, MicrometerResult)> = Vec::new();
     for (sc, r) in results {
         if !uniq.iter().any(|(_, u)| {
-            angle_diff(u.angle_deg, r.angle_deg) < 3.0
-                && (u.px_per_division / r.px_per_division - 1.0).abs() < 0.03
+            angle_diff(u.angle_deg, r.angle_deg) < SAME_SCALE_DEG
+                && (u.px_per_division / r.px_per_division - 1.0).abs() < SAME_SCALE_PERIOD
         }) {
             uniq.push((sc, r));
         }
@@ -231,7 +288,7 @@ pub fn measure_micrometer(
             ),
         });
     }
-    if results.len() >= 2 && results[1].0 > 0.5 * results[0].0 {
+    if results.len() >= 2 && results[1].0 > AMBIGUOUS_SCORE * results[0].0 {
         return Err(CalibrationError::Ambiguous {
             reason: "two different periodic scales are equally plausible".into(),
             candidates: results.iter().take(3).map(|(_, r)| describe(r)).collect(),
@@ -1035,6 +1092,78 @@ fn comb_at(us: &[f64], s: &[f64], p: f64) -> Option<CombFit> {
     comb_fit(us, s, f.slope, f.intercept).or(Some(f))
 }
 
+/// The band must be at least this wide (px across the ticks) to be split in halves for the
+/// direction refinement, or in thirds for the straight-tick check.
+const MIN_HALVES_PX: f64 = 4.0;
+const MIN_THIRDS_PX: f64 = 6.0;
+/// A period passes when at least this share of its comb positions carry a tick: noise ticks at
+/// half the period fill about half of them.
+const MIN_PRESENCE: f64 = 0.75;
+/// ... and its ticks stand at least this many times above what lies half-way between them:
+/// twice the true period finds the true ticks half-way.
+const MIN_CONTRAST: f64 = 3.0;
+/// ... and the residual SD of the position fit is below this share of the period.
+const MAX_RESIDUAL_PER_PERIOD: f64 = 0.05;
+/// A smaller period this close to passing (presence, contrast) is a rival: faint marks
+/// between the ticks make the answer ambiguous rather than the larger period right.
+const RIVAL_PRESENCE: f64 = 0.6;
+const RIVAL_CONTRAST: f64 = 2.0;
+/// Band mean and field median closer than this (grey, 0..1) leave polarity to the skewness.
+const POLARITY_LEVEL_GAP: f64 = 0.02;
+/// Straight-tick check: a tick counts as spanning the band when each outer third shows it
+/// with at least this share of its amplitude, within this share of a period of it...
+const THIRD_MIN_AMPLITUDE: f64 = 0.4;
+const THIRD_MAX_SHIFT_PER_PERIOD: f64 = 0.25;
+/// ... and at least 7 in 10 ticks must span it.
+const MIN_SPANNING_TENTHS: usize = 7;
+
+/// One candidate period's ticks on the profile.
+struct Eval {
+    /// The fitted period (px).
+    q: f64,
+    fit: CombFit,
+    /// Share of the comb positions that carry a used tick.
+    presence: f64,
+    /// Median tick amplitude over the mean amplitude half-way between ticks.
+    contrast: f64,
+}
+
+impl Eval {
+    fn regular(&self) -> bool {
+        self.fit.resid_sd < MAX_RESIDUAL_PER_PERIOD * self.q
+    }
+    fn passes(&self) -> bool {
+        self.fit.used >= MIN_TICKS
+            && self.presence >= MIN_PRESENCE
+            && self.contrast >= MIN_CONTRAST
+            && self.regular()
+    }
+    fn rivals(&self, best: &Eval) -> bool {
+        self.q < best.q * 0.97
+            && self.fit.used >= MIN_TICKS
+            && self.presence >= RIVAL_PRESENCE
+            && self.contrast >= RIVAL_CONTRAST
+            && self.regular()
+    }
+}
+
+/// The profile along the scale axis, detrended by a long running median and signed so that
+/// ticks are positive.
+struct SignedProfile {
+    us: Vec<f64>,
+    prof: Vec<f64>,
+    s: Vec<f64>,
+    /// +1 for bright ticks, −1 for dark.
+    sign: f64,
+    polarity: Polarity,
+    /// The running median's window (samples).
+    win: usize,
+}
+
+fn no_scale(what: String) -> CalibrationError {
+    CalibrationError::NoScale { what }
+}
+
 fn analyse_candidate(
     img: &GrayF32,
     pk: &SpectralPeak,
@@ -1042,17 +1171,33 @@ fn analyse_candidate(
     pmax: f64,
     opts: &MicrometerOptions,
 ) -> Result<(f64, MicrometerResult), CalibrationError> {
-    let no = |what: String| CalibrationError::NoScale { what };
-    let mut band = locate_band(img, pk).ok_or_else(|| no("no grating region".into()))?;
-    let mut p = pk.period;
-    // Refine the direction from the phase shift between the band's halves.
+    let mut band = locate_band(img, pk).ok_or_else(|| no_scale("no grating region".into()))?;
+    let p = refine_direction(img, &mut band, pk.period);
+    let sp = signed_profile(img, &band, pmax)?;
+    let cands = candidate_periods(&sp.us, &sp.s, pmin, pmax, p)?;
+    let evals: Vec<Eval> = cands
+        .iter()
+        .filter_map(|&q| evaluate_period(&sp.us, &sp.s, q))
+        .collect();
+    let best = choose_period(&evals, &band)?;
+    let fit = final_fit(&sp, best);
+    check_straight_ticks(img, &band, sp.sign, &fit)?;
+    check_submultiples(img, &band, sp.sign, &fit, sp.win, pmin)?;
+    Ok(to_result(&fit, &band, sp.polarity, opts))
+}
+
+/// Turn the band's direction until the grating has the same phase in both halves of the band
+/// (a tilt shifts the ticks along u by tan(tilt) per unit of v); returns the period refined
+/// on the way.
+fn refine_direction(img: &GrayF32, band: &mut Band, period: f64) -> f64 {
+    let mut p = period;
     for _ in 0..4 {
         let vm = 0.5 * (band.v0 + band.v1);
-        if band.v1 - band.v0 < 4.0 {
+        if band.v1 - band.v0 < MIN_HALVES_PX {
             break;
         }
-        let (ua, pa) = profile(img, &band, band.v0, vm);
-        let (ub, pb) = profile(img, &band, vm, band.v1);
+        let (ua, pa) = profile(img, band, band.v0, vm);
+        let (ub, pb) = profile(img, band, vm, band.v1);
         if pa.len() < 8 || pb.len() < 8 {
             break;
         }
@@ -1077,52 +1222,81 @@ fn analyse_candidate(
             break;
         }
     }
-    let (us, prof) = profile(img, &band, band.v0, band.v1);
+    p
+}
+
+/// The band's profile, its baseline removed by a running median over a window much longer
+/// than any period (removes uneven illumination without creating moats between ticks), signed
+/// by the ticks' polarity.
+fn signed_profile(
+    img: &GrayF32,
+    band: &Band,
+    pmax: f64,
+) -> Result<SignedProfile, CalibrationError> {
+    let (us, prof) = profile(img, band, band.v0, band.v1);
     if us.len() < 16 {
-        return Err(no("scale region too small".into()));
+        return Err(no_scale("scale region too small".into()));
     }
-    // Baseline: running median over a window much longer than any period
-    // (removes uneven illumination without creating moats between ticks).
     let win = ((3.0 * pmax / STEP) as usize).max(8);
     let base = running_upper_median(&prof, win / 2);
     let d0: Vec<f64> = prof.iter().zip(&base).map(|(a, b)| a - b).collect();
-    // Polarity: a row of dark ticks is darker on average than the field
-    // around it (image median); if that is unclear, narrow ticks are the
-    // minority excursions (skewness sign).
+    let polarity = tick_polarity(img, &prof, &d0);
+    let sign = if polarity == Polarity::Dark {
+        -1.0
+    } else {
+        1.0
+    };
+    let s = d0.iter().map(|v| sign * v).collect();
+    Ok(SignedProfile {
+        us,
+        prof,
+        s,
+        sign,
+        polarity,
+        win,
+    })
+}
+
+/// A row of dark ticks is darker on average than the field around it (image median); if that
+/// is unclear, narrow ticks are the minority excursions (the sign of the skewness of the
+/// detrended profile `d0`).
+fn tick_polarity(img: &GrayF32, prof: &[f64], d0: &[f64]) -> Polarity {
     let field = {
         let v: Vec<f64> = img.as_raw().iter().step_by(5).map(|&x| x as f64).collect();
         median(&v)
     };
     let band_mean = prof.iter().sum::<f64>() / prof.len() as f64;
     let m3: f64 = d0.iter().map(|v| v.powi(3)).sum::<f64>() / d0.len() as f64;
-    let dark = if (band_mean - field).abs() > 0.02 {
+    let dark = if (band_mean - field).abs() > POLARITY_LEVEL_GAP {
         band_mean < field
     } else {
         m3 < 0.0
     };
-    let polarity = if dark {
+    if dark {
         Polarity::Dark
     } else {
         Polarity::Bright
-    };
-    let sign = if polarity == Polarity::Dark {
-        -1.0
-    } else {
-        1.0
-    };
-    let s: Vec<f64> = d0.iter().map(|v| sign * v).collect();
-    let span = us[us.len() - 1] - us[0];
+    }
+}
 
-    // Candidate periods: periodogram peaks over the whole allowed range, and
-    // explicitly the sub-multiples and doubles of the strongest ones.
+/// Candidate periods, ascending: periodogram peaks over the whole allowed range, and
+/// explicitly the sub-multiples and doubles of the strongest ones, and `p` itself.
+fn candidate_periods(
+    us: &[f64],
+    s: &[f64],
+    pmin: f64,
+    pmax: f64,
+    p: f64,
+) -> Result<Vec<f64>, CalibrationError> {
+    let span = us[us.len() - 1] - us[0];
     let qmax = pmax.min(span / 4.0);
     if qmax <= pmin {
-        return Err(no("scale region too short".into()));
+        return Err(no_scale("scale region too short".into()));
     }
     let mut grid: Vec<(f64, f64)> = Vec::new();
     let mut q = pmin;
     while q <= qmax {
-        grid.push((q, component(&us, &s, q).norm()));
+        grid.push((q, component(us, s, q).norm()));
         q += (q * q / (4.0 * span)).max(1e-3);
     }
     let mut peaks: Vec<(f64, f64)> = (1..grid.len().saturating_sub(1))
@@ -1138,63 +1312,60 @@ fn analyse_candidate(
         }
     };
     for (k, &(q0, _)) in peaks.iter().take(8).enumerate() {
-        let q = refine_period(&us, &s, q0, (2.0 * q0 / span).min(0.05));
+        let q = refine_period(us, s, q0, (2.0 * q0 / span).min(0.05));
         add(q, &mut cands);
         if k < 3 {
             for f in [0.5, 1.0 / 3.0, 0.2, 2.0] {
-                let qq = refine_period(&us, &s, q * f, (2.0 * q * f / span).min(0.05));
+                let qq = refine_period(us, s, q * f, (2.0 * q * f / span).min(0.05));
                 add(qq, &mut cands);
             }
         }
     }
     add(p, &mut cands);
     cands.sort_by(|a, b| a.total_cmp(b));
+    Ok(cands)
+}
 
-    struct Eval {
-        q: f64,
-        fit: CombFit,
-        presence: f64,
-        contrast: f64,
-    }
-    let evaluate = |q: f64| -> Option<Eval> {
-        let fit = comb_at(&us, &s, q)?;
-        let total = fit.used + fit.missing;
-        let presence = fit.used as f64 / total.max(1) as f64;
-        // Amplitude half-way between the fitted ticks.
-        let half: Vec<f64> = fit
-            .ticks
-            .iter()
-            .map(|t| {
-                let c = fit.intercept + (t.index as f64 + 0.5) * fit.slope;
-                peak_near(&us, &s, c, fit.slope).map_or(0.0, |(_, a)| a)
-            })
-            .collect();
-        // Mean, absent peaks counted as 0: noise gives about half the
-        // positions a peak as tall as the "ticks".
-        let half = half.iter().sum::<f64>() / half.len().max(1) as f64;
-        let amps: Vec<f64> = fit.ticks.iter().filter(|t| t.used).map(|t| t.amp).collect();
-        let amp = median(&amps);
-        let contrast = if half > 0.0 {
-            amp / half
-        } else {
-            f64::INFINITY
-        };
-        Some(Eval {
-            q: fit.slope,
-            fit,
-            presence,
-            contrast,
+/// Locate the ticks of period `q` and measure how well they stand out.
+fn evaluate_period(us: &[f64], s: &[f64], q: f64) -> Option<Eval> {
+    let fit = comb_at(us, s, q)?;
+    let total = fit.used + fit.missing;
+    let presence = fit.used as f64 / total.max(1) as f64;
+    // Amplitude half-way between the fitted ticks.
+    let half: Vec<f64> = fit
+        .ticks
+        .iter()
+        .map(|t| {
+            let c = fit.intercept + (t.index as f64 + 0.5) * fit.slope;
+            peak_near(us, s, c, fit.slope).map_or(0.0, |(_, a)| a)
         })
+        .collect();
+    // Mean, absent peaks counted as 0: noise gives about half the
+    // positions a peak as tall as the "ticks".
+    let half = half.iter().sum::<f64>() / half.len().max(1) as f64;
+    let amps: Vec<f64> = fit.ticks.iter().filter(|t| t.used).map(|t| t.amp).collect();
+    let amp = median(&amps);
+    let contrast = if half > 0.0 {
+        amp / half
+    } else {
+        f64::INFINITY
     };
-    let evals: Vec<Eval> = cands.iter().filter_map(|&q| evaluate(q)).collect();
-    let regular = |e: &Eval| e.fit.resid_sd < 0.05 * e.q;
-    let passes =
-        |e: &Eval| e.fit.used >= MIN_TICKS && e.presence >= 0.75 && e.contrast >= 3.0 && regular(e);
-    let Some(best) = evals.iter().find(|e| passes(e)) else {
+    Some(Eval {
+        q: fit.slope,
+        fit,
+        presence,
+        contrast,
+    })
+}
+
+/// The smallest passing period (`evals` ascending); an error naming the most promising
+/// candidate if none passes, or the rivals if a smaller period nearly passes.
+fn choose_period<'a>(evals: &'a [Eval], band: &Band) -> Result<&'a Eval, CalibrationError> {
+    let Some(best) = evals.iter().find(|e| e.passes()) else {
         // Nothing passes: report the most promising candidate.
         let near = evals
             .iter()
-            .filter(|e| e.presence >= 0.75 && e.contrast >= 3.0 && regular(e))
+            .filter(|e| e.presence >= MIN_PRESENCE && e.contrast >= MIN_CONTRAST && e.regular())
             .max_by_key(|e| e.fit.used);
         if let Some(e) = near {
             return Err(CalibrationError::Ambiguous {
@@ -1205,98 +1376,114 @@ fn analyse_candidate(
                 candidates: vec![format!("{:.3} px/division", e.q)],
             });
         }
-        return Err(no(format!(
+        return Err(no_scale(format!(
             "no regular row of ticks along {:.1} deg ({} candidate periods tried)",
             norm_angle_180(band.angle_deg),
             evals.len()
         )));
     };
     // A smaller period that nearly passes means faint marks between the ticks.
-    let rivals: Vec<&Eval> = evals
-        .iter()
-        .filter(|e| {
-            e.q < best.q * 0.97
-                && e.fit.used >= MIN_TICKS
-                && e.presence >= 0.6
-                && e.contrast >= 2.0
-                && regular(e)
-        })
-        .collect();
-    if !rivals.is_empty() {
-        let mut c = vec![format!(
-            "{:.3} px/division ({} ticks)",
-            best.q, best.fit.used
-        )];
-        c.extend(rivals.iter().map(|e| {
-            format!(
-                "{:.3} px/division ({} of {} ticks present)",
-                e.q,
-                e.fit.used,
-                e.fit.used + e.fit.missing
-            )
-        }));
-        return Err(CalibrationError::Ambiguous {
-            reason: "marks half-way between the ticks: the period could be a sub-multiple".into(),
-            candidates: c,
-        });
+    let rivals: Vec<&Eval> = evals.iter().filter(|e| e.rivals(best)).collect();
+    if rivals.is_empty() {
+        return Ok(best);
     }
-    // Final tick positions on the profile detrended with a moving mean of
-    // exactly one period: flat between ticks, so the centroids are unbiased
-    // by illumination gradients.
-    let s_box: Vec<f64> = detrend(&prof, best.q).iter().map(|v| sign * v).collect();
-    let fit = match comb_fit(&us, &s_box, best.fit.slope, best.fit.intercept) {
-        Some(f) if f.used >= MIN_TICKS => comb_fit(&us, &s_box, f.slope, f.intercept)
+    let mut c = vec![format!(
+        "{:.3} px/division ({} ticks)",
+        best.q, best.fit.used
+    )];
+    c.extend(rivals.iter().map(|e| {
+        format!(
+            "{:.3} px/division ({} of {} ticks present)",
+            e.q,
+            e.fit.used,
+            e.fit.used + e.fit.missing
+        )
+    }));
+    Err(CalibrationError::Ambiguous {
+        reason: "marks half-way between the ticks: the period could be a sub-multiple".into(),
+        candidates: c,
+    })
+}
+
+/// Final tick positions on the profile detrended with a moving mean of exactly one period:
+/// flat between ticks, so the centroids are unbiased by illumination gradients.
+fn final_fit(sp: &SignedProfile, best: &Eval) -> CombFit {
+    let s_box: Vec<f64> = detrend(&sp.prof, best.q)
+        .iter()
+        .map(|v| sp.sign * v)
+        .collect();
+    match comb_fit(&sp.us, &s_box, best.fit.slope, best.fit.intercept) {
+        Some(f) if f.used >= MIN_TICKS => comb_fit(&sp.us, &s_box, f.slope, f.intercept)
             .filter(|g| g.used >= MIN_TICKS)
             .unwrap_or(f),
         _ => best.fit.clone(),
-    };
-    let tick_amp = {
-        let a: Vec<f64> = fit.ticks.iter().filter(|t| t.used).map(|t| t.amp).collect();
-        median(&a)
-    };
-    // The ticks must be straight lines across the whole band: each tick must
-    // also be found, at the same place, in the band's first and last thirds
-    // (marks seen obliquely, e.g. long ticks of another scale, fail this).
-    if band.v1 - band.v0 >= 6.0 {
-        let third = (band.v1 - band.v0) / 3.0;
-        let part = |va: f64, vb: f64| -> (Vec<f64>, Vec<f64>) {
-            let (u, p) = profile(img, &band, va, vb);
-            let d = if p.len() > 4 {
-                detrend(&p, fit.slope)
-            } else {
-                p
-            };
-            (u, d.iter().map(|v| sign * v).collect())
+    }
+}
+
+/// The ticks must be straight lines across the whole band: each tick must also be found, at
+/// the same place, in the band's first and last thirds (marks seen obliquely, e.g. long ticks
+/// of another scale, fail this).
+fn check_straight_ticks(
+    img: &GrayF32,
+    band: &Band,
+    sign: f64,
+    fit: &CombFit,
+) -> Result<(), CalibrationError> {
+    if band.v1 - band.v0 < MIN_THIRDS_PX {
+        return Ok(());
+    }
+    let third = (band.v1 - band.v0) / 3.0;
+    let part = |va: f64, vb: f64| -> (Vec<f64>, Vec<f64>) {
+        let (u, p) = profile(img, band, va, vb);
+        let d = if p.len() > 4 {
+            detrend(&p, fit.slope)
+        } else {
+            p
         };
-        let (ut, st) = part(band.v0, band.v0 + third);
-        let (ub, sb) = part(band.v1 - third, band.v1);
-        let mut good = 0usize;
-        let mut total = 0usize;
-        for t in fit.ticks.iter().filter(|t| t.used) {
-            total += 1;
-            let ok = |us: &[f64], s: &[f64]| {
-                us.len() > 8
-                    && peak_near(us, s, t.u, fit.slope).is_some_and(|(u, a)| {
-                        a >= 0.4 * t.amp && (u - t.u).abs() < 0.25 * fit.slope
-                    })
-            };
-            if ok(&ut, &st) && ok(&ub, &sb) {
-                good += 1;
-            }
-        }
-        if good * 10 < total * 7 {
-            return Err(no(format!(
-                "pattern at {:.2} px / {:.1} deg is not a row of straight ticks \
-                 ({good} of {total} ticks span the band)",
-                fit.slope,
-                norm_angle_180(band.angle_deg)
-            )));
+        (u, d.iter().map(|v| sign * v).collect())
+    };
+    let (ut, st) = part(band.v0, band.v0 + third);
+    let (ub, sb) = part(band.v1 - third, band.v1);
+    let mut good = 0usize;
+    let mut total = 0usize;
+    for t in fit.ticks.iter().filter(|t| t.used) {
+        total += 1;
+        let ok = |us: &[f64], s: &[f64]| {
+            us.len() > 8
+                && peak_near(us, s, t.u, fit.slope).is_some_and(|(u, a)| {
+                    a >= THIRD_MIN_AMPLITUDE * t.amp
+                        && (u - t.u).abs() < THIRD_MAX_SHIFT_PER_PERIOD * fit.slope
+                })
+        };
+        if ok(&ut, &st) && ok(&ub, &sb) {
+            good += 1;
         }
     }
-    // Sub-multiples: fold the profile at the period over the band and the
-    // slabs beside it; bumps at 1/m of the period mean finer ticks.
-    if let Some((0, ratio)) = folded_submultiple(img, &band, sign, &fit, win, pmin) {
-        return Err(CalibrationError::Ambiguous {
+    if good * 10 < total * MIN_SPANNING_TENTHS {
+        return Err(no_scale(format!(
+            "pattern at {:.2} px / {:.1} deg is not a row of straight ticks \
+             ({good} of {total} ticks span the band)",
+            fit.slope,
+            norm_angle_180(band.angle_deg)
+        )));
+    }
+    Ok(())
+}
+
+/// Sub-multiples: fold the profile at the period over the band and the slabs beside it; bumps
+/// at 1/m of the period mean finer ticks, and a slab darker (brighter) than the ticks without
+/// ticks means unresolved divisions.
+fn check_submultiples(
+    img: &GrayF32,
+    band: &Band,
+    sign: f64,
+    fit: &CombFit,
+    win: usize,
+    pmin: f64,
+) -> Result<(), CalibrationError> {
+    match folded_submultiple(img, band, sign, fit, win, pmin) {
+        None => Ok(()),
+        Some((0, ratio)) => Err(CalibrationError::Ambiguous {
             reason: format!(
                 "the ticks found ({:.3} px apart) run into a band darker/brighter than them \
                  (by {ratio:.1}x their contrast) with no resolved ticks: they may be the long ticks of divisions too fine \
@@ -1308,10 +1495,8 @@ fn analyse_candidate(
                 format!("{:.3} px/division", fit.slope / 5.0),
                 format!("{:.3} px/division", fit.slope / 10.0),
             ],
-        });
-    }
-    if let Some((m, ratio)) = folded_submultiple(img, &band, sign, &fit, win, pmin) {
-        return Err(CalibrationError::Ambiguous {
+        }),
+        Some((m, ratio)) => Err(CalibrationError::Ambiguous {
             reason: format!(
                 "faint marks at 1/{m} of the tick spacing (relative height {ratio:.2}): \
                  the divisions may be finer than the ticks found"
@@ -1320,8 +1505,22 @@ fn analyse_candidate(
                 format!("{:.3} px/division", fit.slope),
                 format!("{:.3} px/division", fit.slope / m as f64),
             ],
-        });
+        }),
     }
+}
+
+/// The result of an accepted fit, and its score among rival scales: ticks used × their median
+/// amplitude.
+fn to_result(
+    fit: &CombFit,
+    band: &Band,
+    polarity: Polarity,
+    opts: &MicrometerOptions,
+) -> (f64, MicrometerResult) {
+    let tick_amp = {
+        let a: Vec<f64> = fit.ticks.iter().filter(|t| t.used).map(|t| t.amp).collect();
+        median(&a)
+    };
     let vc = 0.5 * (band.v0 + band.v1);
     let ticks: Vec<TickMark> = fit
         .ticks
@@ -1335,7 +1534,7 @@ fn analyse_candidate(
         .collect();
     let scale = 1000.0 / opts.division_um;
     let score = fit.used as f64 * tick_amp;
-    Ok((
+    (
         score,
         MicrometerResult {
             px_per_division: fit.slope,
@@ -1349,5 +1548,5 @@ fn analyse_candidate(
             ticks,
             polarity,
         },
-    ))
+    )
 }
