@@ -180,21 +180,30 @@ fn find_candidates(img: &GrayF32) -> Vec<Candidate> {
     out
 }
 
-fn describe_component(
-    img: &GrayF32,
-    members: &[usize],
-    label: &[u32],
-    id: u32,
-    pol: Polarity,
-    global_bg: f64,
-) -> Option<Candidate> {
-    let (w, h) = img.dimensions();
-    let (w, h) = (w as usize, h as usize);
-    let n = members.len();
-    if n < 30 || n > w * h / 8 {
-        return None;
-    }
-    let nf = n as f64;
+/// A component smaller than this (pixels) is noise or a glyph's dot.
+const MIN_COMPONENT_PX: usize = 30;
+/// Shape filters of a bar: thick enough to have a measurable cross profile, long against its
+/// thickness, filling its oriented box, of constant thickness along most of its length.
+const MIN_THICKNESS_PX: f64 = 1.8;
+const MIN_ASPECT: f64 = 4.0;
+const MIN_FILL: f64 = 0.6;
+const MIN_STRAIGHT: f64 = 0.8;
+const MIN_LENGTH_PX: f64 = 10.0;
+/// Least contrast (grey, 0..1) of a bar against the ring around it.
+const MIN_BAR_CONTRAST: f64 = 0.05;
+
+/// Centroid, second moments and bounding box of a component's pixels.
+struct Moments {
+    mean: (f64, f64),
+    sxx: f64,
+    syy: f64,
+    sxy: f64,
+    /// Inclusive pixel bounds (x0, y0, x1, y1).
+    bbox: (usize, usize, usize, usize),
+}
+
+fn moments(members: &[usize], w: usize) -> Moments {
+    let nf = members.len() as f64;
     let (mut mx, mut my) = (0.0, 0.0);
     for &i in members {
         mx += (i % w) as f64;
@@ -216,34 +225,67 @@ fn describe_component(
         syy += dy * dy;
         sxy += dx * dy;
     }
-    if x0 == 0 || y0 == 0 || x1 + 1 >= w || y1 + 1 >= h {
-        return None; // touches the border: its ends cannot be measured
+    Moments {
+        mean: (mx, my),
+        sxx,
+        syy,
+        sxy,
+        bbox: (x0, y0, x1, y1),
     }
-    let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
-    let (ux, uy) = (theta.cos(), theta.sin());
-    let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &i in members {
-        let dx = (i % w) as f64 - mx;
-        let dy = (i / w) as f64 - my;
-        let u = dx * ux + dy * uy;
-        let v = -dx * uy + dy * ux;
-        umin = umin.min(u);
-        umax = umax.max(u);
-        vmin = vmin.min(v);
-        vmax = vmax.max(v);
+}
+
+/// A component's pixels in its own frame: u along the major axis (ux, uy), v across.
+struct OrientedBox {
+    mean: (f64, f64),
+    axis: (f64, f64),
+    umin: f64,
+    umax: f64,
+    vmin: f64,
+    vmax: f64,
+}
+
+impl OrientedBox {
+    fn new(members: &[usize], w: usize, mean: (f64, f64), axis: (f64, f64)) -> OrientedBox {
+        let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for &i in members {
+            let (u, v) = OrientedBox::uv_of(mean, axis, (i % w) as f64, (i / w) as f64);
+            umin = umin.min(u);
+            umax = umax.max(u);
+            vmin = vmin.min(v);
+            vmax = vmax.max(v);
+        }
+        OrientedBox {
+            mean,
+            axis,
+            umin,
+            umax,
+            vmin,
+            vmax,
+        }
     }
-    let length = umax - umin + 1.0;
-    let thick_box = vmax - vmin + 1.0;
-    let fill = nf / (length * thick_box);
-    // Thickness profile along the bar: constant for a rectangle, varying for
-    // blobs and glyphs (robust to the noisy half-covered boundary rows).
+    fn uv_of(mean: (f64, f64), (ux, uy): (f64, f64), x: f64, y: f64) -> (f64, f64) {
+        let dx = x - mean.0;
+        let dy = y - mean.1;
+        (dx * ux + dy * uy, -dx * uy + dy * ux)
+    }
+    fn uv(&self, x: f64, y: f64) -> (f64, f64) {
+        OrientedBox::uv_of(self.mean, self.axis, x, y)
+    }
+    /// Whether (u, v) lies in the box grown by `m` on every side.
+    fn contains(&self, u: f64, v: f64, m: f64) -> bool {
+        u >= self.umin - m && u <= self.umax + m && v >= self.vmin - m && v <= self.vmax + m
+    }
+}
+
+/// The median count of pixels across the bar per unit of length, and the share of the length
+/// within tolerance of it: constant for a rectangle, varying for blobs and glyphs (the median
+/// is robust to the noisy half-covered boundary rows).
+fn thickness_profile(members: &[usize], w: usize, obox: &OrientedBox, length: f64) -> (f64, f64) {
     let nb = (length.ceil() as usize).max(1);
     let mut cols = vec![0usize; nb];
     for &i in members {
-        let dx = (i % w) as f64 - mx;
-        let dy = (i / w) as f64 - my;
-        let u = dx * ux + dy * uy;
-        cols[((u - umin) as usize).min(nb - 1)] += 1;
+        let (u, _) = obox.uv((i % w) as f64, (i / w) as f64);
+        cols[((u - obox.umin) as usize).min(nb - 1)] += 1;
     }
     let cf: Vec<f64> = cols.iter().map(|&c| c as f64).collect();
     let thick = median(&cf);
@@ -253,16 +295,29 @@ fn describe_component(
         .filter(|&&c| (c as f64 - thick).abs() <= tol)
         .count() as f64
         / nb as f64;
-    let aspect = length / thick.max(1.0);
-    if thick < 1.8 || aspect < 4.0 || fill < 0.6 || straight < 0.8 || length < 10.0 {
-        return None;
-    }
-    // Ring background and interior statistics.
-    let m = thick.max(3.0) + 2.0;
-    let xa = (x0 as f64 - m).max(0.0) as usize;
-    let xb = ((x1 as f64 + m) as usize).min(w - 1);
-    let ya = (y0 as f64 - m).max(0.0) as usize;
-    let yb = ((y1 as f64 + m) as usize).min(h - 1);
+    (thick, straight)
+}
+
+/// The median of the ring of pixels around the component (outside its box grown by one pixel,
+/// inside the box grown by `thick` + 2, at least 5), or `global_bg` if the ring is nearly
+/// empty.
+fn ring_background(
+    img: &GrayF32,
+    label: &[u32],
+    id: u32,
+    m: &Moments,
+    obox: &OrientedBox,
+    thick: f64,
+    global_bg: f64,
+) -> f64 {
+    let (w, h) = img.dimensions();
+    let (w, h) = (w as usize, h as usize);
+    let (x0, y0, x1, y1) = m.bbox;
+    let grow = thick.max(3.0) + 2.0;
+    let xa = (x0 as f64 - grow).max(0.0) as usize;
+    let xb = ((x1 as f64 + grow) as usize).min(w - 1);
+    let ya = (y0 as f64 - grow).max(0.0) as usize;
+    let yb = ((y1 as f64 + grow) as usize).min(h - 1);
     let data = img.as_raw();
     let mut ring = Vec::new();
     for y in ya..=yb {
@@ -271,47 +326,88 @@ fn describe_component(
             if label[i] == id {
                 continue;
             }
-            let dx = x as f64 - mx;
-            let dy = y as f64 - my;
-            let u = dx * ux + dy * uy;
-            let v = -dx * uy + dy * ux;
-            if u >= umin - m && u <= umax + m && v >= vmin - m && v <= vmax + m {
-                let inner =
-                    u >= umin - 1.0 && u <= umax + 1.0 && v >= vmin - 1.0 && v <= vmax + 1.0;
-                if !inner {
-                    ring.push(data[i] as f64);
-                }
+            let (u, v) = obox.uv(x as f64, y as f64);
+            if obox.contains(u, v, grow) && !obox.contains(u, v, 1.0) {
+                ring.push(data[i] as f64);
             }
         }
     }
-    let bg = if ring.len() >= 8 {
+    if ring.len() >= 8 {
         median(&ring)
     } else {
         global_bg
-    };
-    let vals: Vec<f64> = members.iter().map(|&i| data[i] as f64).collect();
-    let mean_in = vals.iter().sum::<f64>() / nf;
-    let sd_in = (vals.iter().map(|v| (v - mean_in).powi(2)).sum::<f64>() / nf).sqrt();
-    let contrast = (mean_in - bg).abs();
-    if contrast < 0.05 {
-        return None;
     }
-    let cv = sd_in / contrast;
-    let ang = norm_angle_180(theta.to_degrees());
+}
+
+/// How much a component looks like a scale bar: contrast, straightness, aspect (to 40), length,
+/// axis alignment (bars are drawn horizontal or vertical) and uniformity (`cv`, the interior's
+/// SD over the contrast).
+fn bar_score(contrast: f64, straight: f64, aspect: f64, length: f64, ang: f64, cv: f64) -> f64 {
     let off_axis = ang.min((ang - 90.0).abs()).min(180.0 - ang);
     let axis_factor = if off_axis < 3.0 {
         1.0
     } else {
         (1.0 - off_axis / 90.0).max(0.3)
     };
-    let score = contrast
+    contrast
         * straight.powi(2)
         * aspect.min(40.0).sqrt()
         * length.powf(0.75)
         * axis_factor
-        * (1.0 / (1.0 + 4.0 * cv));
-    let cu = 0.5 * (umin + umax);
-    let cvv = 0.5 * (vmin + vmax);
+        * (1.0 / (1.0 + 4.0 * cv))
+}
+
+fn describe_component(
+    img: &GrayF32,
+    members: &[usize],
+    label: &[u32],
+    id: u32,
+    pol: Polarity,
+    global_bg: f64,
+) -> Option<Candidate> {
+    let (w, h) = img.dimensions();
+    let (w, h) = (w as usize, h as usize);
+    let n = members.len();
+    if n < MIN_COMPONENT_PX || n > w * h / 8 {
+        return None;
+    }
+    let nf = n as f64;
+    let m = moments(members, w);
+    let (x0, y0, x1, y1) = m.bbox;
+    if x0 == 0 || y0 == 0 || x1 + 1 >= w || y1 + 1 >= h {
+        return None; // touches the border: its ends cannot be measured
+    }
+    let theta = 0.5 * (2.0 * m.sxy).atan2(m.sxx - m.syy);
+    let (ux, uy) = (theta.cos(), theta.sin());
+    let obox = OrientedBox::new(members, w, m.mean, (ux, uy));
+    let length = obox.umax - obox.umin + 1.0;
+    let thick_box = obox.vmax - obox.vmin + 1.0;
+    let fill = nf / (length * thick_box);
+    let (thick, straight) = thickness_profile(members, w, &obox, length);
+    let aspect = length / thick.max(1.0);
+    if thick < MIN_THICKNESS_PX
+        || aspect < MIN_ASPECT
+        || fill < MIN_FILL
+        || straight < MIN_STRAIGHT
+        || length < MIN_LENGTH_PX
+    {
+        return None;
+    }
+    let bg = ring_background(img, label, id, &m, &obox, thick, global_bg);
+    let data = img.as_raw();
+    let vals: Vec<f64> = members.iter().map(|&i| data[i] as f64).collect();
+    let mean_in = vals.iter().sum::<f64>() / nf;
+    let sd_in = (vals.iter().map(|v| (v - mean_in).powi(2)).sum::<f64>() / nf).sqrt();
+    let contrast = (mean_in - bg).abs();
+    if contrast < MIN_BAR_CONTRAST {
+        return None;
+    }
+    let cv = sd_in / contrast;
+    let ang = norm_angle_180(theta.to_degrees());
+    let score = bar_score(contrast, straight, aspect, length, ang, cv);
+    let cu = 0.5 * (obox.umin + obox.umax);
+    let cvv = 0.5 * (obox.vmin + obox.vmax);
+    let (mx, my) = m.mean;
     Some(Candidate {
         polarity: pol,
         centre: (mx + cu * ux - cvv * uy, my + cu * uy + cvv * ux),
@@ -323,107 +419,115 @@ fn describe_component(
     })
 }
 
-fn measure(img: &GrayF32, c: &Candidate) -> Option<ScaleBarResult> {
-    let sgn = if c.polarity == Polarity::Bright {
-        1.0
-    } else {
-        -1.0
-    };
-    let mut theta = c.angle_deg.to_radians();
-    let mut centre = c.centre;
-    let half_l = 0.5 * c.length;
-    let half_t = 0.5 * c.thickness;
-    let at = |centre: (f64, f64), theta: f64, u: f64, v: f64| -> f64 {
-        let (ux, uy) = (theta.cos(), theta.sin());
-        bilinear(img, centre.0 + u * ux - v * uy, centre.1 + u * uy + v * ux) as f64
-    };
-    // Interior level along the centre line.
-    let mut inner: Vec<f64> = Vec::new();
-    let span = (half_l - half_t - 2.0).max(1.0);
-    let mut u = -span;
-    while u <= span {
-        inner.push(at(centre, theta, u, 0.0));
-        u += 1.0;
+/// The bar's centre line: a centre and a direction (radians from +x towards +y).
+#[derive(Debug, Clone, Copy)]
+struct Axis {
+    centre: (f64, f64),
+    theta: f64,
+}
+
+impl Axis {
+    /// The image at (u, v) in the bar's frame (u along it).
+    fn at(&self, img: &GrayF32, u: f64, v: f64) -> f64 {
+        let (ux, uy) = (self.theta.cos(), self.theta.sin());
+        bilinear(
+            img,
+            self.centre.0 + u * ux - v * uy,
+            self.centre.1 + u * uy + v * ux,
+        ) as f64
     }
-    let level_in = median(&inner);
-    let contrast = sgn * (level_in - c.bg);
-    if contrast.partial_cmp(&0.02) != Some(std::cmp::Ordering::Greater) {
-        return None;
+    /// Samples along the line at offset `v`, one per pixel over u in [−span, span].
+    fn line(&self, img: &GrayF32, span: f64, v: f64) -> Vec<f64> {
+        let mut out = Vec::new();
+        let mut u = -span;
+        while u <= span {
+            out.push(self.at(img, u, v));
+            u += 1.0;
+        }
+        out
     }
-    // Axis refinement from cross-profile centroids.
-    let cross = |centre: (f64, f64), theta: f64, u: f64| -> (f64, f64) {
+}
+
+/// What the end search knows of the candidate bar.
+struct BarSearch<'a> {
+    img: &'a GrayF32,
+    /// +1 for a bright bar, −1 for a dark one.
+    sgn: f64,
+    bg: f64,
+    half_l: f64,
+    half_t: f64,
+    /// Half the length of the interior sampled (clear of the ends).
+    span: f64,
+}
+
+impl BarSearch<'_> {
+    /// Centroid offset across the bar at `u`, and the width (px) of the cross profile at
+    /// the interior's `contrast`.
+    fn cross(&self, axis: &Axis, u: f64, contrast: f64) -> (f64, f64) {
         let mut sw = 0.0;
         let mut swv = 0.0;
-        let reach = half_t + 3.0;
+        let reach = self.half_t + 3.0;
         let step = 0.25;
         let k = (reach / step).ceil() as i64;
         for j in -k..=k {
             let v = j as f64 * step;
-            let wv = (sgn * (at(centre, theta, u, v) - c.bg)).max(0.0);
+            let wv = (self.sgn * (axis.at(self.img, u, v) - self.bg)).max(0.0);
             sw += wv;
             swv += wv * v;
         }
         (if sw > 0.0 { swv / sw } else { 0.0 }, sw * step / contrast)
-    };
-    let mut thickness = c.thickness;
-    for _ in 0..2 {
-        let mut pts = Vec::new();
-        let mut widths = Vec::new();
-        let nseg = 24;
-        for k in 0..=nseg {
-            let u = -span + 2.0 * span * k as f64 / nseg as f64;
-            let (vc, wdt) = cross(centre, theta, u);
-            pts.push((u, vc));
-            widths.push(wdt);
-        }
-        thickness = median(&widths);
-        let n = pts.len() as f64;
-        let mu = pts.iter().map(|p| p.0).sum::<f64>() / n;
-        let mv = pts.iter().map(|p| p.1).sum::<f64>() / n;
-        let suu: f64 = pts.iter().map(|p| (p.0 - mu).powi(2)).sum();
-        let suv: f64 = pts.iter().map(|p| (p.0 - mu) * (p.1 - mv)).sum();
-        if suu <= 0.0 {
-            break;
-        }
-        let b = suv / suu;
-        let a = mv - b * mu;
-        let (ux, uy) = (theta.cos(), theta.sin());
-        centre = (centre.0 - a * uy, centre.1 + a * ux);
-        theta += b.atan();
     }
-    // End crossings on each line across the thickness.
-    let nlines = ((thickness - 1.0).floor().max(0.0) as i64).max(0);
-    let mut vs: Vec<f64> = Vec::new();
-    if nlines <= 1 {
-        vs.push(0.0);
-    } else {
-        let hw = 0.5 * (thickness - 1.5).max(0.0);
-        for j in 0..nlines {
-            vs.push(-hw + 2.0 * hw * j as f64 / (nlines - 1) as f64);
+
+    /// Refit the centre line to the centroids of 25 cross profiles, twice; returns the
+    /// refined axis and the median width of the cross profiles (the bar's thickness).
+    fn refine_axis(&self, mut axis: Axis, contrast: f64, thickness: f64) -> (Axis, f64) {
+        let mut thickness = thickness;
+        for _ in 0..2 {
+            let mut pts = Vec::new();
+            let mut widths = Vec::new();
+            let nseg = 24;
+            for k in 0..=nseg {
+                let u = -self.span + 2.0 * self.span * k as f64 / nseg as f64;
+                let (vc, wdt) = self.cross(&axis, u, contrast);
+                pts.push((u, vc));
+                widths.push(wdt);
+            }
+            thickness = median(&widths);
+            let n = pts.len() as f64;
+            let mu = pts.iter().map(|p| p.0).sum::<f64>() / n;
+            let mv = pts.iter().map(|p| p.1).sum::<f64>() / n;
+            let suu: f64 = pts.iter().map(|p| (p.0 - mu).powi(2)).sum();
+            let suv: f64 = pts.iter().map(|p| (p.0 - mu) * (p.1 - mv)).sum();
+            if suu <= 0.0 {
+                break;
+            }
+            let b = suv / suu;
+            let a = mv - b * mu;
+            let (ux, uy) = (axis.theta.cos(), axis.theta.sin());
+            axis.centre = (axis.centre.0 - a * uy, axis.centre.1 + a * ux);
+            axis.theta += b.atan();
         }
+        (axis, thickness)
     }
-    let crossing = |v: f64, dir: f64| -> Option<f64> {
+
+    /// Where the line at offset `v` crosses half-way between its plateau and the background,
+    /// walking outward in direction `dir` (±1) from inside the bar; u of the crossing.
+    fn end_crossing(&self, axis: &Axis, v: f64, dir: f64) -> Option<f64> {
         // Plateau level of this line (lower near the bar's edges when blurred).
-        let mut line: Vec<f64> = Vec::new();
-        let mut u = -span;
-        while u <= span {
-            line.push(at(centre, theta, u, v));
-            u += 1.0;
-        }
-        let half = 0.5 * (median(&line) + c.bg);
-        // Walk outward from inside the bar.
+        let line = axis.line(self.img, self.span, v);
+        let half = 0.5 * (median(&line) + self.bg);
         let step = 0.25;
-        let start = half_l - half_t.max(2.0) - 2.0;
+        let start = self.half_l - self.half_t.max(2.0) - 2.0;
         let mut u = start.max(0.0);
-        let mut prev = at(centre, theta, dir * u, v);
-        if sgn * (prev - half) <= 0.0 {
+        let mut prev = axis.at(self.img, dir * u, v);
+        if self.sgn * (prev - half) <= 0.0 {
             return None;
         }
-        let limit = half_l + 8.0 + half_t;
+        let limit = self.half_l + 8.0 + self.half_t;
         while u < limit {
             let un = u + step;
-            let cur = at(centre, theta, dir * un, v);
-            if sgn * (cur - half) <= 0.0 {
+            let cur = axis.at(self.img, dir * un, v);
+            if self.sgn * (cur - half) <= 0.0 {
                 let f = (prev - half) / (prev - cur);
                 return Some(dir * (u + f * step));
             }
@@ -431,39 +535,86 @@ fn measure(img: &GrayF32, c: &Candidate) -> Option<ScaleBarResult> {
             u = un;
         }
         None
+    }
+}
+
+/// Offsets across the bar of the lines its ends are searched on: one per pixel of thickness
+/// clear of the blurred edges, or the centre line alone for a thin bar.
+fn line_offsets(thickness: f64) -> Vec<f64> {
+    let nlines = ((thickness - 1.0).floor().max(0.0) as i64).max(0);
+    if nlines <= 1 {
+        return vec![0.0];
+    }
+    let hw = 0.5 * (thickness - 1.5).max(0.0);
+    (0..nlines)
+        .map(|j| -hw + 2.0 * hw * j as f64 / (nlines - 1) as f64)
+        .collect()
+}
+
+/// Mean and standard error of the end positions; the error is at least 0.05 px (one end line
+/// alone, or identical crossings, says nothing of the scatter).
+fn mean_and_se(x: &[f64]) -> (f64, f64) {
+    let n = x.len() as f64;
+    let m = x.iter().sum::<f64>() / n;
+    let var = if x.len() > 1 {
+        x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
     };
+    (m, (var / n).sqrt().max(0.05))
+}
+
+/// Least interior contrast (grey, 0..1) of the bar against its background.
+const MIN_INTERIOR_CONTRAST: f64 = 0.02;
+
+fn measure(img: &GrayF32, c: &Candidate) -> Option<ScaleBarResult> {
+    let half_l = 0.5 * c.length;
+    let half_t = 0.5 * c.thickness;
+    let search = BarSearch {
+        img,
+        sgn: if c.polarity == Polarity::Bright {
+            1.0
+        } else {
+            -1.0
+        },
+        bg: c.bg,
+        half_l,
+        half_t,
+        span: (half_l - half_t - 2.0).max(1.0),
+    };
+    let axis = Axis {
+        centre: c.centre,
+        theta: c.angle_deg.to_radians(),
+    };
+    // Interior level along the centre line.
+    let level_in = median(&axis.line(img, search.span, 0.0));
+    let contrast = search.sgn * (level_in - c.bg);
+    if contrast.partial_cmp(&MIN_INTERIOR_CONTRAST) != Some(std::cmp::Ordering::Greater) {
+        return None;
+    }
+    let (axis, thickness) = search.refine_axis(axis, contrast, c.thickness);
     let mut left = Vec::new();
     let mut right = Vec::new();
-    for &v in &vs {
-        if let Some(r) = crossing(v, 1.0) {
+    for v in line_offsets(thickness) {
+        if let Some(r) = search.end_crossing(&axis, v, 1.0) {
             right.push(r);
         }
-        if let Some(l) = crossing(v, -1.0) {
+        if let Some(l) = search.end_crossing(&axis, v, -1.0) {
             left.push(l);
         }
     }
     if left.is_empty() || right.is_empty() {
         return None;
     }
-    let stats = |x: &[f64]| -> (f64, f64) {
-        let n = x.len() as f64;
-        let m = x.iter().sum::<f64>() / n;
-        let var = if x.len() > 1 {
-            x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1.0)
-        } else {
-            0.0
-        };
-        (m, (var / n).sqrt().max(0.05))
-    };
-    let (ul, sl) = stats(&left);
-    let (ur, sr) = stats(&right);
-    let (ux, uy) = (theta.cos(), theta.sin());
-    let p0 = (centre.0 + ul * ux, centre.1 + ul * uy);
-    let p1 = (centre.0 + ur * ux, centre.1 + ur * uy);
+    let (ul, sl) = mean_and_se(&left);
+    let (ur, sr) = mean_and_se(&right);
+    let (ux, uy) = (axis.theta.cos(), axis.theta.sin());
+    let p0 = (axis.centre.0 + ul * ux, axis.centre.1 + ul * uy);
+    let p1 = (axis.centre.0 + ur * ux, axis.centre.1 + ur * uy);
     Some(ScaleBarResult {
         bar_length_px: ur - ul,
         bar_length_se_px: (sl * sl + sr * sr).sqrt(),
-        angle_deg: norm_angle_180(theta.to_degrees()),
+        angle_deg: norm_angle_180(axis.theta.to_degrees()),
         endpoints: (p0, p1),
         thickness_px: thickness,
         polarity: c.polarity,
