@@ -286,25 +286,40 @@ fn text_shapes(rng: &mut Pcg64Mcg, x: f64, y: f64, nchars: usize, size: f64) -> 
     out
 }
 
-/// Render a synthetic micrometer photo and its exact truth.
-pub fn render_micrometer(seed: u64, opts: &SlideOptions) -> (image::GrayImage, SlideTruth) {
-    let w = opts.width.max(1) as usize;
-    let h = opts.height.max(1) as usize;
-    let mut rng = Pcg64Mcg::seed_from_u64(seed);
-    let p = opts.px_per_division.max(0.5);
-    let t = opts.angle_deg.to_radians();
-    let (ux, uy) = (t.cos(), t.sin());
-    let (vx, vy) = (-uy, ux);
-    let (cx, cy) = ((w as f64 - 1.0) * 0.5, (h as f64 - 1.0) * 0.5);
+/// Geometry of a rendered scale: the frame's centre, the scale axis u and the tick axis v.
+struct ScaleLayout {
+    w: usize,
+    h: usize,
+    centre: (f64, f64),
+    u: (f64, f64),
+    v: (f64, f64),
+    /// Offset of the band across the axis (px).
+    v_off: f64,
+    /// Length of a plain tick (px); every 5th is 1.5×, every 10th 2×.
+    tick_px: f64,
+}
+
+impl ScaleLayout {
+    /// Whether (x, y) is far enough across the axis from the ticks for clutter.
+    fn clear_of_ticks(&self, x: f64, y: f64) -> bool {
+        let keep_out = self.tick_px + 15.0;
+        ((x - self.centre.0) * self.v.0 + (y - self.centre.1) * self.v.1 - self.v_off).abs()
+            > keep_out
+    }
+}
+
+/// Rasterise the ticks into coverage; returns how many tick centres are inside the frame.
+fn render_ticks(cov: &mut [f32], lay: &ScaleLayout, opts: &SlideOptions, p: f64) -> usize {
+    let (w, h) = (lay.w, lay.h);
+    let (cx, cy) = lay.centre;
+    let ((ux, uy), (vx, vy)) = (lay.u, lay.v);
     let d = opts.divisions.max(1) as i64;
     let len = d as f64 * p;
     let ext = extent_along(w as u32, h as u32, ux, uy);
     let vf = opts.visible_fraction.clamp(0.01, 1.0);
     let u_start = if vf < 1.0 { ext - vf * len } else { -0.5 * len };
-    // Small random offset of the band across the axis.
-    let v_off = rng.random_range(-0.1..0.1) * extent_along(w as u32, h as u32, vx, vy);
-    let hs = (6.0 * p).clamp(25.0, 0.3 * w.min(h) as f64);
     let half_w = 0.5 * (opts.tick_width_frac.clamp(0.05, 0.6) * p).max(1.0);
+    let hs = lay.tick_px;
     let tick_len = |n: i64| -> f64 {
         if n % 10 == 0 {
             2.0 * hs
@@ -314,12 +329,11 @@ pub fn render_micrometer(seed: u64, opts: &SlideOptions) -> (image::GrayImage, S
             hs
         }
     };
-    let mut cov = vec![0f32; w * h];
     let mut in_frame = 0usize;
     for n in 0..=d {
         let u = u_start + n as f64 * p;
-        let tcx = cx + u * ux + v_off * vx;
-        let tcy = cy + u * uy + v_off * vy;
+        let tcx = cx + u * ux + lay.v_off * vx;
+        let tcy = cy + u * uy + lay.v_off * vy;
         if tcx >= 0.0 && tcy >= 0.0 && tcx <= (w - 1) as f64 && tcy <= (h - 1) as f64 {
             in_frame += 1;
         }
@@ -331,62 +345,71 @@ pub fn render_micrometer(seed: u64, opts: &SlideOptions) -> (image::GrayImage, S
             hl: 0.5 * tick_len(n),
             hw: half_w,
         };
-        rasterize(&mut cov, w, h, &shape);
+        rasterize(cov, w, h, &shape);
     }
-    let mut clutter_cov = vec![0f32; w * h];
-    if opts.clutter {
-        let keep_out = hs + 15.0;
-        let far = |x: f64, y: f64| ((x - cx) * vx + (y - cy) * vy - v_off).abs() > keep_out;
-        // Text lines.
-        for _ in 0..4 {
-            for _try in 0..40 {
-                let size = rng.random_range(12.0..22.0);
-                let nch = rng.random_range(4..12usize);
-                let x = rng.random_range(5.0..(w as f64 * 0.7).max(6.0));
-                let y = rng.random_range(5.0..(h as f64 - size - 5.0).max(6.0));
-                let x1 = x + nch as f64 * size * 0.75;
-                if far(x, y) && far(x1, y) && far(x, y + size) && far(x1, y + size) {
-                    for s in text_shapes(&mut rng, x, y, nch, size) {
-                        rasterize(&mut clutter_cov, w, h, &s);
-                    }
-                    break;
-                }
-            }
-        }
-        // Filled annotation bar.
+    in_frame
+}
+
+/// Text lines, a filled annotation bar (both clear of the ticks) and dust anywhere.
+fn render_clutter(rng: &mut Pcg64Mcg, lay: &ScaleLayout) -> Vec<f32> {
+    let (w, h) = (lay.w, lay.h);
+    let mut cov = vec![0f32; w * h];
+    let far = |x: f64, y: f64| lay.clear_of_ticks(x, y);
+    for _ in 0..4 {
         for _try in 0..40 {
-            let bw = rng.random_range(80.0..200.0);
-            let bh = rng.random_range(12.0..30.0);
-            let x = rng.random_range(5.0..(w as f64 - bw - 5.0).max(6.0));
-            let y = rng.random_range(5.0..(h as f64 - bh - 5.0).max(6.0));
-            if far(x, y) && far(x + bw, y) && far(x, y + bh) && far(x + bw, y + bh) {
-                rasterize(
-                    &mut clutter_cov,
-                    w,
-                    h,
-                    &Shape::Rect {
-                        cx: x + bw * 0.5,
-                        cy: y + bh * 0.5,
-                        ux: 1.0,
-                        uy: 0.0,
-                        hl: bw * 0.5,
-                        hw: bh * 0.5,
-                    },
-                );
+            let size = rng.random_range(12.0..22.0);
+            let nch = rng.random_range(4..12usize);
+            let x = rng.random_range(5.0..(w as f64 * 0.7).max(6.0));
+            let y = rng.random_range(5.0..(h as f64 - size - 5.0).max(6.0));
+            let x1 = x + nch as f64 * size * 0.75;
+            if far(x, y) && far(x1, y) && far(x, y + size) && far(x1, y + size) {
+                for s in text_shapes(rng, x, y, nch, size) {
+                    rasterize(&mut cov, w, h, &s);
+                }
                 break;
             }
         }
-        // Dust, anywhere.
-        for _ in 0..rng.random_range(3..10) {
-            let s = Shape::Disc {
-                cx: rng.random_range(0.0..w as f64),
-                cy: rng.random_range(0.0..h as f64),
-                r: rng.random_range(1.5..6.0),
+    }
+    for _try in 0..40 {
+        let bw = rng.random_range(80.0..200.0);
+        let bh = rng.random_range(12.0..30.0);
+        let x = rng.random_range(5.0..(w as f64 - bw - 5.0).max(6.0));
+        let y = rng.random_range(5.0..(h as f64 - bh - 5.0).max(6.0));
+        if far(x, y) && far(x + bw, y) && far(x, y + bh) && far(x + bw, y + bh) {
+            let bar = Shape::Rect {
+                cx: x + bw * 0.5,
+                cy: y + bh * 0.5,
+                ux: 1.0,
+                uy: 0.0,
+                hl: bw * 0.5,
+                hw: bh * 0.5,
             };
-            rasterize(&mut clutter_cov, w, h, &s);
+            rasterize(&mut cov, w, h, &bar);
+            break;
         }
     }
-    // Compose with illumination.
+    for _ in 0..rng.random_range(3..10) {
+        let s = Shape::Disc {
+            cx: rng.random_range(0.0..w as f64),
+            cy: rng.random_range(0.0..h as f64),
+            r: rng.random_range(1.5..6.0),
+        };
+        rasterize(&mut cov, w, h, &s);
+    }
+    cov
+}
+
+/// Grey levels (0..1) from the tick and clutter coverage under a tilted, vignetted
+/// illumination.
+fn compose_slide(
+    rng: &mut Pcg64Mcg,
+    lay: &ScaleLayout,
+    opts: &SlideOptions,
+    cov: &[f32],
+    clutter_cov: &[f32],
+) -> Vec<f32> {
+    let (w, h) = (lay.w, lay.h);
+    let (cx, cy) = lay.centre;
     let ill = opts.illumination.clamp(0.0, 0.9);
     let ga: f64 = rng.random_range(0.0..std::f64::consts::TAU);
     let contrast = rng.random_range(0.6..0.9);
@@ -409,13 +432,56 @@ pub fn render_micrometer(seed: u64, opts: &SlideOptions) -> (image::GrayImage, S
             img[i] = v as f32;
         }
     }
-    let mut img = gaussian_blur(&img, w, h, opts.blur_sigma_px, RENDER_RADIUS_SIGMAS);
+    img
+}
+
+/// Blur with σ = `blur_sigma_px`, add Gaussian noise, quantise to 8 bits.
+fn finish_frame(
+    rng: &mut Pcg64Mcg,
+    img: &[f32],
+    w: usize,
+    h: usize,
+    blur_sigma_px: f64,
+    noise_sigma: f64,
+) -> image::GrayImage {
+    let mut img = gaussian_blur(img, w, h, blur_sigma_px, RENDER_RADIUS_SIGMAS);
     for v in img.iter_mut() {
-        *v += (opts.noise_sigma * gauss(&mut rng)) as f32;
+        *v += (noise_sigma * gauss(rng)) as f32;
     }
-    let out = image::GrayImage::from_fn(w as u32, h as u32, |x, y| {
+    image::GrayImage::from_fn(w as u32, h as u32, |x, y| {
         image::Luma([(img[y as usize * w + x as usize].clamp(0.0, 1.0) * 255.0).round() as u8])
-    });
+    })
+}
+
+/// Render a synthetic micrometer photo and its exact truth.
+pub fn render_micrometer(seed: u64, opts: &SlideOptions) -> (image::GrayImage, SlideTruth) {
+    let w = opts.width.max(1) as usize;
+    let h = opts.height.max(1) as usize;
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    let p = opts.px_per_division.max(0.5);
+    let t = opts.angle_deg.to_radians();
+    let (ux, uy) = (t.cos(), t.sin());
+    let (vx, vy) = (-uy, ux);
+    // Small random offset of the band across the axis.
+    let v_off = rng.random_range(-0.1..0.1) * extent_along(w as u32, h as u32, vx, vy);
+    let lay = ScaleLayout {
+        w,
+        h,
+        centre: ((w as f64 - 1.0) * 0.5, (h as f64 - 1.0) * 0.5),
+        u: (ux, uy),
+        v: (vx, vy),
+        v_off,
+        tick_px: (6.0 * p).clamp(25.0, 0.3 * w.min(h) as f64),
+    };
+    let mut cov = vec![0f32; w * h];
+    let in_frame = render_ticks(&mut cov, &lay, opts, p);
+    let clutter_cov = if opts.clutter {
+        render_clutter(&mut rng, &lay)
+    } else {
+        vec![0f32; w * h]
+    };
+    let img = compose_slide(&mut rng, &lay, opts, &cov, &clutter_cov);
+    let out = finish_frame(&mut rng, &img, w, h, opts.blur_sigma_px, opts.noise_sigma);
     let truth = SlideTruth {
         px_per_mm: p * 1000.0 / opts.division_um,
         px_per_division: p,
@@ -492,13 +558,7 @@ pub fn render_scale_bar_frame(
         };
         img[i] = v as f32;
     }
-    let mut img = gaussian_blur(&img, w, h, 0.7, RENDER_RADIUS_SIGMAS);
-    for v in img.iter_mut() {
-        *v += (0.01 * gauss(&mut rng)) as f32;
-    }
-    let out = image::GrayImage::from_fn(w as u32, h as u32, |x, y| {
-        image::Luma([(img[y as usize * w + x as usize].clamp(0.0, 1.0) * 255.0).round() as u8])
-    });
+    let out = finish_frame(&mut rng, &img, w, h, 0.7, 0.01);
     let hl = 0.5 * bar_length_px;
     (
         out,
