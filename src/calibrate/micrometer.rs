@@ -35,7 +35,7 @@
 
 use super::{norm_angle_180, CalibrationError, GrayF32, Polarity, TickMark};
 use crate::imageops::bilinear;
-use crate::stats::{median, running_upper_median};
+use crate::stats::{median, running_upper_median, select_rank};
 use rustfft::{num_complex::Complex, FftPlanner};
 
 /// Options for [`measure_micrometer`].
@@ -319,144 +319,194 @@ struct SpectralPeak {
     power: f64,
 }
 
+/// The most spectral peaks kept, one per direction.
+const MAX_DIRECTIONS: usize = 6;
+/// Peaks weaker than this share of the strongest are noise or clutter.
+const MIN_PEAK_POWER: f64 = 0.02;
+/// A harmonic of a direction's peak counts if at least this share of its power...
+const MIN_HARMONIC_POWER: f64 = 0.03;
+/// ... within this angle (degrees) of it, and within this relative distance of an integer
+/// multiple of its frequency.
+const HARMONIC_DEG: f64 = 3.0;
+const HARMONIC_TOLERANCE: f64 = 0.06;
+
+/// The 2-D power spectrum of a Hann-windowed image, stored transposed (index [x·h + y]).
+struct PowerSpectrum {
+    t: Vec<Complex<f32>>,
+    w: usize,
+    h: usize,
+}
+
+impl PowerSpectrum {
+    fn new(img: &GrayF32, mean: f32) -> PowerSpectrum {
+        let (w, h) = img.dimensions();
+        let (w, h) = (w as usize, h as usize);
+        let data = img.as_raw();
+        let mut buf: Vec<Complex<f32>> = Vec::with_capacity(w * h);
+        let hann = |n: usize| -> Vec<f32> {
+            (0..n)
+                .map(|i| {
+                    0.5 - 0.5 * (2.0 * std::f32::consts::PI * (i as f32 + 0.5) / n as f32).cos()
+                })
+                .collect()
+        };
+        let (hx, hy) = (hann(w), hann(h));
+        for y in 0..h {
+            for x in 0..w {
+                buf.push(Complex::new((data[y * w + x] - mean) * hx[x] * hy[y], 0.0));
+            }
+        }
+        let mut planner = FftPlanner::<f32>::new();
+        let fr = planner.plan_fft_forward(w);
+        for row in buf.chunks_exact_mut(w) {
+            fr.process(row);
+        }
+        // Columns: transpose, transform, keep transposed.
+        let mut t = vec![Complex::new(0.0f32, 0.0); w * h];
+        for y in 0..h {
+            for x in 0..w {
+                t[x * h + y] = buf[y * w + x];
+            }
+        }
+        drop(buf);
+        let fc = planner.plan_fft_forward(h);
+        for col in t.chunks_exact_mut(h) {
+            fc.process(col);
+        }
+        PowerSpectrum { t, w, h }
+    }
+
+    /// Power at frequency (kx, ky), periodic in both.
+    fn at(&self, kx: i64, ky: i64) -> f64 {
+        let x = kx.rem_euclid(self.w as i64) as usize;
+        let y = ky.rem_euclid(self.h as i64) as usize;
+        self.t[x * self.h + y].norm_sqr() as f64
+    }
+
+    fn is_local_max(&self, kx: i64, ky: i64, p0: f64) -> bool {
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                if (dx != 0 || dy != 0) && self.at(kx + dx, ky + dy) > p0 {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// Local maxima in the annulus of frequencies 1/pmax..1/pmin (±5 %), over the half-plane,
+    /// with parabolic sub-bin refinement.
+    fn local_maxima(&self, pmin: f64, pmax: f64) -> Vec<SpectralPeak> {
+        let (w, h) = (self.w, self.h);
+        let fmin = 1.0 / pmax;
+        let fmax = 1.0 / pmin;
+        let mut cands: Vec<SpectralPeak> = Vec::new();
+        let kxmax = (w / 2) as i64;
+        let kymax = (h / 2) as i64;
+        for ky in 0..=kymax {
+            for kx in -kxmax + 1..=kxmax {
+                if ky == 0 && kx <= 0 {
+                    continue;
+                }
+                let fx = kx as f64 / w as f64;
+                let fy = ky as f64 / h as f64;
+                let r = (fx * fx + fy * fy).sqrt();
+                if r < fmin * 0.95 || r > fmax * 1.05 {
+                    continue;
+                }
+                let p0 = self.at(kx, ky);
+                if p0 <= 0.0 || !self.is_local_max(kx, ky, p0) {
+                    continue;
+                }
+                let ox = parabolic_offset(self.at(kx - 1, ky), p0, self.at(kx + 1, ky));
+                let oy = parabolic_offset(self.at(kx, ky - 1), p0, self.at(kx, ky + 1));
+                let fx = (kx as f64 + ox) / w as f64;
+                let fy = (ky as f64 + oy) / h as f64;
+                let r = (fx * fx + fy * fy).sqrt();
+                if r <= 0.0 {
+                    continue;
+                }
+                cands.push(SpectralPeak {
+                    angle_deg: norm_angle_180(fy.atan2(fx).to_degrees()),
+                    period: 1.0 / r,
+                    alt_period: 1.0 / r,
+                    // Whitened (x f^2): edges of large objects have 1/f^2 spectra.
+                    power: p0 * r * r,
+                });
+            }
+        }
+        cands
+    }
+}
+
+/// Offset (bins, within ±0.5) of the vertex of the parabola through three samples around a
+/// maximum `c`; 0 if they do not curve down.
+fn parabolic_offset(m: f64, c: f64, p: f64) -> f64 {
+    let d = m - 2.0 * c + p;
+    if d < 0.0 {
+        (0.5 * (m - p) / d).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    }
+}
+
 /// Strongest local maxima of the power spectrum in the annulus of allowed
 /// periods, one per direction (harmonics along the same direction merged).
 fn spectral_peaks(img: &GrayF32, mean: f32, pmin: f64, pmax: f64) -> Vec<SpectralPeak> {
-    let (w, h) = img.dimensions();
-    let (w, h) = (w as usize, h as usize);
-    let data = img.as_raw();
-    let mut buf: Vec<Complex<f32>> = Vec::with_capacity(w * h);
-    let hx: Vec<f32> = (0..w)
-        .map(|i| 0.5 - 0.5 * (2.0 * std::f32::consts::PI * (i as f32 + 0.5) / w as f32).cos())
-        .collect();
-    let hy: Vec<f32> = (0..h)
-        .map(|i| 0.5 - 0.5 * (2.0 * std::f32::consts::PI * (i as f32 + 0.5) / h as f32).cos())
-        .collect();
-    for y in 0..h {
-        for x in 0..w {
-            buf.push(Complex::new((data[y * w + x] - mean) * hx[x] * hy[y], 0.0));
-        }
-    }
-    let mut planner = FftPlanner::<f32>::new();
-    let fr = planner.plan_fft_forward(w);
-    for row in buf.chunks_exact_mut(w) {
-        fr.process(row);
-    }
-    // Columns: transpose, transform, keep transposed (index [x*h + y]).
-    let mut t = vec![Complex::new(0.0f32, 0.0); w * h];
-    for y in 0..h {
-        for x in 0..w {
-            t[x * h + y] = buf[y * w + x];
-        }
-    }
-    drop(buf);
-    let fc = planner.plan_fft_forward(h);
-    for col in t.chunks_exact_mut(h) {
-        fc.process(col);
-    }
-    let pw = |kx: i64, ky: i64| -> f64 {
-        let x = kx.rem_euclid(w as i64) as usize;
-        let y = ky.rem_euclid(h as i64) as usize;
-        t[x * h + y].norm_sqr() as f64
-    };
-    let fmin = 1.0 / pmax;
-    let fmax = 1.0 / pmin;
-    let mut cands: Vec<SpectralPeak> = Vec::new();
-    let kxmax = (w / 2) as i64;
-    let kymax = (h / 2) as i64;
-    for ky in 0..=kymax {
-        for kx in -kxmax + 1..=kxmax {
-            if ky == 0 && kx <= 0 {
-                continue;
-            }
-            let fx = kx as f64 / w as f64;
-            let fy = ky as f64 / h as f64;
-            let r = (fx * fx + fy * fy).sqrt();
-            if r < fmin * 0.95 || r > fmax * 1.05 {
-                continue;
-            }
-            let p0 = pw(kx, ky);
-            if p0 <= 0.0 {
-                continue;
-            }
-            let mut is_max = true;
-            'n: for dy in -1..=1 {
-                for dx in -1..=1 {
-                    if (dx != 0 || dy != 0) && pw(kx + dx, ky + dy) > p0 {
-                        is_max = false;
-                        break 'n;
-                    }
-                }
-            }
-            if !is_max {
-                continue;
-            }
-            // Parabolic sub-bin refinement.
-            let sub = |m: f64, c: f64, p: f64| {
-                let d = m - 2.0 * c + p;
-                if d < 0.0 {
-                    (0.5 * (m - p) / d).clamp(-0.5, 0.5)
-                } else {
-                    0.0
-                }
-            };
-            let ox = sub(pw(kx - 1, ky), p0, pw(kx + 1, ky));
-            let oy = sub(pw(kx, ky - 1), p0, pw(kx, ky + 1));
-            let fx = (kx as f64 + ox) / w as f64;
-            let fy = (ky as f64 + oy) / h as f64;
-            let r = (fx * fx + fy * fy).sqrt();
-            if r <= 0.0 {
-                continue;
-            }
-            cands.push(SpectralPeak {
-                angle_deg: norm_angle_180(fy.atan2(fx).to_degrees()),
-                period: 1.0 / r,
-                alt_period: 1.0 / r,
-                // Whitened (x f^2): edges of large objects have 1/f^2 spectra.
-                power: p0 * r * r,
-            });
-        }
-    }
+    let mut cands = PowerSpectrum::new(img, mean).local_maxima(pmin, pmax);
     cands.sort_by(|a, b| b.power.total_cmp(&a.power));
+    let mut out = strongest_per_direction(&cands);
+    set_alt_periods(&mut out, &cands);
+    out
+}
+
+/// The strongest peak of each direction (`cands` by falling power), at most
+/// [`MAX_DIRECTIONS`], none weaker than [`MIN_PEAK_POWER`] of the first.
+fn strongest_per_direction(cands: &[SpectralPeak]) -> Vec<SpectralPeak> {
     let mut out: Vec<SpectralPeak> = Vec::new();
     for c in cands.iter().copied() {
-        if out.len() >= 6 {
+        if out.len() >= MAX_DIRECTIONS {
             break;
         }
         if out
             .first()
-            .is_some_and(|first| c.power < 0.02 * first.power)
+            .is_some_and(|first| c.power < MIN_PEAK_POWER * first.power)
         {
             break;
         }
         if out
             .iter()
-            .any(|o| angle_diff(o.angle_deg, c.angle_deg) < 4.0)
+            .any(|o| angle_diff(o.angle_deg, c.angle_deg) < SAME_DIRECTION_DEG)
         {
             continue;
         }
         out.push(c);
     }
-    // The strongest peak of a direction may be a sub-harmonic (long ticks
-    // every 5 or 10 divisions): locate the band with the highest-frequency
-    // significant multiple of it, which exists only where the ticks are dense.
+    out
+}
+
+/// The strongest peak of a direction may be a sub-harmonic (long ticks every 5 or 10
+/// divisions): give each the highest-frequency significant multiple of it (2× to 12×), which
+/// exists only where the ticks are dense.
+fn set_alt_periods(out: &mut [SpectralPeak], cands: &[SpectralPeak]) {
     for o in out.iter_mut() {
         let f0 = 1.0 / o.period;
         let mut best_f = f0;
-        for c in &cands {
-            if c.power < 0.03 * o.power || angle_diff(c.angle_deg, o.angle_deg) > 3.0 {
+        for c in cands {
+            if c.power < MIN_HARMONIC_POWER * o.power
+                || angle_diff(c.angle_deg, o.angle_deg) > HARMONIC_DEG
+            {
                 continue;
             }
             let f = 1.0 / c.period;
             let r = f / f0;
             let n = r.round();
-            if (2.0..=12.0).contains(&n) && (r / n - 1.0).abs() < 0.06 && f > best_f {
+            if (2.0..=12.0).contains(&n) && (r / n - 1.0).abs() < HARMONIC_TOLERANCE && f > best_f {
                 best_f = f;
             }
         }
         o.alt_period = 1.0 / best_f;
     }
-    out
 }
 
 /// Separable box mean with radius `r` (window 2r+1), edges renormalised.
@@ -514,8 +564,14 @@ impl Band {
     }
 }
 
-/// Locate the grating of direction/period `pk` with complex demodulation.
-fn locate_band(img: &GrayF32, pk: &SpectralPeak) -> Option<Band> {
+/// The grating region is where the demodulated magnitude exceeds this share of its top (the
+/// 99.95th percentile of a subsample, robust to a few hot pixels).
+const BAND_THRESHOLD: f32 = 0.4;
+
+/// Magnitude of the grating of direction/period `pk` at each pixel, by complex demodulation:
+/// the image minus its local mean over ±1 period, times e^(−2πi f·x), box-averaged over
+/// ±1.5 periods. Returns the magnitudes and that averaging radius (px).
+fn demodulate(img: &GrayF32, pk: &SpectralPeak) -> (Vec<f32>, usize) {
     let (w, h) = img.dimensions();
     let (w, h) = (w as usize, h as usize);
     let data = img.as_raw();
@@ -539,19 +595,17 @@ fn locate_band(img: &GrayF32, pk: &SpectralPeak) -> Option<Band> {
     let rb = ((1.5 * p).round() as usize).max(2);
     let c = box_mean(&c, w, h, rb);
     let s = box_mean(&s, w, h, rb);
-    let mag: Vec<f32> = c
+    let mag = c
         .iter()
         .zip(&s)
         .map(|(a, b)| (a * a + b * b).sqrt())
         .collect();
-    let mut sorted: Vec<f32> = mag.iter().copied().step_by(7).collect();
-    sorted.sort_by(|a, b| a.total_cmp(b));
-    let top = *sorted.get(sorted.len().saturating_sub(1 + sorted.len() / 2000))?;
-    if top <= 0.0 {
-        return None;
-    }
-    let thr = 0.4 * top;
-    // Connected components of mag > thr; keep the one with the largest mass.
+    (mag, rb)
+}
+
+/// The 8-connected component of `mag > thr` with the largest summed magnitude: its pixel
+/// indices.
+fn heaviest_component(mag: &[f32], w: usize, h: usize, thr: f32) -> Option<Vec<usize>> {
     let mut label = vec![0u32; w * h];
     let mut best: Option<(f64, Vec<usize>)> = None;
     let mut next = 1u32;
@@ -587,44 +641,57 @@ fn locate_band(img: &GrayF32, pk: &SpectralPeak) -> Option<Band> {
             best = Some((mass, members));
         }
     }
-    let (_, members) = best?;
-    let (ux, uy) = (t.cos(), t.sin());
-    let (vx, vy) = (-t.sin(), t.cos());
-    let m = members.len() as f64;
-    let cx = members.iter().map(|&i| (i % w) as f64).sum::<f64>() / m;
-    let cy = members.iter().map(|&i| (i / w) as f64).sum::<f64>() / m;
-    let mut umin = f64::MAX;
-    let mut umax = f64::MIN;
-    let mut vmin = f64::MAX;
-    let mut vmax = f64::MIN;
-    for &i in &members {
-        let dx = (i % w) as f64 - cx;
-        let dy = (i / w) as f64 - cy;
-        let u = dx * ux + dy * uy;
-        let v = dx * vx + dy * vy;
-        umin = umin.min(u);
-        umax = umax.max(u);
-        vmin = vmin.min(v);
-        vmax = vmax.max(v);
-    }
-    // Histogram over v: the dense band is where most of the region lies.
-    let nb = ((vmax - vmin).ceil() as usize + 1).max(1);
-    let mut hist = vec![0usize; nb];
-    for &i in &members {
-        let dx = (i % w) as f64 - cx;
-        let dy = (i / w) as f64 - cy;
-        let v = dx * vx + dy * vy;
-        hist[((v - vmin) as usize).min(nb - 1)] += 1;
-    }
+    best.map(|(_, members)| members)
+}
+
+/// The rows of a histogram over v around its peak that hold at least half the peak's count:
+/// the dense band (the long ticks stick out of it on one side). Returns (lo, hi) bins.
+fn half_height_run(hist: &[usize]) -> Option<(usize, usize)> {
     let (imax, &hmax) = hist.iter().enumerate().max_by_key(|(_, c)| **c)?;
     let mut lo = imax;
     while lo > 0 && hist[lo - 1] * 2 >= hmax {
         lo -= 1;
     }
     let mut hi = imax;
-    while hi + 1 < nb && hist[hi + 1] * 2 >= hmax {
+    while hi + 1 < hist.len() && hist[hi + 1] * 2 >= hmax {
         hi += 1;
     }
+    Some((lo, hi))
+}
+
+/// The band of the region `members` in the frame of `pk`'s direction: its extent along the
+/// scale (plus a period each way) and its dense rows across it, shrunk by the demodulation's
+/// blur `rb` (or to its middle half where that would leave too little).
+fn band_of(members: &[usize], w: usize, pk: &SpectralPeak, rb: usize) -> Option<Band> {
+    let t = pk.angle_deg.to_radians();
+    let (ux, uy) = (t.cos(), t.sin());
+    let (vx, vy) = (-t.sin(), t.cos());
+    let m = members.len() as f64;
+    let cx = members.iter().map(|&i| (i % w) as f64).sum::<f64>() / m;
+    let cy = members.iter().map(|&i| (i / w) as f64).sum::<f64>() / m;
+    let uv = |i: usize| {
+        let dx = (i % w) as f64 - cx;
+        let dy = (i / w) as f64 - cy;
+        (dx * ux + dy * uy, dx * vx + dy * vy)
+    };
+    let mut umin = f64::MAX;
+    let mut umax = f64::MIN;
+    let mut vmin = f64::MAX;
+    let mut vmax = f64::MIN;
+    for &i in members {
+        let (u, v) = uv(i);
+        umin = umin.min(u);
+        umax = umax.max(u);
+        vmin = vmin.min(v);
+        vmax = vmax.max(v);
+    }
+    let nb = ((vmax - vmin).ceil() as usize + 1).max(1);
+    let mut hist = vec![0usize; nb];
+    for &i in members {
+        let (_, v) = uv(i);
+        hist[((v - vmin) as usize).min(nb - 1)] += 1;
+    }
+    let (lo, hi) = half_height_run(&hist)?;
     let mut v0 = vmin + lo as f64;
     let mut v1 = vmin + hi as f64 + 1.0;
     let shrink = rb as f64 * 0.8;
@@ -640,11 +707,26 @@ fn locate_band(img: &GrayF32, pk: &SpectralPeak) -> Option<Band> {
     Some(Band {
         origin: (cx, cy),
         angle_deg: pk.angle_deg,
-        u0: umin - p,
-        u1: umax + p,
+        u0: umin - pk.period,
+        u1: umax + pk.period,
         v0,
         v1,
     })
+}
+
+/// Locate the grating of direction/period `pk` with complex demodulation.
+fn locate_band(img: &GrayF32, pk: &SpectralPeak) -> Option<Band> {
+    let (w, h) = img.dimensions();
+    let (w, h) = (w as usize, h as usize);
+    let (mag, rb) = demodulate(img, pk);
+    let mut sample: Vec<f32> = mag.iter().copied().step_by(7).collect();
+    let k = sample.len().checked_sub(1 + sample.len() / 2000)?;
+    let top = select_rank(&mut sample, k);
+    if top <= 0.0 {
+        return None;
+    }
+    let members = heaviest_component(&mag, w, h, BAND_THRESHOLD * top)?;
+    band_of(&members, w, pk, rb)
 }
 
 const STEP: f64 = 0.5;
@@ -852,8 +934,18 @@ fn peak_near(us: &[f64], s: &[f64], c: f64, p: f64) -> Option<(f64, f64)> {
     Some((cu, amp))
 }
 
-/// Locate ticks on the comb `phase + k*p` and fit position vs index.
-fn comb_fit(us: &[f64], s: &[f64], p: f64, phase: f64) -> Option<CombFit> {
+/// A tick counts if its amplitude is at least this share of the median of the taller half of
+/// the ticks found: low enough to keep short ticks beside long ones, high enough to drop the
+/// faint peaks that noise gives at empty positions.
+const MIN_TICK_AMPLITUDE: f64 = 0.35;
+/// Outliers of the position fit are beyond 4 robust SDs, but never closer than 0.02 px nor
+/// farther than 0.3 of a period.
+const OUTLIER_SDS: f64 = 4.0;
+const MIN_OUTLIER_PX: f64 = 0.02;
+const MAX_OUTLIER_PER_PERIOD: f64 = 0.3;
+
+/// A tick (or its absence) at each comb position `phase + k·p` inside the profile.
+fn locate_comb(us: &[f64], s: &[f64], p: f64, phase: f64) -> Option<Vec<CombTick>> {
     let ua = *us.first()?;
     let ub = *us.last()?;
     let k0 = ((ua + 0.5 * p - phase) / p).ceil() as i64;
@@ -861,40 +953,36 @@ fn comb_fit(us: &[f64], s: &[f64], p: f64, phase: f64) -> Option<CombFit> {
     if k1 < k0 + 2 {
         return None;
     }
-    let mut ticks = Vec::new();
-    for k in k0..=k1 {
-        let c = phase + k as f64 * p;
-        match peak_near(us, s, c, p) {
-            Some((u, amp)) => ticks.push(CombTick {
-                index: k,
-                u,
-                amp,
-                found: true,
-                used: false,
-            }),
-            None => ticks.push(CombTick {
-                index: k,
-                u: c,
-                amp: 0.0,
-                found: false,
-                used: false,
-            }),
-        }
-    }
-    let mut amps: Vec<f64> = ticks.iter().filter(|t| t.found).map(|t| t.amp).collect();
-    if amps.len() < 3 {
-        return None;
-    }
-    amps.sort_by(|a, b| b.total_cmp(a));
-    let top = amps.len().div_ceil(2);
-    let ref_amp = median(&amps[..top]);
-    let thr = 0.35 * ref_amp;
-    for t in ticks.iter_mut() {
-        t.used = t.found && t.amp >= thr;
-    }
+    let ticks = (k0..=k1)
+        .map(|k| {
+            let c = phase + k as f64 * p;
+            match peak_near(us, s, c, p) {
+                Some((u, amp)) => CombTick {
+                    index: k,
+                    u,
+                    amp,
+                    found: true,
+                    used: false,
+                },
+                None => CombTick {
+                    index: k,
+                    u: c,
+                    amp: 0.0,
+                    found: false,
+                    used: false,
+                },
+            }
+        })
+        .collect();
+    Some(ticks)
+}
+
+/// Fit position against index, dropping outliers (and taking back inliers) until the set of
+/// used ticks no longer changes, at most 8 rounds; ticks below `thr` are never used.
+fn fit_without_outliers(ticks: &mut [CombTick], thr: f64, p: f64) -> Option<(f64, f64, f64, f64)> {
     let mut fit = (0.0, p, 0.0, 0.0);
     for _ in 0..8 {
-        fit = lsq(&ticks)?;
+        fit = lsq(ticks)?;
         let (a, b, _, _) = fit;
         let res: Vec<f64> = ticks
             .iter()
@@ -902,7 +990,9 @@ fn comb_fit(us: &[f64], s: &[f64], p: f64, phase: f64) -> Option<CombFit> {
             .map(|t| (t.u - a - b * t.index as f64).abs())
             .collect();
         let mad = median(&res) * 1.4826;
-        let lim = (4.0 * mad).max(0.02).min(0.3 * p);
+        let lim = (OUTLIER_SDS * mad)
+            .max(MIN_OUTLIER_PX)
+            .min(MAX_OUTLIER_PER_PERIOD * p);
         let mut changed = false;
         for t in ticks.iter_mut().filter(|t| t.found) {
             let r = (t.u - a - b * t.index as f64).abs();
@@ -916,7 +1006,23 @@ fn comb_fit(us: &[f64], s: &[f64], p: f64, phase: f64) -> Option<CombFit> {
             break;
         }
     }
-    let (a, b, se, sd) = fit;
+    Some(fit)
+}
+
+/// Locate ticks on the comb `phase + k*p` and fit position vs index.
+fn comb_fit(us: &[f64], s: &[f64], p: f64, phase: f64) -> Option<CombFit> {
+    let mut ticks = locate_comb(us, s, p, phase)?;
+    let mut amps: Vec<f64> = ticks.iter().filter(|t| t.found).map(|t| t.amp).collect();
+    if amps.len() < 3 {
+        return None;
+    }
+    amps.sort_by(|a, b| b.total_cmp(a));
+    let top = amps.len().div_ceil(2);
+    let thr = MIN_TICK_AMPLITUDE * median(&amps[..top]);
+    for t in ticks.iter_mut() {
+        t.used = t.found && t.amp >= thr;
+    }
+    let (a, b, se, sd) = fit_without_outliers(&mut ticks, thr, p)?;
     let used = ticks.iter().filter(|t| t.used).count();
     let found = ticks.iter().filter(|t| t.found && t.amp >= thr).count();
     let first = ticks.iter().position(|t| t.used)?;
@@ -936,7 +1042,6 @@ fn comb_fit(us: &[f64], s: &[f64], p: f64, phase: f64) -> Option<CombFit> {
         ticks,
     })
 }
-
 /// Least squares u = a + b*index over used ticks: (a, b, se(b), residual sd).
 fn lsq(ticks: &[CombTick]) -> Option<(f64, f64, f64, f64)> {
     let pts: Vec<(f64, f64)> = ticks
@@ -962,6 +1067,108 @@ fn lsq(ticks: &[CombTick]) -> Option<(f64, f64, f64, f64)> {
     Some((a, b, sd / sxx.sqrt(), sd))
 }
 
+/// One slab's profile folded at the period.
+struct Slab {
+    /// Mean signed level (ticks positive).
+    level: f64,
+    /// Height of the fold at phase 0 (the ticks) above its median.
+    main: f64,
+    /// Inside the band or next to it (not in the outer rings).
+    near: bool,
+    fold: Vec<f64>,
+    /// Noise of the fold, from its point-to-point differences.
+    noise: f64,
+}
+
+/// A slab beside the band more than this share of the ticks' contrast darker (brighter)
+/// than the band, with ticks below [`HIDDEN_MAX_MAIN`] of theirs, hides unresolved divisions.
+const HIDDEN_EXCESS: f64 = 0.25;
+const HIDDEN_MAX_MAIN: f64 = 0.3;
+/// Bumps count in slabs whose ticks show at least this share of the band's contrast...
+const MIN_SLAB_MAIN: f64 = 0.3;
+/// ... when higher than this share of the ticks and 4 noise SDs.
+const MIN_BUMP_RATIO: f64 = 0.1;
+const MIN_BUMP_NOISE_SDS: f64 = 4.0;
+
+/// (va, vb, near) of the slabs folded: thin slabs inside the band first, then four rings on
+/// each side of it, the first two near.
+fn fold_slabs(band: &Band) -> Vec<(f64, f64, bool)> {
+    let bh = band.v1 - band.v0;
+    let hgt = bh.max(3.0);
+    let mut slabs: Vec<(f64, f64, bool)> = Vec::new();
+    let ninner = ((bh / 4.0).round() as usize).clamp(1, 8);
+    for k in 0..ninner {
+        let a = band.v0 + bh * k as f64 / ninner as f64;
+        slabs.push((a, a + bh / ninner as f64, true));
+    }
+    for k in 1..=4 {
+        let k = k as f64;
+        let near = k <= 2.0;
+        slabs.push((band.v0 - k * hgt, band.v0 - (k - 1.0) * hgt, near));
+        slabs.push((band.v1 + (k - 1.0) * hgt, band.v1 + k * hgt, near));
+    }
+    slabs
+}
+
+/// The highest value of a circular fold within ±`r` bins of phase `ph` (0..1).
+fn fold_peak(f: &[f64], ph: f64, r: f64) -> f64 {
+    let nb = f.len();
+    let c = ph * nb as f64;
+    let mut m = f64::MIN;
+    let mut j = (c - r).floor() as i64;
+    while j as f64 <= c + r {
+        m = m.max(f[j.rem_euclid(nb as i64) as usize]);
+        j += 1;
+    }
+    m
+}
+
+/// The profile of the slab v in [va, vb) folded at the fit's period into `nb` phase bins;
+/// `None` if the slab is shorter than 4 periods or leaves a bin empty.
+#[allow(clippy::too_many_arguments)]
+fn fold_slab(
+    img: &GrayF32,
+    band: &Band,
+    sign: f64,
+    fit: &CombFit,
+    win: usize,
+    (va, vb, near): (f64, f64, bool),
+    nb: usize,
+) -> Option<Slab> {
+    let q = fit.slope;
+    let (us, prof) = profile(img, band, va, vb);
+    if us.len() < (4.0 * q / STEP) as usize {
+        return None;
+    }
+    let level = prof.iter().map(|&p| sign * p).sum::<f64>() / prof.len() as f64;
+    let base = running_upper_median(&prof, win / 2);
+    let mut sum = vec![0.0; nb];
+    let mut cnt = vec![0usize; nb];
+    for (&u, (&p, &b)) in us.iter().zip(prof.iter().zip(&base)) {
+        let ph = ((u - fit.intercept) / q).rem_euclid(1.0);
+        let i = ((ph * nb as f64) as usize).min(nb - 1);
+        sum[i] += sign * (p - b);
+        cnt[i] += 1;
+    }
+    if cnt.contains(&0) {
+        return None;
+    }
+    let fold: Vec<f64> = sum.iter().zip(&cnt).map(|(s, &c)| s / c as f64).collect();
+    let floor = median(&fold);
+    let main = fold_peak(&fold, 0.0, (0.04 * nb as f64).max(1.0)) - floor;
+    let diffs: Vec<f64> = (0..nb)
+        .map(|i| (fold[(i + 1) % nb] - fold[i]).abs())
+        .collect();
+    let noise = median(&diffs) * 1.4826 / std::f64::consts::SQRT_2;
+    Some(Slab {
+        level,
+        main,
+        near,
+        fold,
+        noise,
+    })
+}
+
 /// Fold the profile at the fitted period in the band, in thin slabs inside
 /// it and in slabs beside it. Returns `(m, height)` if there are bumps at
 /// phases k/m (finer ticks), or `(0, excess)` if a slab is darker (brighter)
@@ -976,73 +1183,11 @@ fn folded_submultiple(
     pmin: f64,
 ) -> Option<(i64, f64)> {
     let q = fit.slope;
-    let bh = band.v1 - band.v0;
-    let hgt = bh.max(3.0);
-    // (va, vb, is_near): inner thin slabs first, then rings outside.
-    let mut slabs: Vec<(f64, f64, bool)> = Vec::new();
-    let ninner = ((bh / 4.0).round() as usize).clamp(1, 8);
-    for k in 0..ninner {
-        let a = band.v0 + bh * k as f64 / ninner as f64;
-        slabs.push((a, a + bh / ninner as f64, true));
-    }
-    for k in 1..=4 {
-        let k = k as f64;
-        let near = k <= 2.0;
-        slabs.push((band.v0 - k * hgt, band.v0 - (k - 1.0) * hgt, near));
-        slabs.push((band.v1 + (k - 1.0) * hgt, band.v1 + k * hgt, near));
-    }
     let nb = ((q / STEP).round() as usize).clamp(8, 240);
-    struct Slab {
-        level: f64,
-        main: f64,
-        near: bool,
-        fold: Vec<f64>,
-        noise: f64,
-    }
-    let at = |f: &[f64], ph: f64, r: f64| -> f64 {
-        let c = ph * nb as f64;
-        let mut m = f64::MIN;
-        let mut j = (c - r).floor() as i64;
-        while j as f64 <= c + r {
-            m = m.max(f[j.rem_euclid(nb as i64) as usize]);
-            j += 1;
-        }
-        m
-    };
-    let mut stats: Vec<Slab> = Vec::new();
-    for (va, vb, near) in slabs {
-        let (us, prof) = profile(img, band, va, vb);
-        if us.len() < (4.0 * q / STEP) as usize {
-            continue;
-        }
-        let level = prof.iter().map(|&p| sign * p).sum::<f64>() / prof.len() as f64;
-        let base = running_upper_median(&prof, win / 2);
-        let mut sum = vec![0.0; nb];
-        let mut cnt = vec![0usize; nb];
-        for (&u, (&p, &b)) in us.iter().zip(prof.iter().zip(&base)) {
-            let ph = ((u - fit.intercept) / q).rem_euclid(1.0);
-            let i = ((ph * nb as f64) as usize).min(nb - 1);
-            sum[i] += sign * (p - b);
-            cnt[i] += 1;
-        }
-        if cnt.contains(&0) {
-            continue;
-        }
-        let fold: Vec<f64> = sum.iter().zip(&cnt).map(|(s, &c)| s / c as f64).collect();
-        let floor = median(&fold);
-        let main = at(&fold, 0.0, (0.04 * nb as f64).max(1.0)) - floor;
-        let diffs: Vec<f64> = (0..nb)
-            .map(|i| (fold[(i + 1) % nb] - fold[i]).abs())
-            .collect();
-        let noise = median(&diffs) * 1.4826 / std::f64::consts::SQRT_2;
-        stats.push(Slab {
-            level,
-            main,
-            near,
-            fold,
-            noise,
-        });
-    }
+    let stats: Vec<Slab> = fold_slabs(band)
+        .into_iter()
+        .filter_map(|slab| fold_slab(img, band, sign, fit, win, slab, nb))
+        .collect();
     let (ref_main, ref_level) = stats
         .iter()
         .filter(|s| s.near)
@@ -1053,32 +1198,50 @@ fn folded_submultiple(
     }
     let mut worst: Option<(i64, f64)> = None;
     for st in &stats {
-        if st.near && st.level - ref_level > 0.25 * ref_main && st.main < 0.3 * ref_main {
+        if st.near
+            && st.level - ref_level > HIDDEN_EXCESS * ref_main
+            && st.main < HIDDEN_MAX_MAIN * ref_main
+        {
             return Some((0, (st.level - ref_level) / ref_main));
         }
         // Only slabs where the ticks themselves are as visible as in the band.
-        if st.main <= 0.0 || st.main < 0.3 * ref_main {
+        if st.main <= 0.0 || st.main < MIN_SLAB_MAIN * ref_main {
             continue;
         }
-        for m in [2i64, 3, 5] {
-            if q / (m as f64) < pmin * 0.95 || nb < 4 * m as usize {
-                continue;
-            }
-            let mf = m as f64;
-            let r = (0.02 * nb as f64).max(0.5);
-            // A bump at every k/m: higher than the points half-way to its
-            // neighbours (a flank of the main peak is not a bump).
-            let sec = (1..m)
-                .map(|k| {
-                    let c = k as f64 / mf;
-                    at(&st.fold, c, r)
-                        - at(&st.fold, c - 0.5 / mf, r).max(at(&st.fold, c + 0.5 / mf, r))
-                })
-                .fold(f64::MAX, f64::min);
-            let ratio = sec / st.main;
-            if ratio > 0.1 && sec > 4.0 * st.noise && worst.is_none_or(|w| ratio > w.1) {
+        if let Some((m, ratio)) = strongest_bump(st, q, nb, pmin) {
+            if worst.is_none_or(|w| ratio > w.1) {
                 worst = Some((m, ratio));
             }
+        }
+    }
+    worst
+}
+
+/// The highest significant bump at every k/m of the period in one slab's fold, m ∈ {2, 3, 5}
+/// (only where q/m is an allowed period and the fold resolves it): `(m, height / ticks)`.
+fn strongest_bump(st: &Slab, q: f64, nb: usize, pmin: f64) -> Option<(i64, f64)> {
+    let mut worst: Option<(i64, f64)> = None;
+    for m in [2i64, 3, 5] {
+        if q / (m as f64) < pmin * 0.95 || nb < 4 * m as usize {
+            continue;
+        }
+        let mf = m as f64;
+        let r = (0.02 * nb as f64).max(0.5);
+        // A bump at every k/m: higher than the points half-way to its
+        // neighbours (a flank of the main peak is not a bump).
+        let sec = (1..m)
+            .map(|k| {
+                let c = k as f64 / mf;
+                fold_peak(&st.fold, c, r)
+                    - fold_peak(&st.fold, c - 0.5 / mf, r).max(fold_peak(&st.fold, c + 0.5 / mf, r))
+            })
+            .fold(f64::MAX, f64::min);
+        let ratio = sec / st.main;
+        if ratio > MIN_BUMP_RATIO
+            && sec > MIN_BUMP_NOISE_SDS * st.noise
+            && worst.is_none_or(|w| ratio > w.1)
+        {
+            worst = Some((m, ratio));
         }
     }
     worst
@@ -1096,8 +1259,8 @@ fn comb_at(us: &[f64], s: &[f64], p: f64) -> Option<CombFit> {
 /// direction refinement, or in thirds for the straight-tick check.
 const MIN_HALVES_PX: f64 = 4.0;
 const MIN_THIRDS_PX: f64 = 6.0;
-/// A period passes when at least this share of its comb positions carry a tick: noise ticks at
-/// half the period fill about half of them.
+/// A period passes when at least this share of its comb positions carry a tick: at half the
+/// true period only every other position does.
 const MIN_PRESENCE: f64 = 0.75;
 /// ... and its ticks stand at least this many times above what lies half-way between them:
 /// twice the true period finds the true ticks half-way.
