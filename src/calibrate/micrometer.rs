@@ -1713,3 +1713,176 @@ fn to_result(
         },
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn peak(angle_deg: f64, period: f64, power: f64) -> SpectralPeak {
+        SpectralPeak {
+            angle_deg,
+            period,
+            alt_period: period,
+            power,
+        }
+    }
+
+    /// A profile at STEP spacing with Gaussian ticks (σ = 1.2 px) at `centres`.
+    fn ticks_profile(len_px: f64, centres: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let us: Vec<f64> = (0..(len_px / STEP) as usize)
+            .map(|i| i as f64 * STEP)
+            .collect();
+        let s = us
+            .iter()
+            .map(|&u| {
+                centres
+                    .iter()
+                    .map(|c| (-(u - c).powi(2) / (2.0 * 1.2 * 1.2)).exp())
+                    .sum()
+            })
+            .collect();
+        (us, s)
+    }
+
+    #[test]
+    fn the_parabolic_offset_finds_the_vertex_and_ignores_a_non_maximum() {
+        let f = |x: f64| 5.0 - (x - 0.3).powi(2);
+        assert!((parabolic_offset(f(-1.0), f(0.0), f(1.0)) - 0.3).abs() < 1e-12);
+        assert_eq!(parabolic_offset(1.0, 2.0, 1.0), 0.0);
+        assert_eq!(
+            parabolic_offset(1.0, 0.0, 1.0),
+            0.0,
+            "a minimum has no vertex offset"
+        );
+        // A vertex beyond the neighbouring bin is clamped to half a bin.
+        assert_eq!(parabolic_offset(0.0, 1.0, 1.5), 0.5);
+    }
+
+    #[test]
+    fn the_half_height_run_keeps_the_rows_of_at_least_half_the_peak() {
+        assert_eq!(half_height_run(&[1, 5, 9, 10, 6, 2, 8]), Some((1, 4)));
+        assert_eq!(half_height_run(&[3]), Some((0, 0)));
+        assert_eq!(half_height_run(&[]), None);
+    }
+
+    #[test]
+    fn a_fold_peak_wraps_round_the_period() {
+        let f = [0.0, 1.0, 5.0, 1.0, 0.0, 0.0, 0.0, 9.0];
+        assert_eq!(fold_peak(&f, 0.0, 1.0), 9.0);
+        assert_eq!(fold_peak(&f, 0.25, 0.5), 5.0);
+        assert_eq!(fold_peak(&f, 0.5, 1.0), 1.0);
+    }
+
+    #[test]
+    fn one_peak_per_direction_and_none_far_weaker_than_the_first() {
+        let cands = [
+            peak(10.0, 20.0, 100.0),
+            peak(12.0, 21.0, 90.0),
+            peak(50.0, 8.0, 50.0),
+            peak(90.0, 8.0, 1.0),
+        ];
+        let out = strongest_per_direction(&cands);
+        let angles: Vec<f64> = out.iter().map(|p| p.angle_deg).collect();
+        assert_eq!(angles, [10.0, 50.0]);
+    }
+
+    #[test]
+    fn the_alternative_period_is_the_highest_significant_multiple_along_the_direction() {
+        let mut out = [peak(0.0, 50.0, 100.0)];
+        let cands = [
+            peak(0.0, 50.0, 100.0),
+            peak(1.0, 10.0, 5.0),
+            peak(179.0, 25.0, 10.0),
+            // Too weak, and off the direction.
+            peak(0.0, 5.0, 1.0),
+            peak(20.0, 12.5, 50.0),
+        ];
+        set_alt_periods(&mut out, &cands);
+        assert!(
+            (out[0].alt_period - 10.0).abs() < 1e-9,
+            "{}",
+            out[0].alt_period
+        );
+        // A frequency that is no integer multiple is not taken.
+        let mut out = [peak(0.0, 50.0, 100.0)];
+        set_alt_periods(&mut out, &[peak(0.0, 50.0 / 2.5, 50.0)]);
+        assert!(
+            (out[0].alt_period - 50.0).abs() < 1e-9,
+            "{}",
+            out[0].alt_period
+        );
+    }
+
+    #[test]
+    fn a_comb_fit_finds_the_spacing_and_counts_a_missing_tick() {
+        let centres: Vec<f64> = (0..20).map(|k| 10.0 + 12.5 * k as f64).collect();
+        let (us, s) = ticks_profile(260.0, &centres);
+        let fit = comb_fit(&us, &s, 12.4, 10.0).expect("a fit");
+        assert!((fit.slope - 12.5).abs() < 1e-3, "slope {}", fit.slope);
+        assert_eq!((fit.used, fit.missing, fit.rejected), (20, 0, 0));
+        let mut gap = centres.clone();
+        gap.remove(7);
+        let (us, s) = ticks_profile(260.0, &gap);
+        let fit = comb_fit(&us, &s, 12.5, 10.0).expect("a fit");
+        assert_eq!((fit.used, fit.missing), (19, 1));
+        let absent = fit.ticks.iter().find(|t| !t.used).expect("the gap");
+        assert!((fit.intercept + absent.index as f64 * fit.slope - centres[7]).abs() < 0.1);
+    }
+
+    #[test]
+    fn a_comb_needs_three_positions_inside_the_profile() {
+        let (us, s) = ticks_profile(30.0, &[10.0, 22.5]);
+        assert!(locate_comb(&us, &s, 12.5, 10.0).is_none());
+        assert!(comb_fit(&us, &s, 12.5, 10.0).is_none());
+    }
+
+    #[test]
+    fn dark_ticks_are_told_from_the_field_level() {
+        let img = GrayF32::from_pixel(40, 40, image::Luma([0.8]));
+        let prof = vec![0.5; 50];
+        let d0 = vec![0.0; 50];
+        assert_eq!(tick_polarity(&img, &prof, &d0), Polarity::Dark);
+        let prof = vec![0.9; 50];
+        assert_eq!(tick_polarity(&img, &prof, &d0), Polarity::Bright);
+        // Level unclear: the skewness decides (narrow bright excursions).
+        let prof = vec![0.8; 50];
+        let mut d0 = vec![-0.01; 50];
+        d0[3] = 0.4;
+        assert_eq!(tick_polarity(&img, &prof, &d0), Polarity::Bright);
+    }
+
+    #[test]
+    fn bad_options_and_tiny_or_uniform_images_are_named_errors() {
+        let img = GrayF32::from_pixel(40, 40, image::Luma([0.5]));
+        let bad = MicrometerOptions {
+            division_um: 0.0,
+            ..Default::default()
+        };
+        assert!(matches!(
+            period_range(&img, &bad),
+            Err(CalibrationError::BadImage(m)) if m.contains("division length")
+        ));
+        let inverted = MicrometerOptions {
+            min_px_per_division: 30.0,
+            max_px_per_division: 10.0,
+            ..Default::default()
+        };
+        assert!(matches!(
+            period_range(&img, &inverted),
+            Err(CalibrationError::BadImage(m)) if m.contains("30..10")
+        ));
+        let tiny = GrayF32::new(15, 40);
+        assert!(matches!(
+            period_range(&tiny, &MicrometerOptions::default()),
+            Err(CalibrationError::BadImage(m)) if m.contains("15x40")
+        ));
+        assert_eq!(
+            period_range(&img, &MicrometerOptions::default()).unwrap(),
+            (4.0, 60.0)
+        );
+        assert!(matches!(
+            uniform_check(&img),
+            Err(CalibrationError::NoScale { what }) if what.contains("uniform")
+        ));
+    }
+}

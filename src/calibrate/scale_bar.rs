@@ -620,3 +620,55 @@ fn measure(img: &GrayF32, c: &Candidate) -> Option<ScaleBarResult> {
         polarity: c.polarity,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn end_lines_span_the_thickness_clear_of_its_edges() {
+        assert_eq!(line_offsets(1.5), [0.0]);
+        assert_eq!(line_offsets(2.9), [0.0]);
+        assert_eq!(line_offsets(6.0), [-2.25, -1.125, 0.0, 1.125, 2.25]);
+    }
+
+    #[test]
+    fn the_end_error_is_the_standard_error_with_a_floor() {
+        assert_eq!(mean_and_se(&[5.0]), (5.0, 0.05));
+        let (m, se) = mean_and_se(&[1.0, 2.0, 3.0]);
+        assert_eq!(m, 2.0);
+        assert!((se - 1.0 / 3f64.sqrt()).abs() < 1e-12);
+        assert_eq!(mean_and_se(&[4.0, 4.0]).1, 0.05);
+    }
+
+    #[test]
+    fn an_axis_aligned_bar_outscores_a_tilted_one() {
+        let s0 = bar_score(0.5, 1.0, 20.0, 200.0, 0.0, 0.1);
+        assert_eq!(bar_score(0.5, 1.0, 20.0, 200.0, 92.0, 0.1), s0);
+        let s45 = bar_score(0.5, 1.0, 20.0, 200.0, 45.0, 0.1);
+        assert!((s45 / s0 - 0.5).abs() < 1e-12);
+        assert!(
+            bar_score(0.5, 1.0, 20.0, 200.0, 0.0, 1.0) < s0,
+            "a patchy interior"
+        );
+    }
+
+    #[test]
+    fn a_pixel_rectangle_has_its_length_thickness_and_straightness() {
+        let w = 100;
+        let members: Vec<usize> = (20..24)
+            .flat_map(|y| (10..70).map(move |x| y * w + x))
+            .collect();
+        let m = moments(&members, w);
+        assert_eq!(m.mean, (39.5, 21.5));
+        assert_eq!(m.bbox, (10, 20, 69, 23));
+        let theta = 0.5 * (2.0 * m.sxy).atan2(m.sxx - m.syy);
+        assert_eq!(theta, 0.0);
+        let obox = OrientedBox::new(&members, w, m.mean, (1.0, 0.0));
+        let length = obox.umax - obox.umin + 1.0;
+        assert_eq!(length, 60.0);
+        assert_eq!(obox.vmax - obox.vmin + 1.0, 4.0);
+        assert_eq!(thickness_profile(&members, w, &obox, length), (4.0, 1.0));
+        assert!(obox.contains(29.5, 1.5, 0.0) && !obox.contains(31.0, 0.0, 1.0));
+    }
+}

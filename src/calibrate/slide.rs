@@ -611,3 +611,45 @@ pub fn write_slide_set(
     })?;
     Ok(count as usize)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_tick_of_a_centred_scale_is_counted_in_the_frame() {
+        let opts = SlideOptions {
+            width: 200,
+            height: 100,
+            px_per_division: 10.0,
+            divisions: 10,
+            ..Default::default()
+        };
+        let lay = ScaleLayout {
+            w: 200,
+            h: 100,
+            centre: (99.5, 49.5),
+            u: (1.0, 0.0),
+            v: (0.0, 1.0),
+            v_off: 0.0,
+            tick_px: 25.0,
+        };
+        let mut cov = vec![0f32; 200 * 100];
+        assert_eq!(render_ticks(&mut cov, &lay, &opts, 10.0), 11);
+        // The first tick is centred at u = −50 (x = 49.5): full coverage on its centre line.
+        assert_eq!(cov[49 * 200 + 49], 1.0);
+        assert!(cov.iter().all(|&c| (0.0..=1.0).contains(&c)));
+        assert!(lay.clear_of_ticks(10.0, 49.5 + 41.0) && !lay.clear_of_ticks(10.0, 49.5 + 39.0));
+    }
+
+    #[test]
+    fn a_frame_is_quantised_and_reproducible_from_its_seed() {
+        let flat = vec![0.5f32; 30 * 20];
+        let a = finish_frame(&mut Pcg64Mcg::seed_from_u64(3), &flat, 30, 20, 1.0, 0.0);
+        assert!(a.pixels().all(|p| p.0[0] == 128));
+        let n1 = finish_frame(&mut Pcg64Mcg::seed_from_u64(3), &flat, 30, 20, 1.0, 0.05);
+        let n2 = finish_frame(&mut Pcg64Mcg::seed_from_u64(3), &flat, 30, 20, 1.0, 0.05);
+        assert_eq!(n1, n2);
+        assert!(n1.pixels().any(|p| p.0[0] != 128));
+    }
+}
