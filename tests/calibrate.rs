@@ -64,8 +64,15 @@ fn real_coral_scale_bar() {
 fn real_micrometer_photo_has_no_embryo_scale() {
     // The coral photo holds no ruled scale.
     let g = fixture("coral-embryos-500um-bar.jpg");
-    let r = measure_micrometer(&g, &MicrometerOptions::default());
-    assert!(r.is_err(), "unexpected scale: {r:?}");
+    // Its blobs' edges give spectral peaks, but no candidate period lines up a regular row of
+    // ticks: "no scale", not "ambiguous" and not a number.
+    match measure_micrometer(&g, &MicrometerOptions::default()) {
+        Err(CalibrationError::NoScale { what }) => assert!(
+            what.contains("no micrometer scale") && what.contains("no regular row of ticks"),
+            "{what}"
+        ),
+        r => panic!("expected no scale, got {r:?}"),
+    }
 }
 
 #[test]
