@@ -152,25 +152,25 @@ pub fn gaussian_blur(
         return src.to_vec();
     }
     let k: Vec<f64> = gaussian_kernel(sigma_px, radius_sigmas);
+    let tmp = blur_pass(src, w, h, &k, true);
+    blur_pass(&tmp, w, h, &k, false)
+}
+
+/// One pass of the separable blur, along x (`along_x`) or along y, borders clamped; each
+/// output sums its taps in order, in f64.
+fn blur_pass(src: &[f32], w: usize, h: usize, k: &[f64], along_x: bool) -> Vec<f32> {
     let r = (k.len() / 2) as i64;
-    let mut tmp = vec![0f32; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                let xx = (x as i64 + j as i64 - r).clamp(0, w as i64 - 1) as usize;
-                acc += kv * src[y * w + xx] as f64;
-            }
-            tmp[y * w + x] = acc as f32;
-        }
-    }
     let mut out = vec![0f32; w * h];
     for y in 0..h {
         for x in 0..w {
             let mut acc = 0.0;
             for (j, kv) in k.iter().enumerate() {
-                let yy = (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize;
-                acc += kv * tmp[yy * w + x] as f64;
+                let i = if along_x {
+                    y * w + (x as i64 + j as i64 - r).clamp(0, w as i64 - 1) as usize
+                } else {
+                    (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize * w + x
+                };
+                acc += kv * src[i] as f64;
             }
             out[y * w + x] = acc as f32;
         }
