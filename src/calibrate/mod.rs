@@ -10,7 +10,10 @@ pub mod micrometer;
 pub mod scale_bar;
 pub mod slide;
 
-pub use file::{Calibration, CalibrationFile, LoadedCalibration, DEFAULT_ZOOM};
+pub use file::{
+    Calibration, CalibrationFile, CalibrationFileError, EntryError, LoadedCalibration, UnknownZoom,
+    DEFAULT_ZOOM,
+};
 pub use micrometer::{measure_micrometer, MicrometerOptions, MicrometerResult};
 pub use scale_bar::{measure_scale_bar, scale_bar_px_per_mm, ScaleBarResult};
 pub use slide::{
@@ -19,6 +22,9 @@ pub use slide::{
 };
 
 pub use crate::image_io::GrayF32;
+/// Whether the ticks or the bar are darker or brighter than the field; a result is never
+/// [`Polarity::Auto`].
+pub use crate::imageops::Polarity;
 
 /// The scale a frame is measured with, and its standard error (0 where none is known: a
 /// manifest's or `--scale`'s value is taken as exact).
@@ -46,36 +52,38 @@ impl Scale {
 /// merely positive scale such as 1e-300 or 1e300 px/mm does not (its area is ∞ or 0 mm²).
 pub const PX_PER_MM_RANGE: std::ops::RangeInclusive<f64> = 1e-6..=1e12;
 
+/// A scale outside [`PX_PER_MM_RANGE`].
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error(
+    "px_per_mm = {px_per_mm:?} is outside {:e} to {:e} px/mm: no microscope gives such a \
+     scale, and a hole's millimetre values would overflow or vanish",
+    PX_PER_MM_RANGE.start(),
+    PX_PER_MM_RANGE.end()
+)]
+pub struct ScaleOutOfRange {
+    /// The scale given (px/mm).
+    pub px_per_mm: f64,
+}
+
 /// Check that a positive scale lies in [`PX_PER_MM_RANGE`]; the error names the value and the
 /// range, for the caller to prefix with where it came from.
-pub fn check_px_per_mm(px_per_mm: f64) -> Result<(), String> {
+///
+/// # Errors
+/// [`ScaleOutOfRange`] for a scale outside the range (NaN included).
+///
+/// # Examples
+/// ```
+/// use orifice::calibrate::check_px_per_mm;
+/// assert!(check_px_per_mm(773.4).is_ok());
+/// let err = check_px_per_mm(1e300).unwrap_err();
+/// assert_eq!(err.px_per_mm, 1e300);
+/// assert!(err.to_string().starts_with("px_per_mm = 1e300 is outside"));
+/// ```
+pub fn check_px_per_mm(px_per_mm: f64) -> Result<(), ScaleOutOfRange> {
     if PX_PER_MM_RANGE.contains(&px_per_mm) {
         Ok(())
     } else {
-        Err(format!(
-            "px_per_mm = {px_per_mm:?} is outside {:e} to {:e} px/mm: no microscope gives such a \
-             scale, and a hole's millimetre values would overflow or vanish",
-            PX_PER_MM_RANGE.start(),
-            PX_PER_MM_RANGE.end()
-        ))
-    }
-}
-
-/// Whether the measured marks are darker or brighter than their background.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Polarity {
-    /// Dark marks on a bright field.
-    Dark,
-    /// Bright marks on a dark field.
-    Bright,
-}
-
-impl std::fmt::Display for Polarity {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Polarity::Dark => write!(f, "dark"),
-            Polarity::Bright => write!(f, "bright"),
-        }
+        Err(ScaleOutOfRange { px_per_mm })
     }
 }
 
@@ -110,28 +118,6 @@ pub enum CalibrationError {
         /// Human-readable description of each candidate.
         candidates: Vec<String>,
     },
-}
-
-/// Bilinear sample with clamping at the borders; pixel centres at integers.
-pub(crate) fn sample(img: &GrayF32, x: f64, y: f64) -> f32 {
-    let (w, h) = img.dimensions();
-    let xm = (w as f64 - 1.0).max(0.0);
-    let ym = (h as f64 - 1.0).max(0.0);
-    let x = x.clamp(0.0, xm);
-    let y = y.clamp(0.0, ym);
-    let x0 = x.floor();
-    let y0 = y.floor();
-    let fx = (x - x0) as f32;
-    let fy = (y - y0) as f32;
-    let x0 = x0 as u32;
-    let y0 = y0 as u32;
-    let x1 = (x0 + 1).min(w - 1);
-    let y1 = (y0 + 1).min(h - 1);
-    let buf = img.as_raw();
-    let at = |xx: u32, yy: u32| buf[(yy as usize) * (w as usize) + xx as usize];
-    let a = at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx;
-    let b = at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx;
-    a * (1.0 - fy) + b * fy
 }
 
 /// Replace non-finite values by 0 and clamp to a sane range, so nothing
