@@ -4,14 +4,15 @@
 //! velocity in mm/s, energy in mJ (1 N·mm = 1 mJ), mass in kg. Each field
 //! below names its unit; the model file keys carry the unit in their names.
 //!
-//! Loading walks the parsed TOML table key by key (instead of a bare
-//! `toml::from_str`) so that every error names the full dotted key, e.g.
+//! Loading deserialises the parsed TOML table with serde (unknown keys are
+//! rejected: they are usually typos of a unit suffix), then checks the ranges
+//! the types cannot express. Every error names the full dotted key, e.g.
 //! "models/x.toml: missing key `deformation.tau_s_s`" or
-//! "models/x.toml: `insertion.sigma_n_per_mm` must be positive"; unknown keys
-//! are rejected too (they are usually typos of a unit suffix). The types also
-//! derive `Serialize`/`Deserialize` so that a model can be echoed as JSON.
+//! "models/x.toml: `insertion.sigma_n_per_mm` must be positive". The types
+//! also serialise, so that a model can be echoed as JSON.
 
-use serde::{Deserialize, Serialize};
+use serde::de::Error as _;
+use serde::{Deserialize, Deserializer, Serialize};
 use std::path::Path;
 use toml::{Table, Value};
 
@@ -52,6 +53,7 @@ pub enum ModelError {
 /// The whole model: needle, actuator, tissue (deformation and insertion
 /// phases), rupture criterion, integration and output settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Model {
     /// Free-text name of the model (no unit).
     pub name: String,
@@ -74,6 +76,7 @@ pub struct Model {
 
 /// Needle geometry (descriptive; the force laws do not use it directly).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Needle {
     /// Tip type, e.g. "bevel" (no unit).
     pub tip: String,
@@ -99,6 +102,7 @@ pub enum Feedforward {
 
 /// The actuator: `f_u = f_ff + m·(v_cmd − ẋ)/τ_a`, `m·ẍ = f_u − F`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Actuator {
     /// Total moving mass m (needle + carriage), kg.
     pub moving_mass_kg: f64,
@@ -112,9 +116,11 @@ pub struct Actuator {
 
 /// Deformation phase parameters (Table 1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Deformation {
     /// Coefficients c_i of the static force f_s(x) = Σ c_i·x^i, x in mm,
     /// c_i in N/mm^i (c_0 in N).
+    #[serde(deserialize_with = "numbers")]
     pub fs_poly_n: Vec<f64>,
     /// Stiffness k of the Maxwell spring of the Kelvin–Voigt element, N/mm.
     pub k_n_per_mm: f64,
@@ -151,6 +157,7 @@ impl Deformation {
 
 /// Insertion phase parameters (Table 2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Insertion {
     /// Dahl friction limit D_p, N.
     pub dp_n: f64,
@@ -196,6 +203,7 @@ pub enum EnergyMeasure {
 
 /// Parameters of the `energy` criterion.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct EnergyCriterion {
     /// Which energy is compared.
     pub measure: EnergyMeasure,
@@ -205,6 +213,7 @@ pub struct EnergyCriterion {
 
 /// Parameters of the `force` criterion.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ForceCriterion {
     /// Critical needle force, N.
     pub critical_force_n: f64,
@@ -212,16 +221,20 @@ pub struct ForceCriterion {
 
 /// Parameters of the `points` criterion.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PointsCriterion {
     /// Velocities of the measured rupture points, mm/s, strictly increasing.
+    #[serde(deserialize_with = "numbers")]
     pub velocity_mm_s: Vec<f64>,
     /// Measured rupture depths below the surface at those velocities, mm.
+    #[serde(deserialize_with = "numbers")]
     pub depth_mm: Vec<f64>,
 }
 
 /// The rupture section: the selected criterion and the parameter tables
 /// (only the selected one is required).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Rupture {
     /// The criterion in use.
     pub criterion: Criterion,
@@ -235,6 +248,7 @@ pub struct Rupture {
 
 /// Integrator settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Integration {
     /// Relative tolerance (dimensionless).
     pub rtol: f64,
@@ -249,6 +263,7 @@ pub struct Integration {
 
 /// Output sampling.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Output {
     /// Curve sample spacing in depth at the commanded velocity, mm (the
     /// sampling interval in time is `sample_dx_mm / v`).
@@ -258,146 +273,233 @@ pub struct Output {
 // ---------------------------------------------------------------------------
 // Loading.
 
-struct Reader<'a> {
-    source: &'a str,
+/// Deserialises a list of numbers (integers accepted), naming a bad element
+/// by its index: toml's own sequence errors do not say which element failed.
+/// The `[i] ` prefix is read back by [`ModelError::from_toml`].
+fn numbers<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Vec<f64>, D::Error> {
+    let values = Vec::<Value>::deserialize(deserializer)?;
+    values
+        .iter()
+        .enumerate()
+        .map(|(i, v)| match v {
+            Value::Float(x) => Ok(*x),
+            Value::Integer(n) => Ok(*n as f64),
+            _ => Err(D::Error::custom(format_args!("[{i}] must be a number"))),
+        })
+        .collect()
 }
 
-impl Reader<'_> {
-    fn missing(&self, key: &str) -> ModelError {
-        ModelError::Missing {
-            source_name: self.source.to_string(),
-            key: key.to_string(),
-        }
+/// `prefix.key`, or `key` at the top level.
+fn join(prefix: &str, key: &str) -> String {
+    if prefix.is_empty() {
+        key.to_string()
+    } else {
+        format!("{prefix}.{key}")
     }
-    fn invalid(&self, key: &str, reason: impl Into<String>) -> ModelError {
-        ModelError::Invalid {
-            source_name: self.source.to_string(),
-            key: key.to_string(),
-            reason: reason.into(),
-        }
-    }
+}
 
-    fn join(prefix: &str, key: &str) -> String {
-        if prefix.is_empty() {
-            key.to_string()
+/// The text between `start` and the next backtick, if `message` begins with `start`.
+fn quoted_after<'m>(message: &'m str, start: &str) -> Option<&'m str> {
+    message.strip_prefix(start)?.split('`').next()
+}
+
+/// What a value of the wrong type must be instead, from the `expected` part of
+/// serde's "invalid type" message.
+fn expected_kind(message: &str) -> String {
+    let expected = message.rsplit(", expected ").next().unwrap_or("");
+    let kind = if expected.starts_with("f64") {
+        "a number"
+    } else if expected.contains("string") || expected.contains("variant") {
+        "a string"
+    } else if expected.starts_with("struct") {
+        "a table"
+    } else if expected == "a sequence" {
+        "an array of numbers"
+    } else {
+        return message.to_string();
+    };
+    format!("must be {kind}")
+}
+
+impl ModelError {
+    /// A serde error of deserialising the parsed table, named by its dotted key.
+    fn from_toml(source_name: &str, error: &toml::de::Error) -> ModelError {
+        let source_name = source_name.to_string();
+        let message = error.message();
+        // toml keeps the path of the failing value private; its Display, given no source
+        // text (a `Table` was deserialised, not text), appends it as "in `a.b`".
+        let shown = error.to_string();
+        let path = shown
+            .strip_prefix(message)
+            .and_then(|rest| rest.trim().strip_prefix("in `"))
+            .and_then(|rest| rest.strip_suffix('`'))
+            .unwrap_or("");
+        if let Some(field) = quoted_after(message, "missing field `") {
+            return ModelError::Missing {
+                source_name,
+                key: join(path, field),
+            };
+        }
+        if let Some(field) = quoted_after(message, "unknown field `") {
+            return ModelError::Unknown {
+                source_name,
+                key: join(path, field),
+            };
+        }
+        let (key, reason) = if let Some(value) = quoted_after(message, "unknown variant `") {
+            let expected = message.split(", expected ").nth(1).unwrap_or("");
+            let expected = expected.replace('`', "\"");
+            (
+                path.to_string(),
+                format!("is \"{value}\"; expected {expected}"),
+            )
+        } else if message.starts_with("invalid type: ") {
+            (path.to_string(), expected_kind(message))
+        } else if let Some((index, reason)) = message
+            .strip_prefix('[')
+            .and_then(|rest| rest.split_once("] "))
+        {
+            (format!("{path}[{index}]"), reason.to_string())
         } else {
-            format!("{prefix}.{key}")
+            (path.to_string(), message.to_string())
+        };
+        ModelError::Invalid {
+            source_name,
+            key,
+            reason,
         }
     }
+}
 
-    /// Reject keys of `table` (at `prefix`) not in `allowed`.
-    fn only(&self, table: &Table, prefix: &str, allowed: &[&str]) -> Result<(), ModelError> {
-        for k in table.keys() {
-            if !allowed.contains(&k.as_str()) {
-                return Err(ModelError::Unknown {
-                    source_name: self.source.to_string(),
-                    key: Self::join(prefix, k),
-                });
+/// What a number of the model must be.
+#[derive(Clone, Copy)]
+enum Range {
+    Positive,
+    NonNegative,
+}
+
+/// The first number outside its range: its dotted key and why.
+fn check_range(checks: &[(&str, f64, Range)]) -> Result<(), (String, String)> {
+    for &(key, x, range) in checks {
+        let reason = if !x.is_finite() {
+            "must be finite"
+        } else {
+            match range {
+                Range::Positive if x <= 0.0 => "must be positive",
+                Range::NonNegative if x < 0.0 => "must not be negative",
+                _ => continue,
+            }
+        };
+        return Err((key.to_string(), reason.to_string()));
+    }
+    Ok(())
+}
+
+/// Every element of a list finite (the list's own range is checked by its caller).
+fn check_finite(key: &str, xs: &[f64]) -> Result<(), (String, String)> {
+    match xs.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err((format!("{key}[{i}]"), "must be finite".to_string())),
+        None => Ok(()),
+    }
+}
+
+/// Depths (mm) on which the static force must be a non-negative number.
+const FS_CHECK_DEPTHS_MM: std::ops::RangeInclusive<u32> = 0..=1000;
+/// Spacing of those depths, mm: 0 to 100 mm.
+const FS_CHECK_STEP_MM: f64 = 0.1;
+
+impl Deformation {
+    fn validate(&self) -> Result<(), (String, String)> {
+        let key = "deformation.fs_poly_n";
+        check_finite(key, &self.fs_poly_n)?;
+        if self.fs_poly_n.is_empty() {
+            return Err((key.into(), "must have at least one coefficient".into()));
+        }
+        check_range(&[
+            (
+                "deformation.k_n_per_mm",
+                self.k_n_per_mm,
+                Range::NonNegative,
+            ),
+            ("deformation.tau_s_s", self.tau_s_s, Range::Positive),
+        ])?;
+        // f_s must not push the needle out of the tissue on the range used, and must be a
+        // number there: finite coefficients can still overflow (1e308·x at x > 1.8 mm).
+        for i in FS_CHECK_DEPTHS_MM {
+            let x = i as f64 * FS_CHECK_STEP_MM;
+            let f = self.fs(x);
+            if !f.is_finite() {
+                let reason = format!("gives a static force f_s({x:.1} mm) too large for a number");
+                return Err((key.into(), reason));
+            }
+            if f < 0.0 {
+                let reason = format!("gives a negative static force f_s({x:.1} mm) = {f:.4} N");
+                return Err((key.into(), reason));
             }
         }
         Ok(())
     }
+}
 
-    fn table<'t>(&self, t: &'t Table, prefix: &str, key: &str) -> Result<&'t Table, ModelError> {
-        let full = Self::join(prefix, key);
-        match t.get(key) {
-            None => Err(self.missing(&full)),
-            Some(Value::Table(tt)) => Ok(tt),
-            Some(_) => Err(self.invalid(&full, "must be a table")),
+impl PointsCriterion {
+    fn validate(&self) -> Result<(), (String, String)> {
+        let (v_key, d_key) = ("rupture.points.velocity_mm_s", "rupture.points.depth_mm");
+        check_finite(v_key, &self.velocity_mm_s)?;
+        check_finite(d_key, &self.depth_mm)?;
+        let problem = |key: &str, reason: &str| Err((key.to_string(), reason.to_string()));
+        if self.velocity_mm_s.is_empty() {
+            return problem(v_key, "must not be empty");
         }
-    }
-
-    fn opt_table<'t>(
-        &self,
-        t: &'t Table,
-        prefix: &str,
-        key: &str,
-    ) -> Result<Option<&'t Table>, ModelError> {
-        match t.get(key) {
-            None => Ok(None),
-            Some(_) => self.table(t, prefix, key).map(Some),
+        if self.velocity_mm_s.len() != self.depth_mm.len() {
+            let reason = format!(
+                "has {} entries but `{v_key}` has {}",
+                self.depth_mm.len(),
+                self.velocity_mm_s.len()
+            );
+            return problem(d_key, &reason);
         }
-    }
-
-    fn string(&self, t: &Table, prefix: &str, key: &str) -> Result<String, ModelError> {
-        let full = Self::join(prefix, key);
-        match t.get(key) {
-            None => Err(self.missing(&full)),
-            Some(Value::String(s)) => Ok(s.clone()),
-            Some(_) => Err(self.invalid(&full, "must be a string")),
+        if self.velocity_mm_s.iter().any(|v| *v <= 0.0) {
+            return problem(v_key, "must be positive");
         }
-    }
-
-    fn num_value(&self, v: &Value, full: &str) -> Result<f64, ModelError> {
-        let x = match v {
-            Value::Float(f) => *f,
-            Value::Integer(i) => *i as f64,
-            _ => return Err(self.invalid(full, "must be a number")),
-        };
-        if !x.is_finite() {
-            return Err(self.invalid(full, "must be finite"));
+        if self.velocity_mm_s.windows(2).any(|w| w[1] <= w[0]) {
+            return problem(v_key, "must be strictly increasing");
         }
-        Ok(x)
-    }
-
-    fn num(&self, t: &Table, prefix: &str, key: &str) -> Result<f64, ModelError> {
-        let full = Self::join(prefix, key);
-        match t.get(key) {
-            None => Err(self.missing(&full)),
-            Some(v) => self.num_value(v, &full),
+        if self.depth_mm.iter().any(|d| *d <= 0.0) {
+            return problem(d_key, "must be positive");
         }
-    }
-
-    fn positive(&self, t: &Table, prefix: &str, key: &str) -> Result<f64, ModelError> {
-        let x = self.num(t, prefix, key)?;
-        if x <= 0.0 {
-            return Err(self.invalid(&Self::join(prefix, key), "must be positive"));
-        }
-        Ok(x)
-    }
-
-    fn non_negative(&self, t: &Table, prefix: &str, key: &str) -> Result<f64, ModelError> {
-        let x = self.num(t, prefix, key)?;
-        if x < 0.0 {
-            return Err(self.invalid(&Self::join(prefix, key), "must not be negative"));
-        }
-        Ok(x)
-    }
-
-    fn nums(&self, t: &Table, prefix: &str, key: &str) -> Result<Vec<f64>, ModelError> {
-        let full = Self::join(prefix, key);
-        match t.get(key) {
-            None => Err(self.missing(&full)),
-            Some(Value::Array(a)) => a
-                .iter()
-                .enumerate()
-                .map(|(i, v)| self.num_value(v, &format!("{full}[{i}]")))
-                .collect(),
-            Some(_) => Err(self.invalid(&full, "must be an array of numbers")),
-        }
-    }
-
-    fn choice<T: Copy>(
-        &self,
-        t: &Table,
-        prefix: &str,
-        key: &str,
-        options: &[(&str, T)],
-    ) -> Result<T, ModelError> {
-        let s = self.string(t, prefix, key)?;
-        options
-            .iter()
-            .find(|(name, _)| *name == s)
-            .map(|(_, v)| *v)
-            .ok_or_else(|| {
-                let names: Vec<String> = options.iter().map(|(n, _)| format!("\"{n}\"")).collect();
-                self.invalid(
-                    &Self::join(prefix, key),
-                    format!("is \"{s}\"; expected one of {}", names.join(", ")),
-                )
-            })
+        Ok(())
     }
 }
+
+impl Rupture {
+    /// `Err(None)`: the selected criterion's table is missing.
+    fn validate(&self) -> Result<(), Option<(String, String)>> {
+        if let Some(e) = &self.energy {
+            let c = e.critical_energy_mj;
+            check_range(&[("rupture.energy.critical_energy_mj", c, Range::Positive)])?;
+        }
+        if let Some(f) = &self.force {
+            let c = f.critical_force_n;
+            check_range(&[("rupture.force.critical_force_n", c, Range::Positive)])?;
+        }
+        if let Some(p) = &self.points {
+            p.validate()?;
+        }
+        let selected_present = match self.criterion {
+            Criterion::Energy => self.energy.is_some(),
+            Criterion::Force => self.force.is_some(),
+            Criterion::Points => self.points.is_some(),
+        };
+        if selected_present {
+            Ok(())
+        } else {
+            Err(None)
+        }
+    }
+}
+
+/// The smallest relative tolerance the integrator can meet (round-off).
+const MIN_RTOL: f64 = 1e-14;
 
 impl Model {
     /// Load and validate a model file.
@@ -419,233 +521,77 @@ impl Model {
                 source_name: source_name.to_string(),
                 message: e.to_string().trim().to_string(),
             })?;
-        let r = Reader {
-            source: source_name,
-        };
-        r.only(
-            &root,
-            "",
-            &[
-                "name",
-                "needle",
-                "actuator",
-                "deformation",
-                "insertion",
-                "rupture",
-                "integration",
-                "output",
-            ],
-        )?;
-        let name = r.string(&root, "", "name")?;
+        let model = Model::deserialize(Value::Table(root))
+            .map_err(|e| ModelError::from_toml(source_name, &e))?;
+        model.validate().map_err(|problem| match problem {
+            Some((key, reason)) => ModelError::Invalid {
+                source_name: source_name.to_string(),
+                key,
+                reason,
+            },
+            None => ModelError::Missing {
+                source_name: source_name.to_string(),
+                key: format!("rupture.{}", model.rupture.criterion.key()),
+            },
+        })?;
+        Ok(model)
+    }
 
-        let t = r.table(&root, "", "needle")?;
-        r.only(t, "needle", &["tip", "diameter_mm"])?;
-        let needle = Needle {
-            tip: r.string(t, "needle", "tip")?,
-            diameter_mm: r.positive(t, "needle", "diameter_mm")?,
-        };
-
-        let t = r.table(&root, "", "actuator")?;
-        r.only(
-            t,
-            "actuator",
-            &[
-                "moving_mass_kg",
-                "time_constant_s",
-                "standoff_mm",
-                "feedforward",
-            ],
-        )?;
-        let actuator = Actuator {
-            moving_mass_kg: r.positive(t, "actuator", "moving_mass_kg")?,
-            time_constant_s: r.positive(t, "actuator", "time_constant_s")?,
-            standoff_mm: r.non_negative(t, "actuator", "standoff_mm")?,
-            feedforward: r.choice(
-                t,
-                "actuator",
-                "feedforward",
-                &[
-                    ("state", Feedforward::State),
-                    ("paper", Feedforward::Paper),
-                    ("none", Feedforward::None),
-                ],
-            )?,
-        };
-
-        let t = r.table(&root, "", "deformation")?;
-        r.only(t, "deformation", &["fs_poly_n", "k_n_per_mm", "tau_s_s"])?;
-        let fs_poly_n = r.nums(t, "deformation", "fs_poly_n")?;
-        if fs_poly_n.is_empty() {
-            return Err(r.invalid(
-                "deformation.fs_poly_n",
-                "must have at least one coefficient",
-            ));
+    /// The ranges the types cannot express. `Err(None)`: the selected rupture
+    /// criterion has no table.
+    fn validate(&self) -> Result<(), Option<(String, String)>> {
+        let (a, i) = (&self.actuator, &self.integration);
+        check_range(&[
+            (
+                "needle.diameter_mm",
+                self.needle.diameter_mm,
+                Range::Positive,
+            ),
+            ("actuator.moving_mass_kg", a.moving_mass_kg, Range::Positive),
+            (
+                "actuator.time_constant_s",
+                a.time_constant_s,
+                Range::Positive,
+            ),
+            ("actuator.standoff_mm", a.standoff_mm, Range::NonNegative),
+        ])?;
+        self.deformation.validate()?;
+        let n = &self.insertion;
+        check_range(&[
+            ("insertion.dp_n", n.dp_n, Range::Positive),
+            (
+                "insertion.sigma_n_per_mm",
+                n.sigma_n_per_mm,
+                Range::Positive,
+            ),
+            ("insertion.bs_n_s_per_m", n.bs_n_s_per_m, Range::NonNegative),
+            ("insertion.ck_n", n.ck_n, Range::NonNegative),
+        ])?;
+        self.rupture.validate()?;
+        check_range(&[
+            ("integration.rtol", i.rtol, Range::Positive),
+            ("integration.atol", i.atol, Range::Positive),
+            ("integration.max_step_s", i.max_step_s, Range::Positive),
+            ("integration.event_tol_s", i.event_tol_s, Range::Positive),
+        ])?;
+        if i.rtol < MIN_RTOL {
+            let reason = "must be at least 1e-14 (round-off limit)";
+            return Err(Some(("integration.rtol".into(), reason.into())));
         }
-        let deformation = Deformation {
-            fs_poly_n,
-            k_n_per_mm: r.non_negative(t, "deformation", "k_n_per_mm")?,
-            tau_s_s: r.positive(t, "deformation", "tau_s_s")?,
-        };
-        // f_s must not push the needle out of the tissue on the range used, and must be a
-        // number there: finite coefficients can still overflow (1e308·x at x > 1.8 mm).
-        for i in 0..=1000 {
-            let x = i as f64 * 0.1;
-            if !deformation.fs(x).is_finite() {
-                return Err(r.invalid(
-                    "deformation.fs_poly_n",
-                    format!("gives a static force f_s({x:.1} mm) too large for a number"),
-                ));
-            }
-            if deformation.fs(x) < 0.0 {
-                return Err(r.invalid(
-                    "deformation.fs_poly_n",
-                    format!(
-                        "gives a negative static force f_s({x:.1} mm) = {:.4} N",
-                        deformation.fs(x)
-                    ),
-                ));
-            }
+        let dx = self.output.sample_dx_mm;
+        check_range(&[("output.sample_dx_mm", dx, Range::Positive)])?;
+        Ok(())
+    }
+}
+
+impl Criterion {
+    /// The criterion's name in the model file, also the key of its table.
+    fn key(self) -> &'static str {
+        match self {
+            Criterion::Energy => "energy",
+            Criterion::Force => "force",
+            Criterion::Points => "points",
         }
-
-        let t = r.table(&root, "", "insertion")?;
-        r.only(
-            t,
-            "insertion",
-            &["dp_n", "sigma_n_per_mm", "bs_n_s_per_m", "ck_n"],
-        )?;
-        let insertion = Insertion {
-            dp_n: r.positive(t, "insertion", "dp_n")?,
-            sigma_n_per_mm: r.positive(t, "insertion", "sigma_n_per_mm")?,
-            bs_n_s_per_m: r.non_negative(t, "insertion", "bs_n_s_per_m")?,
-            ck_n: r.non_negative(t, "insertion", "ck_n")?,
-        };
-
-        let t = r.table(&root, "", "rupture")?;
-        r.only(t, "rupture", &["criterion", "energy", "force", "points"])?;
-        let criterion = r.choice(
-            t,
-            "rupture",
-            "criterion",
-            &[
-                ("energy", Criterion::Energy),
-                ("force", Criterion::Force),
-                ("points", Criterion::Points),
-            ],
-        )?;
-        let energy = match r.opt_table(t, "rupture", "energy")? {
-            None => None,
-            Some(e) => {
-                r.only(e, "rupture.energy", &["measure", "critical_energy_mj"])?;
-                Some(EnergyCriterion {
-                    measure: r.choice(
-                        e,
-                        "rupture.energy",
-                        "measure",
-                        &[
-                            ("stored", EnergyMeasure::Stored),
-                            ("work", EnergyMeasure::Work),
-                        ],
-                    )?,
-                    critical_energy_mj: r.positive(e, "rupture.energy", "critical_energy_mj")?,
-                })
-            }
-        };
-        let force = match r.opt_table(t, "rupture", "force")? {
-            None => None,
-            Some(f) => {
-                r.only(f, "rupture.force", &["critical_force_n"])?;
-                Some(ForceCriterion {
-                    critical_force_n: r.positive(f, "rupture.force", "critical_force_n")?,
-                })
-            }
-        };
-        let points = match r.opt_table(t, "rupture", "points")? {
-            None => None,
-            Some(p) => {
-                r.only(p, "rupture.points", &["velocity_mm_s", "depth_mm"])?;
-                let velocity_mm_s = r.nums(p, "rupture.points", "velocity_mm_s")?;
-                let depth_mm = r.nums(p, "rupture.points", "depth_mm")?;
-                if velocity_mm_s.is_empty() {
-                    return Err(r.invalid("rupture.points.velocity_mm_s", "must not be empty"));
-                }
-                if velocity_mm_s.len() != depth_mm.len() {
-                    return Err(r.invalid(
-                        "rupture.points.depth_mm",
-                        format!(
-                            "has {} entries but `rupture.points.velocity_mm_s` has {}",
-                            depth_mm.len(),
-                            velocity_mm_s.len()
-                        ),
-                    ));
-                }
-                if velocity_mm_s.iter().any(|v| *v <= 0.0) {
-                    return Err(r.invalid("rupture.points.velocity_mm_s", "must be positive"));
-                }
-                if velocity_mm_s.windows(2).any(|w| w[1] <= w[0]) {
-                    return Err(r.invalid(
-                        "rupture.points.velocity_mm_s",
-                        "must be strictly increasing",
-                    ));
-                }
-                if depth_mm.iter().any(|d| *d <= 0.0) {
-                    return Err(r.invalid("rupture.points.depth_mm", "must be positive"));
-                }
-                Some(PointsCriterion {
-                    velocity_mm_s,
-                    depth_mm,
-                })
-            }
-        };
-        let selected_missing = match criterion {
-            Criterion::Energy => energy.is_none().then_some("rupture.energy"),
-            Criterion::Force => force.is_none().then_some("rupture.force"),
-            Criterion::Points => points.is_none().then_some("rupture.points"),
-        };
-        if let Some(key) = selected_missing {
-            return Err(r.missing(key));
-        }
-        let rupture = Rupture {
-            criterion,
-            energy,
-            force,
-            points,
-        };
-
-        let t = r.table(&root, "", "integration")?;
-        r.only(
-            t,
-            "integration",
-            &["rtol", "atol", "max_step_s", "event_tol_s"],
-        )?;
-        let integration = Integration {
-            rtol: r.positive(t, "integration", "rtol")?,
-            atol: r.positive(t, "integration", "atol")?,
-            max_step_s: r.positive(t, "integration", "max_step_s")?,
-            event_tol_s: r.positive(t, "integration", "event_tol_s")?,
-        };
-        if integration.rtol < 1e-14 {
-            return Err(r.invalid(
-                "integration.rtol",
-                "must be at least 1e-14 (round-off limit)",
-            ));
-        }
-
-        let t = r.table(&root, "", "output")?;
-        r.only(t, "output", &["sample_dx_mm"])?;
-        let output = Output {
-            sample_dx_mm: r.positive(t, "output", "sample_dx_mm")?,
-        };
-
-        Ok(Model {
-            name,
-            needle,
-            actuator,
-            deformation,
-            insertion,
-            rupture,
-            integration,
-            output,
-        })
     }
 }
 
@@ -775,6 +721,101 @@ mod tests {
     fn unknown_key_is_named() {
         let text = bundled_text().replace("dp_n = 5.0", "dp_n = 5.0\ndp = 5.0");
         assert_eq!(err_of(&text), "models/x.toml: unknown key `insertion.dp`");
+    }
+
+    #[test]
+    fn unknown_keys_are_named_at_every_level() {
+        let text = format!("colour = \"red\"\n{}", bundled_text());
+        assert_eq!(err_of(&text), "models/x.toml: unknown key `colour`");
+        let text = bundled_text().replace("measure = \"stored\"", "measure = \"stored\"\nunit = 1");
+        assert_eq!(
+            err_of(&text),
+            "models/x.toml: unknown key `rupture.energy.unit`"
+        );
+    }
+
+    #[test]
+    fn wrong_types_are_named() {
+        let text = bundled_text().replace("tip = \"bevel\"", "tip = 3");
+        assert_eq!(
+            err_of(&text),
+            "models/x.toml: `needle.tip` must be a string"
+        );
+        let text = bundled_text().replace("feedforward = \"state\"", "feedforward = 1");
+        assert_eq!(
+            err_of(&text),
+            "models/x.toml: `actuator.feedforward` must be a string"
+        );
+        let text = format!(
+            "output = 1\n{}",
+            bundled_text().replace("[output]", "[outputx]")
+        );
+        assert_eq!(err_of(&text), "models/x.toml: `output` must be a table");
+        let text = bundled_text().replace("depth_mm = [10.0, 9.7, 8.9]", "depth_mm = 9.7");
+        assert_eq!(
+            err_of(&text),
+            "models/x.toml: `rupture.points.depth_mm` must be an array of numbers"
+        );
+        // Integers are numbers.
+        let text = bundled_text().replace("dp_n = 5.0", "dp_n = 5");
+        let m = Model::from_toml_str(&text, "x").unwrap();
+        assert_eq!(m.insertion.dp_n, 5.0);
+    }
+
+    #[test]
+    fn out_of_range_values_are_named() {
+        let cases = [
+            (
+                "standoff_mm = 10.0",
+                "standoff_mm = -1",
+                "`actuator.standoff_mm` must not be negative",
+            ),
+            (
+                "tau_s_s = 0.5",
+                "tau_s_s = 0",
+                "`deformation.tau_s_s` must be positive",
+            ),
+            (
+                "dp_n = 5.0",
+                "dp_n = inf",
+                "`insertion.dp_n` must be finite",
+            ),
+            (
+                "rtol = 1e-10",
+                "rtol = nan",
+                "`integration.rtol` must be finite",
+            ),
+            (
+                "rtol = 1e-10",
+                "rtol = 1e-15",
+                "`integration.rtol` must be at least 1e-14 (round-off limit)",
+            ),
+            (
+                "sample_dx_mm = 0.1",
+                "sample_dx_mm = -0.1",
+                "`output.sample_dx_mm` must be positive",
+            ),
+            (
+                "critical_force_n = 1.283",
+                "critical_force_n = 0",
+                "`rupture.force.critical_force_n` must be positive",
+            ),
+            (
+                "depth_mm = [10.0, 9.7, 8.9]",
+                "depth_mm = [10.0, -inf, 8.9]",
+                "`rupture.points.depth_mm[1]` must be finite",
+            ),
+            (
+                "fs_poly_n = [0.0, 0.0114, 0.0115]",
+                "fs_poly_n = []",
+                "`deformation.fs_poly_n` must have at least one coefficient",
+            ),
+        ];
+        for (from, to, expected) in cases {
+            let text = bundled_text().replace(from, to);
+            assert_ne!(text, bundled_text(), "{from}");
+            assert_eq!(err_of(&text), format!("models/x.toml: {expected}"));
+        }
     }
 
     #[test]
