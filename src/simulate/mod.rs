@@ -373,9 +373,74 @@ impl Plant<'_> {
     }
 }
 
-/// Simulate one insertion at commanded velocity `velocity_mm_s` (mm/s) to a
-/// final tip depth `depth_mm` (mm below the surface).
-pub fn simulate(model: &Model, velocity_mm_s: f64, depth_mm: f64) -> Result<Simulation, SimError> {
+/// The curve samples of one simulation: one every `dt_s` seconds of the
+/// dense output, at most [`MAX_CURVE_SAMPLES`].
+struct Sampler {
+    dt_s: f64,
+    /// Index of the next sample time `next_k · dt_s`.
+    next_k: u64,
+    curves: Curves,
+    /// Set when the curves reach MAX_CURVE_SAMPLES although the estimate said they would not
+    /// (a needle slower than commanded): sampling stops and the simulation is refused.
+    overflowed: bool,
+}
+
+impl Sampler {
+    /// One sample of the state `y` at `t_s`, with the force and control of `phase`.
+    fn push(&mut self, plant: &Plant<'_>, phase: Phase, t_s: f64, y: &[f64]) {
+        let (force, control) = (plant.force(phase, y), plant.control(phase, y));
+        self.curves.push(t_s, y, force, control, phase);
+    }
+
+    /// The samples that fall in the accepted step `step`.
+    fn observe(&mut self, plant: &Plant<'_>, phase: Phase, step: &ode::DenseStep) {
+        let mut ys = vec![0.0; N_STATE];
+        loop {
+            let tk = self.next_k as f64 * self.dt_s;
+            if tk >= step.t_end || self.curves.len() >= MAX_CURVE_SAMPLES {
+                self.overflowed |= self.curves.len() >= MAX_CURVE_SAMPLES;
+                break;
+            }
+            if tk >= step.t_start {
+                step.eval(tk, &mut ys);
+                self.push(plant, phase, tk, &ys);
+            }
+            self.next_k += 1;
+        }
+    }
+}
+
+/// How the integration of one phase ended.
+enum PhaseEnd {
+    /// The time limit, before any event.
+    TimeLimit,
+    /// The final depth.
+    FinalDepth,
+    /// The phase's own event: contact or rupture.
+    Switch,
+}
+
+/// One simulation in progress: the plant, the integrator's state and what has been recorded.
+struct Run<'m> {
+    plant: Plant<'m>,
+    rupture_test: RuptureTest,
+    depth_mm: f64,
+    /// No phase integrates past this time (s since start).
+    t_max_s: f64,
+    tol: Tolerances,
+    t_s: f64,
+    y: Vec<f64>,
+    phase: Phase,
+    contact_time_s: f64,
+    work_at_contact_mj: f64,
+    rupture: Option<RuptureEvent>,
+    /// Accepted integrator steps of the phases so far.
+    steps: usize,
+    sampler: Sampler,
+}
+
+/// The velocity and depth usable, or why not.
+fn check_input(velocity_mm_s: f64, depth_mm: f64) -> Result<(), SimError> {
     if !(velocity_mm_s > 0.0 && velocity_mm_s.is_finite()) {
         return Err(SimError::Input(format!(
             "velocity must be positive, got {velocity_mm_s} mm/s"
@@ -386,23 +451,180 @@ pub fn simulate(model: &Model, velocity_mm_s: f64, depth_mm: f64) -> Result<Simu
             "depth must be positive, got {depth_mm} mm"
         )));
     }
-    let plant = Plant {
-        model,
-        v_cmd: velocity_mm_s,
-        bs: model.insertion.bs_n_s_per_mm(),
-        inv_m: 1e3 / model.actuator.moving_mass_kg,
-    };
-    let tau_a = model.actuator.time_constant_s;
-    let standoff = model.actuator.standoff_mm;
-    let t_max = 10.0 * (standoff + depth_mm) / velocity_mm_s + 100.0 * tau_a + 1.0;
-    let mut tol = Tolerances {
-        rtol: model.integration.rtol,
-        atol: model.integration.atol,
-        h_max: model.integration.max_step_s,
-        event_tol: model.integration.event_tol_s,
-        max_steps: MAX_INTEGRATOR_STEPS,
-        first_step: None,
-    };
+    Ok(())
+}
+
+/// The events of `phase`: the first ends the phase (contact or rupture), the
+/// last is the final depth.
+fn phase_events<'p>(
+    plant: &'p Plant<'_>,
+    rupture_test: RuptureTest,
+    phase: Phase,
+    work_at_contact_mj: f64,
+    depth_mm: f64,
+) -> Vec<Event<'p>> {
+    let mut events: Vec<Event<'_>> = Vec::new();
+    match phase {
+        Phase::Approach => events.push(Event::new(Direction::Rising, |_t, y: &[f64]| y[X])),
+        Phase::Deformation => events.push(Event::new(Direction::Rising, move |_t, y: &[f64]| {
+            let f = plant.force(Phase::Deformation, y);
+            rupture_test.g(plant.model, y[X], y[XK], f, y[W] - work_at_contact_mj)
+        })),
+        Phase::Insertion => {}
+    }
+    events.push(Event::new(Direction::Rising, move |_t, y: &[f64]| {
+        y[X] - depth_mm
+    }));
+    events
+}
+
+impl<'m> Run<'m> {
+    /// The needle at rest `standoff_mm` above the surface (or on it).
+    fn new(model: &'m Model, velocity_mm_s: f64, depth_mm: f64) -> Run<'m> {
+        let plant = Plant {
+            model,
+            v_cmd: velocity_mm_s,
+            bs: model.insertion.bs_n_s_per_mm(),
+            inv_m: 1e3 / model.actuator.moving_mass_kg,
+        };
+        let tau_a = model.actuator.time_constant_s;
+        let standoff = model.actuator.standoff_mm;
+        let mut y = vec![0.0; N_STATE];
+        y[X] = -standoff;
+        let in_air = standoff > 0.0;
+        Run {
+            plant,
+            rupture_test: RuptureTest::new(model, velocity_mm_s),
+            depth_mm,
+            t_max_s: 10.0 * (standoff + depth_mm) / velocity_mm_s + 100.0 * tau_a + 1.0,
+            tol: Tolerances {
+                rtol: model.integration.rtol,
+                atol: model.integration.atol,
+                h_max: model.integration.max_step_s,
+                event_tol: model.integration.event_tol_s,
+                max_steps: MAX_INTEGRATOR_STEPS,
+                first_step: None,
+            },
+            t_s: 0.0,
+            y,
+            phase: if in_air {
+                Phase::Approach
+            } else {
+                Phase::Deformation
+            },
+            contact_time_s: if in_air { f64::NAN } else { 0.0 },
+            work_at_contact_mj: 0.0,
+            rupture: None,
+            steps: 0,
+            sampler: Sampler {
+                dt_s: model.output.sample_dx_mm / velocity_mm_s,
+                next_k: 0,
+                curves: Curves::default(),
+                overflowed: false,
+            },
+        }
+    }
+
+    /// Integrate the current phase until its event, the final depth or the time limit,
+    /// sampling the curves on the way; the next phase restarts with the step it ended with.
+    fn integrate_phase(&mut self) -> Result<PhaseEnd, SimError> {
+        let phase = self.phase;
+        let plant = &self.plant;
+        let events = phase_events(
+            plant,
+            self.rupture_test,
+            phase,
+            self.work_at_contact_mj,
+            self.depth_mm,
+        );
+        let end_index = events.len() - 1;
+        let interval = ode::Interval {
+            t0: self.t_s,
+            y0: &self.y,
+            t_end: self.t_max_s,
+        };
+        let sampler = &mut self.sampler;
+        let stop = ode::integrate(
+            |_t, y, dy| plant.rhs(phase, y, dy),
+            &interval,
+            &self.tol,
+            &events,
+            |step| sampler.observe(plant, phase, step),
+        )?;
+        if self.sampler.overflowed {
+            // The samples the curves would have needed up to where this phase ended.
+            let needed = (stop.t / self.sampler.dt_s).max(MAX_CURVE_SAMPLES as f64 + 1.0);
+            let (model, v) = (self.plant.model, self.plant.v_cmd);
+            return Err(too_many_samples(model, v, self.depth_mm, needed));
+        }
+        self.steps += stop.stats.accepted;
+        self.t_s = stop.t;
+        self.y = stop.y;
+        self.tol.first_step = Some(stop.h_next);
+        Ok(match stop.event {
+            None => PhaseEnd::TimeLimit,
+            Some(i) if i == end_index => PhaseEnd::FinalDepth,
+            Some(_) => PhaseEnd::Switch,
+        })
+    }
+
+    /// Contact: the needle tip reaches the surface d₀.
+    fn contact(&mut self) {
+        self.sampler
+            .push(&self.plant, Phase::Approach, self.t_s, &self.y);
+        self.contact_time_s = self.t_s;
+        self.work_at_contact_mj = self.y[W];
+        self.phase = Phase::Deformation;
+        self.sampler
+            .push(&self.plant, self.phase, self.t_s, &self.y);
+    }
+
+    /// Rupture: recorded, then the insertion phase starts.
+    fn rupture(&mut self) {
+        let (t, y) = (self.t_s, &self.y);
+        let model = self.plant.model;
+        self.sampler.push(&self.plant, Phase::Deformation, t, y);
+        let depth = y[X];
+        self.rupture = Some(RuptureEvent {
+            depth_mm: depth,
+            force_n: self.plant.force(Phase::Deformation, y),
+            time_s: t - self.contact_time_s,
+            work_mj: y[W] - self.work_at_contact_mj,
+            stored_energy_mj: rupture::stored_energy_mj(model, depth, y[XK]),
+            saturation_velocity_mm_s: 5.0 * depth / model.deformation.tau_s_s,
+        });
+        // Eq. (11)/(12): the friction state starts at zero, the
+        // cutting force and damping switch on.
+        self.phase = Phase::Insertion;
+        self.y[FF] = 0.0;
+        self.sampler
+            .push(&self.plant, self.phase, self.t_s, &self.y);
+    }
+
+    /// The result at the final depth.
+    fn finish(mut self) -> Simulation {
+        let y = &self.y;
+        self.sampler.push(&self.plant, self.phase, self.t_s, y);
+        Simulation {
+            velocity_mm_s: self.plant.v_cmd,
+            depth_mm: self.depth_mm,
+            contact_time_s: self.contact_time_s,
+            rupture: self.rupture,
+            final_force_n: self.plant.force(self.phase, y),
+            final_velocity_mm_s: y[V],
+            final_time_s: self.t_s,
+            total_work_mj: y[W] - self.work_at_contact_mj,
+            actuator_work_mj: y[WU],
+            steps: self.steps,
+            curves: self.sampler.curves,
+        }
+    }
+}
+
+/// Simulate one insertion at commanded velocity `velocity_mm_s` (mm/s) to a
+/// final tip depth `depth_mm` (mm below the surface).
+pub fn simulate(model: &Model, velocity_mm_s: f64, depth_mm: f64) -> Result<Simulation, SimError> {
+    check_input(velocity_mm_s, depth_mm)?;
     let expected_samples = curve_samples(model, velocity_mm_s, depth_mm);
     if expected_samples > MAX_CURVE_SAMPLES as f64 {
         return Err(too_many_samples(
@@ -412,147 +634,21 @@ pub fn simulate(model: &Model, velocity_mm_s: f64, depth_mm: f64) -> Result<Simu
             expected_samples,
         ));
     }
-    let rupture_test = RuptureTest::new(model, velocity_mm_s);
-    let dt_sample = model.output.sample_dx_mm / velocity_mm_s;
-
-    let mut y = vec![0.0; N_STATE];
-    y[X] = -standoff;
-    let mut t = 0.0;
-    let mut phase = if standoff > 0.0 {
-        Phase::Approach
-    } else {
-        Phase::Deformation
-    };
-    let mut contact_time = if standoff > 0.0 { f64::NAN } else { 0.0 };
-    let mut work_at_contact = 0.0;
-    let mut curves = Curves::default();
-    let mut next_k: u64 = 0;
-    let mut rupture: Option<RuptureEvent> = None;
-    let mut steps = 0usize;
-    // Set when the curves reach MAX_CURVE_SAMPLES although the estimate said they would not
-    // (a needle slower than commanded): sampling stops and the simulation is refused.
-    let mut samples_overflowed = false;
-
+    let mut run = Run::new(model, velocity_mm_s, depth_mm);
     loop {
-        // Events of this phase: index 0 ends the phase (contact / rupture),
-        // the last one is the final depth.
-        let ph = phase;
-        let plant_ref = &plant;
-        let rt = rupture_test;
-        let w0 = work_at_contact;
-        let mut events: Vec<Event<'_>> = Vec::new();
-        match ph {
-            Phase::Approach => events.push(Event::new(Direction::Rising, |_t, y: &[f64]| y[X])),
-            Phase::Deformation => {
-                events.push(Event::new(Direction::Rising, move |_t, y: &[f64]| {
-                    let f = plant_ref.force(Phase::Deformation, y);
-                    rt.g(model, y[X], y[XK], f, y[W] - w0)
-                }))
-            }
-            Phase::Insertion => {}
-        }
-        events.push(Event::new(Direction::Rising, move |_t, y: &[f64]| {
-            y[X] - depth_mm
-        }));
-        let end_index = events.len() - 1;
-
-        let out = ode::integrate(
-            |_t, y, dy| plant.rhs(ph, y, dy),
-            t,
-            &y,
-            t_max,
-            &tol,
-            &events,
-            |step| {
-                let mut ys = vec![0.0; N_STATE];
-                loop {
-                    let tk = next_k as f64 * dt_sample;
-                    if tk >= step.t_end || curves.len() >= MAX_CURVE_SAMPLES {
-                        samples_overflowed |= curves.len() >= MAX_CURVE_SAMPLES;
-                        break;
-                    }
-                    if tk >= step.t_start {
-                        step.eval(tk, &mut ys);
-                        curves.push(tk, &ys, plant.force(ph, &ys), plant.control(ph, &ys), ph);
-                    }
-                    next_k += 1;
-                }
-            },
-        )?;
-        if samples_overflowed {
-            // The samples the curves would have needed up to where this phase ended.
-            let needed = (out.t / dt_sample).max(MAX_CURVE_SAMPLES as f64 + 1.0);
-            return Err(too_many_samples(model, velocity_mm_s, depth_mm, needed));
-        }
-        steps += out.stats.accepted;
-        t = out.t;
-        y = out.y;
-        tol.first_step = Some(out.h_next);
-        match out.event {
-            None => {
+        match run.integrate_phase()? {
+            PhaseEnd::TimeLimit => {
                 return Err(SimError::DidNotReachDepth {
                     depth_mm,
-                    t_max_s: t_max,
-                    x_mm: y[X],
-                    v_mm_s: y[V],
+                    t_max_s: run.t_max_s,
+                    x_mm: run.y[X],
+                    v_mm_s: run.y[V],
                 })
             }
-            Some(i) if i == end_index => {
-                let f = plant.force(ph, &y);
-                curves.push(t, &y, f, plant.control(ph, &y), ph);
-                return Ok(Simulation {
-                    velocity_mm_s,
-                    depth_mm,
-                    contact_time_s: contact_time,
-                    rupture,
-                    final_force_n: f,
-                    final_velocity_mm_s: y[V],
-                    final_time_s: t,
-                    total_work_mj: y[W] - work_at_contact,
-                    actuator_work_mj: y[WU],
-                    steps,
-                    curves,
-                });
-            }
-            Some(_) => match ph {
-                Phase::Approach => {
-                    // Contact: the needle tip reaches the surface d₀.
-                    curves.push(t, &y, 0.0, plant.control(ph, &y), ph);
-                    contact_time = t;
-                    work_at_contact = y[W];
-                    phase = Phase::Deformation;
-                    curves.push(
-                        t,
-                        &y,
-                        plant.force(phase, &y),
-                        plant.control(phase, &y),
-                        phase,
-                    );
-                }
-                Phase::Deformation => {
-                    let f = plant.force(ph, &y);
-                    curves.push(t, &y, f, plant.control(ph, &y), ph);
-                    let depth = y[X];
-                    rupture = Some(RuptureEvent {
-                        depth_mm: depth,
-                        force_n: f,
-                        time_s: t - contact_time,
-                        work_mj: y[W] - work_at_contact,
-                        stored_energy_mj: rupture::stored_energy_mj(model, depth, y[XK]),
-                        saturation_velocity_mm_s: 5.0 * depth / model.deformation.tau_s_s,
-                    });
-                    // Eq. (11)/(12): the friction state starts at zero, the
-                    // cutting force and damping switch on.
-                    phase = Phase::Insertion;
-                    y[FF] = 0.0;
-                    curves.push(
-                        t,
-                        &y,
-                        plant.force(phase, &y),
-                        plant.control(phase, &y),
-                        phase,
-                    );
-                }
+            PhaseEnd::FinalDepth => return Ok(run.finish()),
+            PhaseEnd::Switch => match run.phase {
+                Phase::Approach => run.contact(),
+                Phase::Deformation => run.rupture(),
                 Phase::Insertion => {
                     unreachable!("the insertion phase has only the final-depth event")
                 }

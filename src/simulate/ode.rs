@@ -81,7 +81,7 @@ pub struct Tolerances {
     pub event_tol: f64,
     /// Maximum number of attempted steps before giving up.
     pub max_steps: usize,
-    /// First step to try (e.g. [`Outcome::h_next`] of a previous segment);
+    /// First step to try (e.g. [`Stop::h_next`] of a previous segment);
     /// `None`: chosen by the HNW starting-step algorithm.
     pub first_step: Option<f64>,
 }
@@ -216,9 +216,9 @@ pub struct Stats {
     pub evaluations: usize,
 }
 
-/// Where an integration stopped.
+/// Where an integration stopped: at `t_end` or at a located event.
 #[derive(Debug, Clone)]
-pub struct Outcome {
+pub struct Stop {
     /// Final time (`t_end`, or the located event time).
     pub t: f64,
     /// State at `t`.
@@ -230,6 +230,17 @@ pub struct Outcome {
     pub h_next: f64,
     /// Counters.
     pub stats: Stats,
+}
+
+/// The initial value problem's start and the end of the interval.
+#[derive(Debug, Clone, Copy)]
+pub struct Interval<'a> {
+    /// Start time.
+    pub t0: f64,
+    /// State at `t0`.
+    pub y0: &'a [f64],
+    /// End time, `> t0`.
+    pub t_end: f64,
 }
 
 fn norm(v: &[f64], y: &[f64], tol: &Tolerances) -> f64 {
@@ -272,26 +283,9 @@ where
     (100.0 * h0).min(h1).min(tol.h_max).min(span)
 }
 
-/// Integrate `y' = rhs(t, y)` from `(t0, y0)` towards `t_end > t0`.
-///
-/// `tol.first_step` is an optional first step (e.g. `Outcome::h_next` of a
-/// previous segment); without it the step is chosen by the HNW
-/// starting-step algorithm. After every accepted step `observer` receives the step's dense
-/// output (cut at the event time when an event stopped the step). The
-/// integration stops at `t_end` or at the first located event.
-pub fn integrate<F, O>(
-    mut rhs: F,
-    t0: f64,
-    y0: &[f64],
-    t_end: f64,
-    tol: &Tolerances,
-    events: &[Event<'_>],
-    mut observer: O,
-) -> Result<Outcome, OdeError>
-where
-    F: FnMut(f64, &[f64], &mut [f64]),
-    O: FnMut(&DenseStep),
-{
+/// The tolerances and the interval usable, or why not.
+fn check_input(interval: &Interval<'_>, tol: &Tolerances) -> Result<(), OdeError> {
+    let Interval { t0, t_end, .. } = *interval;
     if !(tol.rtol > 0.0 && tol.atol > 0.0 && tol.rtol.is_finite() && tol.atol.is_finite()) {
         return Err(OdeError::BadInput("rtol and atol must be positive".into()));
     }
@@ -305,82 +299,67 @@ where
             "h_max and event_tol must be positive".into(),
         ));
     }
-    let n = y0.len();
-    let mut stats = Stats::default();
-    let mut t = t0;
-    let mut y = y0.to_vec();
-    let mut k1 = vec![0.0; n];
-    rhs(t, &y, &mut k1);
-    stats.evaluations += 1;
-    if k1.iter().any(|v| !v.is_finite()) {
-        return Err(OdeError::NonFinite { t });
-    }
-    let mut h = match tol.first_step {
-        Some(h) if h > 0.0 && h.is_finite() => h.min(tol.h_max),
-        _ => {
-            stats.evaluations += 1;
-            initial_step(&mut rhs, t, &y, &k1, tol, t_end - t0)
-        }
-    };
-    let mut g_prev: Vec<f64> = events.iter().map(|e| (e.g)(t, &y)).collect();
-    let (mut k2, mut k3, mut k4, mut k5, mut k6, mut k7) = (
-        vec![0.0; n],
-        vec![0.0; n],
-        vec![0.0; n],
-        vec![0.0; n],
-        vec![0.0; n],
-        vec![0.0; n],
-    );
-    let mut ys = vec![0.0; n];
-    let mut y1 = vec![0.0; n];
-    let mut last_rejected = false;
-    let mut steps = 0usize;
+    Ok(())
+}
 
-    loop {
-        steps += 1;
-        if steps > tol.max_steps {
-            return Err(OdeError::TooManySteps {
-                t,
-                steps: tol.max_steps,
-            });
+/// The stage derivatives `k1..k7` of one Dormand–Prince step; `k1` holds
+/// `f(t, y)` at the step's start (the previous step's `k7`: "first same as last").
+struct Stages {
+    k: [Vec<f64>; 7],
+    /// The intermediate state a stage is evaluated at.
+    ys: Vec<f64>,
+}
+
+impl Stages {
+    fn new(n: usize) -> Stages {
+        Stages {
+            k: std::array::from_fn(|_| vec![0.0; n]),
+            ys: vec![0.0; n],
         }
-        let last = t + h * 1.0001 >= t_end;
-        if last {
-            h = t_end - t;
-        }
-        if h.abs() <= 1e-15 * t.abs().max(1e-300) * 10.0 {
-            return Err(OdeError::StepTooSmall { t, h });
-        }
-        // Stages.
+    }
+
+    /// Stages 2–7 of the step `h` from `(t, y)`, and the 5th-order solution
+    /// `y1` at `t1` (`t + h`, or exactly `t_end` on the last step).
+    fn step<F>(&mut self, rhs: &mut F, t: f64, y: &[f64], h: f64, t1: f64, y1: &mut [f64])
+    where
+        F: FnMut(f64, &[f64], &mut [f64]),
+    {
+        let [k1, k2, k3, k4, k5, k6, k7] = &mut self.k;
+        let ys = &mut self.ys;
+        let n = y.len();
         for i in 0..n {
             ys[i] = y[i] + h * A21 * k1[i];
         }
-        rhs(t + C2 * h, &ys, &mut k2);
+        rhs(t + C2 * h, ys, k2);
         for i in 0..n {
             ys[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i]);
         }
-        rhs(t + C3 * h, &ys, &mut k3);
+        rhs(t + C3 * h, ys, k3);
         for i in 0..n {
             ys[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
         }
-        rhs(t + C4 * h, &ys, &mut k4);
+        rhs(t + C4 * h, ys, k4);
         for i in 0..n {
             ys[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
         }
-        rhs(t + C5 * h, &ys, &mut k5);
+        rhs(t + C5 * h, ys, k5);
         for i in 0..n {
             ys[i] =
                 y[i] + h * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]);
         }
-        rhs(t + h, &ys, &mut k6);
+        rhs(t + h, ys, k6);
         for i in 0..n {
             y1[i] =
                 y[i] + h * (A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]);
         }
-        let t1 = if last { t_end } else { t + h };
-        rhs(t1, &y1, &mut k7);
-        stats.evaluations += 6;
-        // Error estimate.
+        rhs(t1, y1, k7);
+    }
+
+    /// The scaled error estimate of the step (see the module doc), or `None`
+    /// when the new state or its derivative is not finite.
+    fn error(&self, h: f64, y: &[f64], y1: &[f64], tol: &Tolerances) -> Option<f64> {
+        let [k1, _, k3, k4, k5, k6, k7] = &self.k;
+        let n = y.len();
         let mut err = 0.0;
         let mut finite = true;
         for i in 0..n {
@@ -391,85 +370,200 @@ where
             finite &= y1[i].is_finite() && k7[i].is_finite();
         }
         err = (err / n.max(1) as f64).sqrt();
-        if !finite || !err.is_finite() {
-            // Treat as a strong rejection; give up if the step is already tiny.
-            stats.rejected += 1;
-            last_rejected = true;
-            h *= FAC_MIN;
-            if h.abs() <= 1e-14 * t.abs().max(1e-300) {
-                return Err(OdeError::NonFinite { t });
-            }
-            continue;
+        (finite && err.is_finite()).then_some(err)
+    }
+
+    /// The continuous extension of the accepted step from `(t, y)` to `(t1, y1)`.
+    fn dense(&self, t: f64, y: &[f64], h: f64, t1: f64, y1: &[f64]) -> DenseStep {
+        let [k1, _, k3, k4, k5, k6, k7] = &self.k;
+        let n = y.len();
+        let mut r5 = vec![0.0; n];
+        let mut r2 = vec![0.0; n];
+        let mut r3 = vec![0.0; n];
+        let mut r4 = vec![0.0; n];
+        for i in 0..n {
+            let ydiff = y1[i] - y[i];
+            let bspl = h * k1[i] - ydiff;
+            r2[i] = ydiff;
+            r3[i] = bspl;
+            r4[i] = ydiff - h * k7[i] - bspl;
+            r5[i] =
+                h * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i]);
         }
-        if err <= 1.0 {
-            stats.accepted += 1;
-            // Dense output.
-            let mut r5 = vec![0.0; n];
-            let mut r2 = vec![0.0; n];
-            let mut r3 = vec![0.0; n];
-            let mut r4 = vec![0.0; n];
-            for i in 0..n {
-                let ydiff = y1[i] - y[i];
-                let bspl = h * k1[i] - ydiff;
-                r2[i] = ydiff;
-                r3[i] = bspl;
-                r4[i] = ydiff - h * k7[i] - bspl;
-                r5[i] = h
-                    * (D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i]);
+        DenseStep {
+            t_start: t,
+            t_end: t1,
+            h,
+            rcont: [y.to_vec(), r2, r3, r4, r5],
+        }
+    }
+}
+
+/// The earliest event that crossed during the step `dense`, given the event
+/// functions at its start (`g_prev`) and end (`g_new`): its index and located time.
+fn earliest_event(
+    events: &[Event<'_>],
+    dense: &DenseStep,
+    g_prev: &[f64],
+    g_new: &[f64],
+    event_tol: f64,
+) -> Option<(usize, f64)> {
+    let (t, t1) = (dense.t_start, dense.t_end);
+    let mut hit: Option<(usize, f64)> = None;
+    for (j, ev) in events.iter().enumerate() {
+        if ev.crossed(g_prev[j], g_new[j]) {
+            let te = locate(ev, dense, t, g_prev[j], t1, g_new[j], event_tol);
+            if hit.is_none_or(|(_, tb)| te < tb) {
+                hit = Some((j, te));
             }
-            let mut dense = DenseStep {
-                t_start: t,
-                t_end: t1,
-                h,
-                rcont: [y.clone(), r2, r3, r4, r5],
-            };
-            // Events.
-            let g_new: Vec<f64> = events.iter().map(|e| (e.g)(t1, &y1)).collect();
-            let mut hit: Option<(usize, f64)> = None;
-            for (j, ev) in events.iter().enumerate() {
-                if ev.crossed(g_prev[j], g_new[j]) {
-                    let te = locate(ev, &dense, t, g_prev[j], t1, g_new[j], tol.event_tol);
-                    if hit.is_none_or(|(_, tb)| te < tb) {
-                        hit = Some((j, te));
-                    }
-                }
+        }
+    }
+    hit
+}
+
+/// The step after an accepted one with error `err` (HNW I, II.4, eq. (4.13));
+/// no growth right after a rejection.
+fn next_step(h: f64, err: f64, last_rejected: bool, h_max: f64) -> f64 {
+    let fac = (SAFETY * err.max(1e-10).powf(-0.2))
+        .clamp(FAC_MIN, if last_rejected { 1.0 } else { FAC_MAX });
+    (h * fac).min(h_max)
+}
+
+/// The step to retry after a rejection with error `err`; `None`: the step gave non-finite
+/// values, a strong rejection, and an error once the step is already tiny.
+fn retry_step(h: f64, err: Option<f64>, t: f64) -> Result<f64, OdeError> {
+    match err {
+        Some(err) => Ok(h * (SAFETY * err.powf(-0.2)).max(FAC_MIN)),
+        None if (h * FAC_MIN).abs() <= 1e-14 * t.abs().max(1e-300) => {
+            Err(OdeError::NonFinite { t })
+        }
+        None => Ok(h * FAC_MIN),
+    }
+}
+
+/// `k1 = f(t0, y0)` and the first step: the caller's `first_step`, or the HNW starting step
+/// (one more evaluation).
+fn start<F>(
+    rhs: &mut F,
+    interval: &Interval<'_>,
+    tol: &Tolerances,
+    k1: &mut [f64],
+    stats: &mut Stats,
+) -> Result<f64, OdeError>
+where
+    F: FnMut(f64, &[f64], &mut [f64]),
+{
+    let Interval { t0, y0, t_end } = *interval;
+    rhs(t0, y0, k1);
+    stats.evaluations += 1;
+    if k1.iter().any(|v| !v.is_finite()) {
+        return Err(OdeError::NonFinite { t: t0 });
+    }
+    Ok(match tol.first_step {
+        Some(h) if h > 0.0 && h.is_finite() => h.min(tol.h_max),
+        _ => {
+            stats.evaluations += 1;
+            initial_step(rhs, t0, y0, k1, tol, t_end - t0)
+        }
+    })
+}
+
+/// The step `h` from `t`, or what remains to `t_end` when that is about as long; true: the
+/// step is the last.
+fn clip_to_end(t: f64, h: f64, t_end: f64) -> Result<(f64, bool), OdeError> {
+    let last = t + h * 1.0001 >= t_end;
+    let h = if last { t_end - t } else { h };
+    if h.abs() <= 1e-15 * t.abs().max(1e-300) * 10.0 {
+        return Err(OdeError::StepTooSmall { t, h });
+    }
+    Ok((h, last))
+}
+
+/// Integrate `y' = rhs(t, y)` over `interval`.
+///
+/// `tol.first_step` is an optional first step (e.g. `Stop::h_next` of a
+/// previous segment); without it the step is chosen by the HNW
+/// starting-step algorithm. After every accepted step `observer` receives the step's dense
+/// output (cut at the event time when an event stopped the step). The
+/// integration stops at `t_end` or at the first located event.
+pub fn integrate<F, O>(
+    mut rhs: F,
+    interval: &Interval<'_>,
+    tol: &Tolerances,
+    events: &[Event<'_>],
+    mut observer: O,
+) -> Result<Stop, OdeError>
+where
+    F: FnMut(f64, &[f64], &mut [f64]),
+    O: FnMut(&DenseStep),
+{
+    check_input(interval, tol)?;
+    let t_end = interval.t_end;
+    let n = interval.y0.len();
+    let mut stats = Stats::default();
+    let mut t = interval.t0;
+    let mut y = interval.y0.to_vec();
+    let mut stages = Stages::new(n);
+    let mut h = start(&mut rhs, interval, tol, &mut stages.k[0], &mut stats)?;
+    let mut g_prev: Vec<f64> = events.iter().map(|e| (e.g)(t, &y)).collect();
+    let mut y1 = vec![0.0; n];
+    let mut last_rejected = false;
+    let mut steps = 0usize;
+
+    loop {
+        steps += 1;
+        if steps > tol.max_steps {
+            let steps = tol.max_steps;
+            return Err(OdeError::TooManySteps { t, steps });
+        }
+        let last;
+        (h, last) = clip_to_end(t, h, t_end)?;
+        let t1 = if last { t_end } else { t + h };
+        stages.step(&mut rhs, t, &y, h, t1, &mut y1);
+        stats.evaluations += 6;
+        let err = match stages.error(h, &y, &y1, tol) {
+            Some(err) if err <= 1.0 => err,
+            err => {
+                stats.rejected += 1;
+                last_rejected = true;
+                h = retry_step(h, err, t)?;
+                continue;
             }
-            let fac = (SAFETY * err.max(1e-10).powf(-0.2))
-                .clamp(FAC_MIN, if last_rejected { 1.0 } else { FAC_MAX });
-            let h_next = (h * fac).min(tol.h_max);
-            if let Some((j, te)) = hit {
-                dense.t_end = te;
-                let ye = if te == t1 { y1.clone() } else { dense.at(te) };
-                observer(&dense);
-                return Ok(Outcome {
-                    t: te,
-                    y: ye,
-                    event: Some(j),
-                    h_next,
-                    stats,
-                });
-            }
+        };
+        stats.accepted += 1;
+        let mut dense = stages.dense(t, &y, h, t1, &y1);
+        let g_new: Vec<f64> = events.iter().map(|e| (e.g)(t1, &y1)).collect();
+        let hit = earliest_event(events, &dense, &g_prev, &g_new, tol.event_tol);
+        let h_next = next_step(h, err, last_rejected, tol.h_max);
+        if let Some((j, te)) = hit {
+            dense.t_end = te;
+            let ye = if te == t1 { y1.clone() } else { dense.at(te) };
             observer(&dense);
-            t = t1;
-            std::mem::swap(&mut y, &mut y1);
-            std::mem::swap(&mut k1, &mut k7);
-            g_prev = g_new;
-            if last {
-                return Ok(Outcome {
-                    t,
-                    y,
-                    event: None,
-                    h_next,
-                    stats,
-                });
-            }
-            h = h_next;
-            last_rejected = false;
-        } else {
-            stats.rejected += 1;
-            last_rejected = true;
-            h *= (SAFETY * err.powf(-0.2)).max(FAC_MIN);
+            let (t, y, event) = (te, ye, Some(j));
+            return Ok(Stop {
+                t,
+                y,
+                event,
+                h_next,
+                stats,
+            });
         }
+        observer(&dense);
+        t = t1;
+        std::mem::swap(&mut y, &mut y1);
+        stages.k.swap(0, 6);
+        g_prev = g_new;
+        if last {
+            return Ok(Stop {
+                t,
+                y,
+                event: None,
+                h_next,
+                stats,
+            });
+        }
+        h = h_next;
+        last_rejected = false;
     }
 }
 
@@ -543,9 +637,11 @@ mod tests {
         for &rtol in &[1e-6, 1e-9, 1e-11] {
             let out = integrate(
                 |_t, y, dy| dy[0] = -y[0],
-                0.0,
-                &[1.0],
-                5.0,
+                &Interval {
+                    t0: 0.0,
+                    y0: &[1.0],
+                    t_end: 5.0,
+                },
                 &tol(rtol, rtol * 1e-3),
                 &[],
                 |_| {},
@@ -568,9 +664,11 @@ mod tests {
                 dy[0] = y[1];
                 dy[1] = -y[0];
             },
-            0.0,
-            &[1.0, 0.0],
-            tend,
+            &Interval {
+                t0: 0.0,
+                y0: &[1.0, 0.0],
+                t_end: tend,
+            },
             &tol(1e-10, 1e-12),
             &[],
             |step| {
@@ -603,9 +701,11 @@ mod tests {
             let mut worst_dense: f64 = 0.0;
             integrate(
                 |t, y, dy| dy[0] = y[0] * t.cos(),
-                0.0,
-                &[1.0],
-                10.0,
+                &Interval {
+                    t0: 0.0,
+                    y0: &[1.0],
+                    t_end: 10.0,
+                },
                 &tol(rtol, rtol),
                 &[],
                 |step| {
@@ -634,9 +734,11 @@ mod tests {
                 dy[0] = y[1];
                 dy[1] = -y[0];
             },
-            0.0,
-            &[1.0, 0.0],
-            10.0,
+            &Interval {
+                t0: 0.0,
+                y0: &[1.0, 0.0],
+                t_end: 10.0,
+            },
             &Tolerances {
                 rtol: 1e-11,
                 atol: 1e-13,
@@ -659,9 +761,11 @@ mod tests {
                 dy[0] = y[1];
                 dy[1] = -y[0];
             },
-            0.0,
-            &[1.0, 0.0],
-            4.0,
+            &Interval {
+                t0: 0.0,
+                y0: &[1.0, 0.0],
+                t_end: 4.0,
+            },
             &tol(1e-10, 1e-12),
             &events,
             |_| {},
@@ -674,9 +778,11 @@ mod tests {
                 dy[0] = y[1];
                 dy[1] = -y[0];
             },
-            0.0,
-            &[1.0, 0.0],
-            6.0,
+            &Interval {
+                t0: 0.0,
+                y0: &[1.0, 0.0],
+                t_end: 6.0,
+            },
             &tol(1e-11, 1e-13),
             &events,
             |_| {},
@@ -695,9 +801,11 @@ mod tests {
         ];
         let out = integrate(
             |_t, _y, dy| dy[0] = 1.0,
-            0.0,
-            &[0.0],
-            1.0,
+            &Interval {
+                t0: 0.0,
+                y0: &[0.0],
+                t_end: 1.0,
+            },
             &tol(1e-9, 1e-12),
             &events,
             |_| {},
@@ -711,9 +819,11 @@ mod tests {
     fn bad_input_is_rejected() {
         let r = integrate(
             |_t, _y, dy| dy[0] = 1.0,
-            1.0,
-            &[0.0],
-            0.5,
+            &Interval {
+                t0: 1.0,
+                y0: &[0.0],
+                t_end: 0.5,
+            },
             &tol(1e-9, 1e-12),
             &[],
             |_| {},
@@ -721,9 +831,11 @@ mod tests {
         assert!(matches!(r, Err(OdeError::BadInput(_))));
         let r = integrate(
             |_t, _y, dy| dy[0] = 1.0,
-            0.0,
-            &[0.0],
-            0.5,
+            &Interval {
+                t0: 0.0,
+                y0: &[0.0],
+                t_end: 0.5,
+            },
             &tol(0.0, 1e-12),
             &[],
             |_| {},
