@@ -1897,95 +1897,167 @@ fn flap(
     tissue_rgb: [f32; 3],
     rng: &mut Pcg64Mcg,
 ) {
-    let t_f = uf(rng, 0.0, 2.0 * PI);
-    let target = uf(rng, 0.12, 0.23);
-    let rad = uf(rng, 0.6, 1.4) * geo.a;
-    let (px, py) = geo.point(t_f);
-    let (nx, ny) = geo.normal(t_f);
-    let coarse = perimeter_samples(geo, 720);
-    let total: f64 = coarse.iter().map(|p| p.2).sum();
-    let frac_at = |depth: f64| -> f64 {
-        let (cx, cy) = (px + nx * (rad - depth), py + ny * (rad - depth));
-        coarse
-            .iter()
-            .filter(|p| (p.0 - cx).hypot(p.1 - cy) < rad)
-            .map(|p| p.2)
-            .sum::<f64>()
-            / total
-    };
-    let (mut lo, mut hi) = (0.0, 2.0 * geo.b);
-    for _ in 0..40 {
-        let mid = 0.5 * (lo + hi);
-        if frac_at(mid) < target {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    let depth = 0.5 * (lo + hi);
-    let (fcx, fcy) = (px + nx * (rad - depth), py + ny * (rad - depth));
-    let skirt = uf(rng, 6.0, 20.0);
-    let fade = uf(rng, 6.0, 14.0);
+    let disc = FlapDisc::draw(geo, rng);
     for (k, p) in perim.iter().enumerate() {
-        if (p.0 - fcx).hypot(p.1 - fcy) < rad {
+        if disc.covers(p.0, p.1) {
             hidden[k] = true;
         }
     }
-    // appearance
-    let g1 = {
-        let c = uf32(rng, 14.0, 30.0);
-        Grid::new(rng, w, h, c)
-    };
-    let g2 = {
-        let c = uf32(rng, 4.0, 8.0);
-        Grid::new(rng, w, h, c)
-    };
-    let shade_d = uf32(rng, 0.12, 0.3);
-    let shade_w = uf32(rng, 6.0, 25.0);
-    let edge_hl = uf32(rng, 0.04, 0.14);
-    let tone = uf32(rng, 0.88, 1.0);
-    let mut fast = Fast(rng.random());
-    let (ex, ey) = geo.half_extents();
-    let reach = skirt + fade + 2.0;
-    let x0 = (geo.cx - ex - reach).max(fcx - rad - 2.0).floor().max(0.0) as usize;
-    let x1 = ((geo.cx + ex + reach).min(fcx + rad + 2.0).ceil().max(0.0) as usize).min(w - 1);
-    let y0 = (geo.cy - ey - reach).max(fcy - rad - 2.0).floor().max(0.0) as usize;
-    let y1 = ((geo.cy + ey + reach).min(fcy + rad + 2.0).ceil().max(0.0) as usize).min(h - 1);
-    if x1 < x0 || y1 < y0 {
+    let mut look = FlapLook::draw(rng, w, h);
+    let Some(window) = disc.window(geo, w, h) else {
         return;
-    }
-    let mut row = vec![0f32; x1 - x0 + 1];
-    for y in y0..=y1 {
-        row.iter_mut().for_each(|v| *v = 0.0);
-        g1.add_row(y, x0, &mut row, 0.06);
-        g2.add_row(y, x0, &mut row, 0.04);
-        for x in x0..=x1 {
-            let (xf, yf) = (x as f64, y as f64);
-            let e = rad - (xf - fcx).hypot(yf - fcy); // inside the disc > 0
-            if e < -1.0 {
-                continue;
-            }
-            let d = geo.sdist(xf, yf);
-            if d > skirt + fade {
-                continue;
-            }
-            let a_out = if d <= skirt {
-                1.0
+    };
+    look.paint(ch, w, geo, &disc, window, tissue_rgb);
+}
+
+/// The flap's disc and its fade-out outside the rim.
+struct FlapDisc {
+    cx: f64,
+    cy: f64,
+    rad: f64,
+    /// Width of the fully opaque skirt outside the rim, px.
+    skirt: f64,
+    /// Width over which the skirt fades out, px.
+    fade: f64,
+}
+
+impl FlapDisc {
+    /// A disc centred on the outward normal of a random rim point, pushed in until it covers
+    /// 12–23 % of the perimeter (found by bisection on the depth).
+    fn draw(geo: &Geo, rng: &mut Pcg64Mcg) -> FlapDisc {
+        let t_f = uf(rng, 0.0, 2.0 * PI);
+        let target = uf(rng, 0.12, 0.23);
+        let rad = uf(rng, 0.6, 1.4) * geo.a;
+        let (px, py) = geo.point(t_f);
+        let (nx, ny) = geo.normal(t_f);
+        let coarse = perimeter_samples(geo, 720);
+        let total: f64 = coarse.iter().map(|p| p.2).sum();
+        let frac_at = |depth: f64| -> f64 {
+            let (cx, cy) = (px + nx * (rad - depth), py + ny * (rad - depth));
+            coarse
+                .iter()
+                .filter(|p| (p.0 - cx).hypot(p.1 - cy) < rad)
+                .map(|p| p.2)
+                .sum::<f64>()
+                / total
+        };
+        let (mut lo, mut hi) = (0.0, 2.0 * geo.b);
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if frac_at(mid) < target {
+                lo = mid;
             } else {
-                let t = ((d - skirt) / fade) as f32;
-                1.0 - smooth(t.clamp(0.0, 1.0))
-            };
-            let alpha = ((0.5 + e) as f32).clamp(0.0, 1.0) * a_out;
-            if alpha <= 0.0 {
-                continue;
+                hi = mid;
             }
-            let ef = e.max(0.0) as f32;
-            let shade = tone * (1.0 - shade_d * (-ef / shade_w).exp())
-                + edge_hl * (-((ef - 1.5) / 1.2).powi(2)).exp();
-            let a = (1.0 + row[x - x0] + 0.025 * fast.sym()) * shade;
-            let o = y * w + x;
-            for c in 0..3 {
-                ch[c][o] = alpha * tissue_rgb[c] * a + (1.0 - alpha) * ch[c][o];
+        }
+        let depth = 0.5 * (lo + hi);
+        FlapDisc {
+            cx: px + nx * (rad - depth),
+            cy: py + ny * (rad - depth),
+            rad,
+            skirt: uf(rng, 6.0, 20.0),
+            fade: uf(rng, 6.0, 14.0),
+        }
+    }
+
+    fn covers(&self, x: f64, y: f64) -> bool {
+        (x - self.cx).hypot(y - self.cy) < self.rad
+    }
+
+    /// The pixels `(x0, x1, y0, y1)` (inclusive) the flap can touch: the disc's box within
+    /// the hole's box plus the skirt; `None` when they do not meet in the frame.
+    fn window(&self, geo: &Geo, w: usize, h: usize) -> Option<(usize, usize, usize, usize)> {
+        let (ex, ey) = geo.half_extents();
+        let reach = self.skirt + self.fade + 2.0;
+        let (fcx, fcy, rad) = (self.cx, self.cy, self.rad);
+        let x0 = (geo.cx - ex - reach).max(fcx - rad - 2.0).floor().max(0.0) as usize;
+        let x1 = ((geo.cx + ex + reach).min(fcx + rad + 2.0).ceil().max(0.0) as usize).min(w - 1);
+        let y0 = (geo.cy - ey - reach).max(fcy - rad - 2.0).floor().max(0.0) as usize;
+        let y1 = ((geo.cy + ey + reach).min(fcy + rad + 2.0).ceil().max(0.0) as usize).min(h - 1);
+        (x1 >= x0 && y1 >= y0).then_some((x0, x1, y0, y1))
+    }
+
+    /// The flap's opacity at a pixel whose distance outside the rim is `d` and depth inside
+    /// the disc is `e` (px; `None`: not covered).
+    fn alpha(&self, e: f64, d: f64) -> Option<f32> {
+        if e < -1.0 || d > self.skirt + self.fade {
+            return None;
+        }
+        let a_out = if d <= self.skirt {
+            1.0
+        } else {
+            let t = ((d - self.skirt) / self.fade) as f32;
+            1.0 - smooth(t.clamp(0.0, 1.0))
+        };
+        let alpha = ((0.5 + e) as f32).clamp(0.0, 1.0) * a_out;
+        (alpha > 0.0).then_some(alpha)
+    }
+}
+
+/// The flap's surface: two scales of texture, a shadow and a highlight along its edge.
+struct FlapLook {
+    coarse: Grid,
+    fine: Grid,
+    shade_depth: f32,
+    shade_width_px: f32,
+    edge_highlight: f32,
+    tone: f32,
+    fast: Fast,
+}
+
+impl FlapLook {
+    fn draw(rng: &mut Pcg64Mcg, w: usize, h: usize) -> FlapLook {
+        let coarse = {
+            let c = uf32(rng, 14.0, 30.0);
+            Grid::new(rng, w, h, c)
+        };
+        let fine = {
+            let c = uf32(rng, 4.0, 8.0);
+            Grid::new(rng, w, h, c)
+        };
+        FlapLook {
+            coarse,
+            fine,
+            shade_depth: uf32(rng, 0.12, 0.3),
+            shade_width_px: uf32(rng, 6.0, 25.0),
+            edge_highlight: uf32(rng, 0.04, 0.14),
+            tone: uf32(rng, 0.88, 1.0),
+            fast: Fast(rng.random()),
+        }
+    }
+
+    /// The brightness factor at depth `e` (px) inside the disc.
+    fn shade(&self, e: f64) -> f32 {
+        let ef = e.max(0.0) as f32;
+        self.tone * (1.0 - self.shade_depth * (-ef / self.shade_width_px).exp())
+            + self.edge_highlight * (-((ef - 1.5) / 1.2).powi(2)).exp()
+    }
+
+    fn paint(
+        &mut self,
+        ch: &mut [Vec<f32>; 3],
+        w: usize,
+        geo: &Geo,
+        disc: &FlapDisc,
+        (x0, x1, y0, y1): (usize, usize, usize, usize),
+        tissue_rgb: [f32; 3],
+    ) {
+        let mut row = vec![0f32; x1 - x0 + 1];
+        for y in y0..=y1 {
+            row.iter_mut().for_each(|v| *v = 0.0);
+            self.coarse.add_row(y, x0, &mut row, 0.06);
+            self.fine.add_row(y, x0, &mut row, 0.04);
+            for x in x0..=x1 {
+                let (xf, yf) = (x as f64, y as f64);
+                let e = disc.rad - (xf - disc.cx).hypot(yf - disc.cy); // inside the disc > 0
+                let Some(alpha) = disc.alpha(e, geo.sdist(xf, yf)) else {
+                    continue;
+                };
+                let a = (1.0 + row[x - x0] + 0.025 * self.fast.sym()) * self.shade(e);
+                let o = y * w + x;
+                for c in 0..3 {
+                    ch[c][o] = alpha * tissue_rgb[c] * a + (1.0 - alpha) * ch[c][o];
+                }
             }
         }
     }
@@ -2004,60 +2076,9 @@ fn hairs(
     rng: &mut Pcg64Mcg,
 ) -> usize {
     let n = rng.random_range(1..=3usize);
-    let hf = h as f64;
     for k in 0..n {
-        let len = uf(rng, 0.9, 1.4) * hf;
-        let phi = uf(rng, 0.0, 2.0 * PI);
-        let (ux, uy) = (phi.cos(), phi.sin());
-        let (nx, ny) = (-uy, ux);
-        let bend = uf(rng, 0.03, 0.12) * len * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-        let (qx, qy) = if k == 0 {
-            let rho = 0.5 * rng.random::<f64>().sqrt();
-            let t = uf(rng, 0.0, 2.0 * PI);
-            let (u, v) = (geo.a * rho * t.cos(), geo.b * rho * t.sin());
-            (
-                geo.cx + u * geo.c - v * geo.s,
-                geo.cy + u * geo.s + v * geo.c,
-            )
-        } else {
-            (uf(rng, 0.0, w as f64), uf(rng, 0.0, hf))
-        };
-        // B(0.5) = q: shift the end points by -bend/2 along the normal.
-        let sh = 0.5 * bend;
-        let p0 = [qx - ux * len / 2.0 - nx * sh, qy - uy * len / 2.0 - ny * sh];
-        let p2 = [qx + ux * len / 2.0 - nx * sh, qy + uy * len / 2.0 - ny * sh];
-        let p1 = [qx + nx * sh, qy + ny * sh];
-        let pts = bezier(p0, p1, p2, 4.0);
-        let hw0 = uf32(rng, 1.5, 4.0);
-        let np = pts.len();
-        let taper_start = rng.random_bool(0.5);
-        let hw: Vec<f32> = (0..np)
-            .map(|i| {
-                let t = i as f32 / (np - 1) as f32;
-                let t = if taper_start { 1.0 - t } else { t };
-                // tapers over the last 12 % towards the tip
-                hw0 * (1.0 - 0.7 * ((t - 0.88) / 0.12).clamp(0.0, 1.0))
-                    * (1.0 + 0.08 * (7.0 * t).sin())
-            })
-            .collect();
-        let s = Stroke {
-            pts,
-            hw,
-            st: vec![1.0; np],
-        };
-        let (mut bx0, mut bx1, mut by0, mut by1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-        for q in &s.pts {
-            bx0 = bx0.min(q[0] as f64 - 5.0);
-            bx1 = bx1.max(q[0] as f64 + 5.0);
-            by0 = by0.min(q[1] as f64 - 5.0);
-            by1 = by1.max(q[1] as f64 + 5.0);
-        }
-        for (i, p) in perim.iter().enumerate() {
-            let inside_box = p.0 >= bx0 && p.0 <= bx1 && p.1 >= by0 && p.1 <= by1;
-            if !hidden[i] && inside_box && stroke_sdist(&s, p.0, p.1) < 0.0 {
-                hidden[i] = true;
-            }
-        }
+        let s = hair_stroke(rng, k == 0, geo, w, h);
+        hide_under_stroke(&s, perim, hidden);
         let Some(f) = stroke_field(&s, w, h) else {
             continue;
         };
@@ -2069,22 +2090,88 @@ fn hairs(
             [l * 1.2, l, l * 0.85]
         };
         let sheen = uf32(rng, 0.03, 0.10);
-        for j in 0..f.h {
-            for i in 0..f.w {
-                let kk = j * f.w + i;
-                let c = f.cov(kk);
-                if c <= 0.0 {
-                    continue;
-                }
-                let sv = sheen * (-(f.across[kk] / 0.35).powi(2)).exp();
-                let o = (f.y0 + j) * w + f.x0 + i;
-                for cc in 0..3 {
-                    ch[cc][o] = c * (col[cc] + sv) + (1.0 - c) * ch[cc][o];
-                }
+        paint_hair(ch, w, &f, col, sheen);
+    }
+    n
+}
+
+/// One hair: a quadratic Bézier 0.9–1.4 frame heights long through a point inside the hole
+/// (`through_hole`) or anywhere, tapering towards one end.
+fn hair_stroke(rng: &mut Pcg64Mcg, through_hole: bool, geo: &Geo, w: usize, h: usize) -> Stroke {
+    let hf = h as f64;
+    let len = uf(rng, 0.9, 1.4) * hf;
+    let phi = uf(rng, 0.0, 2.0 * PI);
+    let (ux, uy) = (phi.cos(), phi.sin());
+    let (nx, ny) = (-uy, ux);
+    let bend = uf(rng, 0.03, 0.12) * len * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+    let (qx, qy) = if through_hole {
+        let rho = 0.5 * rng.random::<f64>().sqrt();
+        let t = uf(rng, 0.0, 2.0 * PI);
+        let (u, v) = (geo.a * rho * t.cos(), geo.b * rho * t.sin());
+        (
+            geo.cx + u * geo.c - v * geo.s,
+            geo.cy + u * geo.s + v * geo.c,
+        )
+    } else {
+        (uf(rng, 0.0, w as f64), uf(rng, 0.0, hf))
+    };
+    // B(0.5) = q: shift the end points by -bend/2 along the normal.
+    let sh = 0.5 * bend;
+    let p0 = [qx - ux * len / 2.0 - nx * sh, qy - uy * len / 2.0 - ny * sh];
+    let p2 = [qx + ux * len / 2.0 - nx * sh, qy + uy * len / 2.0 - ny * sh];
+    let p1 = [qx + nx * sh, qy + ny * sh];
+    let pts = bezier(p0, p1, p2, 4.0);
+    let hw0 = uf32(rng, 1.5, 4.0);
+    let np = pts.len();
+    let taper_start = rng.random_bool(0.5);
+    let hw: Vec<f32> = (0..np)
+        .map(|i| {
+            let t = i as f32 / (np - 1) as f32;
+            let t = if taper_start { 1.0 - t } else { t };
+            // tapers over the last 12 % towards the tip
+            hw0 * (1.0 - 0.7 * ((t - 0.88) / 0.12).clamp(0.0, 1.0)) * (1.0 + 0.08 * (7.0 * t).sin())
+        })
+        .collect();
+    Stroke {
+        pts,
+        hw,
+        st: vec![1.0; np],
+    }
+}
+
+/// Marks the perimeter samples the stroke covers as hidden.
+fn hide_under_stroke(s: &Stroke, perim: &[(f64, f64, f64)], hidden: &mut [bool]) {
+    let (mut bx0, mut bx1, mut by0, mut by1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for q in &s.pts {
+        bx0 = bx0.min(q[0] as f64 - 5.0);
+        bx1 = bx1.max(q[0] as f64 + 5.0);
+        by0 = by0.min(q[1] as f64 - 5.0);
+        by1 = by1.max(q[1] as f64 + 5.0);
+    }
+    for (i, p) in perim.iter().enumerate() {
+        let inside_box = p.0 >= bx0 && p.0 <= bx1 && p.1 >= by0 && p.1 <= by1;
+        if !hidden[i] && inside_box && stroke_sdist(s, p.0, p.1) < 0.0 {
+            hidden[i] = true;
+        }
+    }
+}
+
+/// A hair of colour `col` over the frame, with a sheen along its middle.
+fn paint_hair(ch: &mut [Vec<f32>; 3], w: usize, f: &StrokeField, col: [f32; 3], sheen: f32) {
+    for j in 0..f.h {
+        for i in 0..f.w {
+            let kk = j * f.w + i;
+            let c = f.cov(kk);
+            if c <= 0.0 {
+                continue;
+            }
+            let sv = sheen * (-(f.across[kk] / 0.35).powi(2)).exp();
+            let o = (f.y0 + j) * w + f.x0 + i;
+            for cc in 0..3 {
+                ch[cc][o] = c * (col[cc] + sv) + (1.0 - c) * ch[cc][o];
             }
         }
     }
-    n
 }
 
 /// Uneven LED illumination (gradient + hotspot) and vignetting, on a coarse
