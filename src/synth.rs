@@ -1020,119 +1020,254 @@ fn choose_ring(fseed: u64, opts: &SynthOptions, kn: Knobs, r1_px: f64) -> Ring {
     }
 }
 
-fn render_core(seed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Rendered {
-    let fseed = frame_seed(seed, index, opts);
-    let (w, h) = frame_size(&mut rng_for(fseed, 1), opts);
-    let vel_idx = (index % 4) as usize;
-    let velocity = VELOCITIES_MM_S[vel_idx];
-    let hole = choose_hole(&mut rng_for(fseed, 2), w, h, vel_idx);
-    let rim = if opts.irregular {
-        let shape = RimShape::draw(&mut rng_for(fseed, STREAM_RIM_SHAPE));
-        Rim::irregular(hole.ellipse, shape)
-    } else {
-        Rim::exact(hole.ellipse)
-    };
-    let geo = Geo::new(&hole.ellipse);
-    let hard = opts.hard;
-    let dark_field = opts.bright_hole;
-    let mut features: Vec<&str> = Vec::new();
+/// What a frame shows, drawn before anything is painted: its size, the hole and its rim, the
+/// colours and the ring around the rim. Every choice has its own random stream.
+struct Scene {
+    fseed: u64,
+    w: usize,
+    h: usize,
+    /// Index into [`VELOCITIES_MM_S`] and the per-velocity tables.
+    vel_idx: usize,
+    hole: Hole,
+    rim: Rim,
+    geo: Geo,
+    look: Appearance,
+    ring: Ring,
+}
 
-    let look = appearance(&mut rng_for(fseed, 3), hard, dark_field);
-    if dark_field {
-        features.push("bright_hole");
-    }
-    if hard {
-        features.push("low_contrast");
-    }
-    if let Some(shape) = rim.shape() {
-        features.push("irregular_rim");
-        features.extend(shape.bump_name());
+impl Scene {
+    fn choose(fseed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Scene {
+        let (w, h) = frame_size(&mut rng_for(fseed, 1), opts);
+        let vel_idx = (index % 4) as usize;
+        let hole = choose_hole(&mut rng_for(fseed, 2), w, h, vel_idx);
+        let rim = if opts.irregular {
+            let shape = RimShape::draw(&mut rng_for(fseed, STREAM_RIM_SHAPE));
+            Rim::irregular(hole.ellipse, shape)
+        } else {
+            Rim::exact(hole.ellipse)
+        };
+        let look = appearance(&mut rng_for(fseed, 3), opts.hard, opts.bright_hole);
+        Scene {
+            fseed,
+            w,
+            h,
+            vel_idx,
+            geo: Geo::new(&hole.ellipse),
+            ring: choose_ring(fseed, opts, kn, hole.ellipse.r1_px),
+            hole,
+            rim,
+            look,
+        }
     }
 
-    // ---- tissue albedo ------------------------------------------------------
-    let mut alb = vec![1.0f32; w * h];
-    let ring = choose_ring(fseed, opts, kn, hole.ellipse.r1_px);
+    /// The features the options and the rim give the frame, before anything is drawn.
+    fn base_features(&self, opts: &SynthOptions) -> Vec<&'static str> {
+        let mut features = Vec::new();
+        if opts.bright_hole {
+            features.push("bright_hole");
+        }
+        if opts.hard {
+            features.push("low_contrast");
+        }
+        if let Some(shape) = self.rim.shape() {
+            features.push("irregular_rim");
+            features.extend(shape.bump_name());
+        }
+        features
+    }
+}
+
+/// The skin's texture: base grain, wrinkles, pores and follicles, kept clear of the rim and
+/// its ring.
+fn skin_texture(alb: &mut [f32], scene: &Scene, features: &mut Vec<&'static str>) {
+    let (w, h, fseed) = (scene.w, scene.h, scene.fseed);
+    let (rim, ring) = (&scene.rim, &scene.ring);
     let keep_out =
         |x: f64, y: f64, r: f64| -> bool { rim.sdist(x, y) < r + ring.keep_clear_px() + 8.0 };
+    texture_base(alb, w, h, &mut rng_for(fseed, 5));
+    wrinkles(alb, w, h, &mut rng_for(fseed, 6), &scene.geo);
+    features.push("wrinkles");
+    pores(alb, (w, h), &keep_out, &mut rng_for(fseed, 7));
+    features.push("pores");
+    let stubs = follicles(alb, (w, h), &keep_out, &mut rng_for(fseed, 8));
+    features.push("follicles");
+    if stubs > 0 {
+        features.push("hair_stubs");
+    }
+}
+
+/// The tissue's albedo (1 = plain tissue) and the cracks drawn into it: texture, cracks, the
+/// ring around the rim and, beside an irregular rim, wrinkles.
+fn tissue_albedo(
+    scene: &Scene,
+    kn: Knobs,
+    dark_field: bool,
+    features: &mut Vec<&'static str>,
+) -> (Vec<f32>, Vec<DrawnCrack>) {
+    let (w, h, fseed) = (scene.w, scene.h, scene.fseed);
+    let (rim, r1) = (&scene.rim, scene.hole.ellipse.r1_px);
+    let mut alb = vec![1.0f32; w * h];
     if kn.texture {
-        texture_base(&mut alb, w, h, &mut rng_for(fseed, 5));
-        wrinkles(&mut alb, w, h, &mut rng_for(fseed, 6), &geo);
-        features.push("wrinkles");
-        pores(&mut alb, (w, h), &keep_out, &mut rng_for(fseed, 7));
-        features.push("pores");
-        let stubs = follicles(&mut alb, (w, h), &keep_out, &mut rng_for(fseed, 8));
-        features.push("follicles");
-        if stubs > 0 {
-            features.push("hair_stubs");
-        }
+        skin_texture(&mut alb, scene, features);
     }
     let mut drawn_cracks = Vec::new();
     if kn.decorations {
-        let target = 1.0 + (look.hole_over_tissue() - 1.0) * 0.75;
+        let target = 1.0 + (scene.look.hole_over_tissue() - 1.0) * 0.75;
+        let px_per_mm = scene.hole.px_per_mm;
+        let mut cr = rng_for(fseed, 9);
+        let vel_idx = scene.vel_idx;
         drawn_cracks = cracks(
             &mut alb,
             (w, h),
-            &rim,
-            hole.ellipse.r1_px,
-            hole.px_per_mm,
+            rim,
+            r1,
+            px_per_mm,
             vel_idx,
             target,
-            &mut rng_for(fseed, 9),
+            &mut cr,
         );
         if !drawn_cracks.is_empty() {
             features.push("cracks");
         }
     }
-    compressed_ring(&mut alb, (w, h), &rim, &ring, dark_field);
-    features.extend(ring.feature(dark_field));
+    compressed_ring(&mut alb, (w, h), rim, &scene.ring, dark_field);
+    features.extend(scene.ring.feature(dark_field));
     if kn.decorations && rim.shape().is_some() {
-        let r1 = hole.ellipse.r1_px;
-        if rim_wrinkles(
-            &mut alb,
-            (w, h),
-            &rim,
-            r1,
-            &mut rng_for(fseed, STREAM_RIM_WRINKLES),
-        ) > 0
-        {
+        let mut wr = rng_for(fseed, STREAM_RIM_WRINKLES);
+        if rim_wrinkles(&mut alb, (w, h), rim, r1, &mut wr) > 0 {
             features.push("rim_wrinkles");
         }
     }
-    let mut ch = colour_tissue(&alb, (w, h), look.tissue_rgb, kn, &mut rng_for(fseed, 10));
-    drop(alb);
+    (alb, drawn_cracks)
+}
 
-    // ---- the hole, then what covers its rim -----------------------------------
-    let cov = rim.coverage();
+/// The hole over the tissue, then the flap and hairs that hide part of its rim (hard frames):
+/// the exact coverage mask, the visible fraction of the rim and which perimeter samples are
+/// hidden.
+fn hole_and_occluders(
+    ch: &mut [Vec<f32>; 3],
+    scene: &Scene,
+    opts: &SynthOptions,
+    kn: Knobs,
+    features: &mut Vec<&'static str>,
+) -> (Coverage, f64, Vec<bool>) {
+    let (w, h, fseed) = (scene.w, scene.h, scene.fseed);
+    let (hard, dark_field) = (opts.hard, opts.bright_hole);
+    let cov = scene.rim.coverage();
     let hole_draw = HoleDraw {
-        geo: &geo,
-        rim: &rim,
+        geo: &scene.geo,
+        rim: &scene.rim,
         cov: &cov,
-        hole_rgb: look.hole_rgb,
+        hole_rgb: scene.look.hole_rgb,
         hard,
         dark_field,
         kn,
     };
-    if composite_hole(&mut ch, (w, h), &hole_draw, &mut rng_for(fseed, 11)) {
+    if composite_hole(ch, (w, h), &hole_draw, &mut rng_for(fseed, 11)) {
         features.push("highlights");
     }
+    let tissue_rgb = scene.look.tissue_rgb;
+    let occlude = hard && kn.occluders;
+    let geo = &scene.geo;
     let (visible_fraction, hidden) = occlude_rim(
-        &mut ch,
+        ch,
         (w, h),
-        &geo,
-        hard && kn.occluders,
-        look.tissue_rgb,
+        geo,
+        occlude,
+        tissue_rgb,
         dark_field,
         fseed,
+        features,
+    );
+    (cov, visible_fraction, hidden)
+}
+
+/// Uneven illumination and vignetting (dark corners on hard frames).
+fn illumination(
+    ch: &mut [Vec<f32>; 3],
+    scene: &Scene,
+    hard: bool,
+    features: &mut Vec<&'static str>,
+) {
+    let mut ir = rng_for(scene.fseed, 14);
+    illuminate(ch, scene.w, scene.h, hard, scene.look.contrast, &mut ir);
+    features.push("vignette");
+    if hard {
+        features.push("dark_corners");
+    }
+}
+
+/// The frame cut and shrunk as `--tight` and `--small` ask, and its truth in the final pixels.
+fn reframe_and_truth(
+    ch: [Vec<f32>; 3],
+    scene: &Scene,
+    index: u32,
+    opts: &SynthOptions,
+    occlusion: (f64, &[bool]),
+    drawn_cracks: &[DrawnCrack],
+    mut features: Vec<&'static str>,
+) -> (Planes, Option<Reframe>, Truth) {
+    let (w, h) = (scene.w, scene.h);
+    let kind = ReframeKind {
+        tight: opts.tight,
+        small: opts.small,
+    };
+    let reframe = Reframe::choose(
+        &mut rng_for(scene.fseed, STREAM_REFRAME),
+        kind,
+        (w, h),
+        scene.rim.bounding_box(),
+        scene.hole.ellipse.r1_px,
+    );
+    let planes = Planes { w, h, ch };
+    let planes = match &reframe {
+        Some(r) => r.apply(&planes),
+        None => planes,
+    };
+    if opts.tight {
+        features.push("tight_crop");
+    }
+    if opts.small {
+        features.push("small");
+    }
+    let (visible_fraction, hidden) = occlusion;
+    let final_size = (planes.w, planes.h);
+    let crack_truth = crack_truth(
+        drawn_cracks,
+        hidden,
+        reframe.as_ref(),
+        final_size,
         &mut features,
     );
+    let truth = hole_truth(
+        index,
+        VELOCITIES_MM_S[scene.vel_idx],
+        &scene.hole,
+        &scene.rim,
+        reframe.as_ref(),
+        FrameFacts {
+            visible_fraction,
+            hard: opts.hard,
+            features: features.join(";"),
+            cracks: crack_truth,
+        },
+    );
+    (planes, reframe, truth)
+}
 
-    // ---- illumination ---------------------------------------------------------
+fn render_core(seed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Rendered {
+    let fseed = frame_seed(seed, index, opts);
+    let scene = Scene::choose(fseed, index, opts, kn);
+    let (w, h) = (scene.w, scene.h);
+    let mut features = scene.base_features(opts);
+    let (alb, drawn_cracks) = tissue_albedo(&scene, kn, opts.bright_hole, &mut features);
+    let tissue_rgb = scene.look.tissue_rgb;
+    let mut ch = colour_tissue(&alb, (w, h), tissue_rgb, kn, &mut rng_for(fseed, 10));
+    drop(alb);
+    let (cov, visible_fraction, hidden) =
+        hole_and_occluders(&mut ch, &scene, opts, kn, &mut features);
     if kn.illumination {
-        illuminate(&mut ch, w, h, hard, look.contrast, &mut rng_for(fseed, 14));
-        features.push("vignette");
-        if hard {
-            features.push("dark_corners");
-        }
+        illumination(&mut ch, &scene, opts.hard, &mut features);
     }
 
     // ---- optics -----------------------------------------------------------------
@@ -1152,59 +1287,18 @@ fn render_core(seed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Rendere
         enabled: kn.noise,
     };
 
-    // ---- crop and shrink ----------------------------------------------------------
-    let kind = ReframeKind {
-        tight: opts.tight,
-        small: opts.small,
-    };
-    let reframe = Reframe::choose(
-        &mut rng_for(fseed, STREAM_REFRAME),
-        kind,
-        (w, h),
-        rim.bounding_box(),
-        hole.ellipse.r1_px,
-    );
-    let planes = Planes { w, h, ch };
-    let planes = match &reframe {
-        Some(r) => r.apply(&planes),
-        None => planes,
-    };
-    if opts.tight {
-        features.push("tight_crop");
-    }
-    if opts.small {
-        features.push("small");
-    }
-    let crack_truth = crack_truth(
-        &drawn_cracks,
-        &hidden,
-        reframe.as_ref(),
-        (planes.w, planes.h),
-        &mut features,
-    );
-
-    let truth = hole_truth(
-        index,
-        velocity,
-        &hole,
-        &rim,
-        reframe.as_ref(),
-        FrameFacts {
-            visible_fraction,
-            hard,
-            features: features.join(";"),
-            cracks: crack_truth,
-        },
-    );
+    let occlusion = (visible_fraction, hidden.as_slice());
+    let (planes, reframe, truth) =
+        reframe_and_truth(ch, &scene, index, opts, occlusion, &drawn_cracks, features);
     Rendered {
         planes,
         truth,
         cov,
-        rim,
+        rim: scene.rim,
         reframe,
         cracks: drawn_cracks,
         noise,
-        contrast: look.contrast,
+        contrast: scene.look.contrast,
     }
 }
 
