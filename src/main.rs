@@ -124,39 +124,30 @@ fn run_fit(args: cli::FitArgs) -> u8 {
 }
 
 fn run_synth(args: cli::SynthArgs) -> u8 {
-    if args.micrometer {
-        return match orifice::calibrate::slide::write_slide_set(
-            &args.out_dir,
-            args.count,
-            args.seed,
-        ) {
-            Ok(n) => {
-                println!(
-                    "wrote {n} micrometer slide(s) and truth.csv to {}",
-                    args.out_dir.display()
-                );
-                OK
-            }
-            Err(e) => fail(FAILED, e),
-        };
-    }
-    let opts = orifice::synth::SynthOptions {
-        hard: args.hard,
-        bright_hole: args.bright,
-        jpeg_quality: args.jpeg_quality,
-        width: args.size.map(|s| s.0),
-        height: args.size.map(|s| s.1),
-        irregular: args.irregular,
-        tight: args.tight,
-        small: args.small,
+    use orifice::commands::synth::{self, SynthCommandOptions, SynthSet};
+    let set = if args.micrometer {
+        SynthSet::MicrometerSlides
+    } else {
+        SynthSet::Frames(orifice::synth::SynthOptions {
+            hard: args.hard,
+            bright_hole: args.bright,
+            jpeg_quality: args.jpeg_quality,
+            width: args.size.map(|s| s.0),
+            height: args.size.map(|s| s.1),
+            irregular: args.irregular,
+            tight: args.tight,
+            small: args.small,
+        })
     };
-    match orifice::synth::write_set(&args.out_dir, args.count, args.seed, &opts) {
-        Ok(truths) => {
-            println!(
-                "wrote {} frame(s), truth.csv and manifest.csv to {}",
-                truths.len(),
-                args.out_dir.display()
-            );
+    let opts = SynthCommandOptions {
+        out_dir: args.out_dir,
+        count: args.count,
+        seed: args.seed,
+        set,
+    };
+    match synth::run(&opts) {
+        Ok(written) => {
+            println!("{}", written.to_text(&opts));
             OK
         }
         Err(e) => fail(FAILED, e),
@@ -164,42 +155,27 @@ fn run_synth(args: cli::SynthArgs) -> u8 {
 }
 
 fn run_evaluate(args: cli::EvaluateArgs) -> u8 {
-    let read = |p: &std::path::Path| orifice::export::read_measurements(p);
-    let (measured, truth) = match (read(&args.measurements), read(&args.truth)) {
-        (Ok(m), Ok(t)) => (m, t),
-        (Err(e), _) | (_, Err(e)) => return fail(USAGE, e),
+    use orifice::commands::evaluate::{self, EvaluateOptions};
+    let opts = EvaluateOptions {
+        measurements: args.measurements,
+        truth: args.truth,
     };
-    let report = orifice::accuracy::evaluate(&truth, &measured);
-    let names: std::collections::HashSet<&str> = measured.iter().map(|m| m.file.as_str()).collect();
-    let unmatched = truth
-        .iter()
-        .filter(|t| !names.contains(t.file.as_str()))
-        .count();
-    if unmatched == truth.len() && !truth.is_empty() {
-        return fail(
-            USAGE,
-            format!(
-                "no `file` of {} matches one of {}: measure the folder the truth describes (files are named relative to it)",
-                args.truth.display(),
-                args.measurements.display()
-            ),
-        );
-    }
+    let evaluation = match evaluate::run(&opts) {
+        Ok(e) => e,
+        Err(e) => return fail(USAGE, e),
+    };
+    let unmatched = evaluation.unmatched;
     if unmatched > 0 {
         eprintln!("orifice: warning: {unmatched} truth row(s) have no measurement with the same `file`; they count as errors");
     }
     if args.json {
         println!(
             "{}",
-            serde_json::to_string_pretty(&report).expect("serialisable")
+            serde_json::to_string_pretty(&evaluation.report).expect("serialisable")
         );
     } else {
-        print!(
-            "{}",
-            report
-                .summary
-                .to_text(&args.measurements.display().to_string())
-        );
+        let title = opts.measurements.display().to_string();
+        print!("{}", evaluation.report.summary.to_text(&title));
     }
     let _ = std::io::stdout().flush();
     OK

@@ -2,6 +2,7 @@
 
 pub mod calibrate;
 pub mod crosscheck;
+pub mod evaluate;
 pub mod fit;
 pub mod fracture_work;
 pub mod measure;
@@ -9,5 +10,6 @@ pub mod out_folder;
 pub mod report;
 pub mod resume;
 pub mod simulate;
+pub mod synth;
 pub mod table;
 pub mod toughness;
