@@ -89,9 +89,12 @@ impl Phase {
 // The variant docs say what each field is; the field names carry the units.
 #[allow(missing_docs)]
 pub enum SimError {
-    /// Velocity or depth unusable.
-    #[error("invalid simulation input: {0}")]
-    Input(String),
+    /// The commanded velocity is not a positive number.
+    #[error("invalid simulation input: velocity must be positive, got {velocity_mm_s} mm/s")]
+    VelocityNotPositive { velocity_mm_s: f64 },
+    /// The final depth is not a positive number.
+    #[error("invalid simulation input: depth must be positive, got {depth_mm} mm")]
+    DepthNotPositive { depth_mm: f64 },
     /// The integrator failed.
     #[error("integration failed: {0}")]
     Ode(#[from] ode::OdeError),
@@ -442,14 +445,10 @@ struct Run<'m> {
 /// The velocity and depth usable, or why not.
 fn check_input(velocity_mm_s: f64, depth_mm: f64) -> Result<(), SimError> {
     if !(velocity_mm_s > 0.0 && velocity_mm_s.is_finite()) {
-        return Err(SimError::Input(format!(
-            "velocity must be positive, got {velocity_mm_s} mm/s"
-        )));
+        return Err(SimError::VelocityNotPositive { velocity_mm_s });
     }
     if !(depth_mm > 0.0 && depth_mm.is_finite()) {
-        return Err(SimError::Input(format!(
-            "depth must be positive, got {depth_mm} mm"
-        )));
+        return Err(SimError::DepthNotPositive { depth_mm });
     }
     Ok(())
 }
@@ -1082,13 +1081,21 @@ mod tests {
     #[test]
     fn bad_inputs_are_errors() {
         let m = bundled();
-        assert!(matches!(simulate(&m, 0.0, 10.0), Err(SimError::Input(_))));
-        assert!(matches!(simulate(&m, -1.0, 10.0), Err(SimError::Input(_))));
+        let velocity = |v: f64| match simulate(&m, v, 10.0) {
+            Err(SimError::VelocityNotPositive { velocity_mm_s }) => {
+                velocity_mm_s.to_bits() == v.to_bits()
+            }
+            _ => false,
+        };
+        assert!(velocity(0.0) && velocity(-1.0) && velocity(f64::NAN));
         assert!(matches!(
-            simulate(&m, f64::NAN, 10.0),
-            Err(SimError::Input(_))
+            simulate(&m, 10.0, 0.0),
+            Err(SimError::DepthNotPositive { depth_mm: 0.0 })
         ));
-        assert!(matches!(simulate(&m, 10.0, 0.0), Err(SimError::Input(_))));
+        assert_eq!(
+            simulate(&m, 10.0, -2.5).unwrap_err().to_string(),
+            "invalid simulation input: depth must be positive, got -2.5 mm"
+        );
         // Without feed-forward and with a weak velocity loop the needle
         // stalls against the tissue: a clear error, not a hang.
         let mut m = no_rupture(m);

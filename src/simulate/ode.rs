@@ -151,8 +151,12 @@ pub enum OdeError {
     TooManySteps { t: f64, steps: usize },
     /// The right-hand side produced a non-finite value at time `t`.
     NonFinite { t: f64 },
-    /// The tolerances or the interval are unusable.
-    BadInput(String),
+    /// `rtol` or `atol` is not a positive number.
+    BadTolerances,
+    /// The interval does not run forwards from a finite start.
+    BadInterval { t0: f64, t_end: f64 },
+    /// `h_max` or `event_tol` is not a positive number.
+    BadStepLimits,
 }
 
 impl fmt::Display for OdeError {
@@ -165,7 +169,19 @@ impl fmt::Display for OdeError {
                 write!(f, "more than {steps} steps needed (stopped at t = {t})")
             }
             OdeError::NonFinite { t } => write!(f, "non-finite state at t = {t}"),
-            OdeError::BadInput(s) => write!(f, "bad integrator input: {s}"),
+            OdeError::BadTolerances => {
+                write!(f, "bad integrator input: rtol and atol must be positive")
+            }
+            OdeError::BadInterval { t0, t_end } => write!(
+                f,
+                "bad integrator input: need t_end > t0 (t0 = {t0}, t_end = {t_end})"
+            ),
+            OdeError::BadStepLimits => {
+                write!(
+                    f,
+                    "bad integrator input: h_max and event_tol must be positive"
+                )
+            }
         }
     }
 }
@@ -287,17 +303,13 @@ where
 fn check_input(interval: &Interval<'_>, tol: &Tolerances) -> Result<(), OdeError> {
     let Interval { t0, t_end, .. } = *interval;
     if !(tol.rtol > 0.0 && tol.atol > 0.0 && tol.rtol.is_finite() && tol.atol.is_finite()) {
-        return Err(OdeError::BadInput("rtol and atol must be positive".into()));
+        return Err(OdeError::BadTolerances);
     }
     if t_end.is_nan() || t_end <= t0 || !t0.is_finite() {
-        return Err(OdeError::BadInput(format!(
-            "need t_end > t0 (t0 = {t0}, t_end = {t_end})"
-        )));
+        return Err(OdeError::BadInterval { t0, t_end });
     }
     if tol.h_max.is_nan() || tol.h_max <= 0.0 || tol.event_tol.is_nan() || tol.event_tol <= 0.0 {
-        return Err(OdeError::BadInput(
-            "h_max and event_tol must be positive".into(),
-        ));
+        return Err(OdeError::BadStepLimits);
     }
     Ok(())
 }
@@ -828,7 +840,17 @@ mod tests {
             &[],
             |_| {},
         );
-        assert!(matches!(r, Err(OdeError::BadInput(_))));
+        assert!(matches!(
+            r,
+            Err(OdeError::BadInterval {
+                t0: 1.0,
+                t_end: 0.5
+            })
+        ));
+        assert_eq!(
+            r.unwrap_err().to_string(),
+            "bad integrator input: need t_end > t0 (t0 = 1, t_end = 0.5)"
+        );
         let r = integrate(
             |_t, _y, dy| dy[0] = 1.0,
             &Interval {
@@ -840,6 +862,6 @@ mod tests {
             &[],
             |_| {},
         );
-        assert!(matches!(r, Err(OdeError::BadInput(_))));
+        assert!(matches!(r, Err(OdeError::BadTolerances)));
     }
 }
