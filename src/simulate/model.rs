@@ -734,28 +734,41 @@ mod tests {
         );
     }
 
+    /// The bundled model with `from` replaced by `to` fails with `expected` (after the source).
+    fn assert_edit_fails(from: &str, to: &str, expected: &str) {
+        let text = bundled_text().replace(from, to);
+        assert_ne!(text, bundled_text(), "the bundled model has {from}");
+        assert_eq!(err_of(&text), format!("models/x.toml: {expected}"));
+    }
+
     #[test]
     fn wrong_types_are_named() {
-        let text = bundled_text().replace("tip = \"bevel\"", "tip = 3");
-        assert_eq!(
-            err_of(&text),
-            "models/x.toml: `needle.tip` must be a string"
-        );
-        let text = bundled_text().replace("feedforward = \"state\"", "feedforward = 1");
-        assert_eq!(
-            err_of(&text),
-            "models/x.toml: `actuator.feedforward` must be a string"
-        );
-        let text = format!(
-            "output = 1\n{}",
-            bundled_text().replace("[output]", "[outputx]")
-        );
-        assert_eq!(err_of(&text), "models/x.toml: `output` must be a table");
-        let text = bundled_text().replace("depth_mm = [10.0, 9.7, 8.9]", "depth_mm = 9.7");
-        assert_eq!(
-            err_of(&text),
-            "models/x.toml: `rupture.points.depth_mm` must be an array of numbers"
-        );
+        let cases = [
+            (
+                "tip = \"bevel\"",
+                "tip = 3",
+                "`needle.tip` must be a string",
+            ),
+            (
+                "feedforward = \"state\"",
+                "feedforward = 1",
+                "`actuator.feedforward` must be a string",
+            ),
+            (
+                // Before [needle] the root table holds `name`, so `needle = 1` lands there.
+                "[needle]",
+                "needle = 1\n[needlex]",
+                "`needle` must be a table",
+            ),
+            (
+                "depth_mm = [10.0, 9.7, 8.9]",
+                "depth_mm = 9.7",
+                "`rupture.points.depth_mm` must be an array of numbers",
+            ),
+        ];
+        for (from, to, expected) in cases {
+            assert_edit_fails(from, to, expected);
+        }
         // Integers are numbers.
         let text = bundled_text().replace("dp_n = 5.0", "dp_n = 5");
         let m = Model::from_toml_str(&text, "x").unwrap();
@@ -812,9 +825,7 @@ mod tests {
             ),
         ];
         for (from, to, expected) in cases {
-            let text = bundled_text().replace(from, to);
-            assert_ne!(text, bundled_text(), "{from}");
-            assert_eq!(err_of(&text), format!("models/x.toml: {expected}"));
+            assert_edit_fails(from, to, expected);
         }
     }
 
