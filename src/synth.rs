@@ -295,6 +295,10 @@ fn gauss(rng: &mut Pcg64Mcg) -> f64 {
 }
 
 /// Fast per-pixel generator (SplitMix64).
+///
+/// Kept beside `rand_pcg`: neither `rand` nor the crates in the tree offer SplitMix64, and any
+/// other generator draws a different sequence, which would change every frame's grain and so
+/// every committed digest and reference set (`default_hard_and_bright_frames_are_unchanged`).
 struct Fast(u64);
 
 impl Fast {

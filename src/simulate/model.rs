@@ -403,9 +403,10 @@ fn check_finite(key: &str, xs: &[f64]) -> Result<(), (String, String)> {
     }
 }
 
-/// Depths (mm) on which the static force must be a non-negative number.
-const FS_CHECK_DEPTHS_MM: std::ops::RangeInclusive<u32> = 0..=1000;
-/// Spacing of those depths, mm: 0 to 100 mm.
+/// The static force must be a non-negative number at depths `i · FS_CHECK_STEP_MM` for
+/// these `i`: 0 to 100 mm.
+const FS_CHECK_STEPS: std::ops::RangeInclusive<u32> = 0..=1000;
+/// Spacing of the depths the static force is checked at, mm.
 const FS_CHECK_STEP_MM: f64 = 0.1;
 
 impl Deformation {
@@ -425,7 +426,7 @@ impl Deformation {
         ])?;
         // f_s must not push the needle out of the tissue on the range used, and must be a
         // number there: finite coefficients can still overflow (1e308·x at x > 1.8 mm).
-        for i in FS_CHECK_DEPTHS_MM {
+        for i in FS_CHECK_STEPS {
             let x = i as f64 * FS_CHECK_STEP_MM;
             let f = self.fs(x);
             if !f.is_finite() {
