@@ -103,128 +103,213 @@ pub fn search<P: GreyPixel>(
     centres: Option<&[f64]>,
     opts: &RimSearch,
 ) -> Vec<Option<RimPoint>> {
-    let (step_px, tangential): (f64, &[f64]) = if opts.coarse {
-        (COARSE_STEP_PX, &[0.0])
-    } else {
-        (STEP_PX, &TANGENTIAL_PX)
+    let stencil = Stencil::new(opts);
+    let mut work = Profiles {
+        profile: vec![0f32; stencil.len],
+        deriv: vec![0f32; stencil.len],
     };
-    // Taps in f64, normalised in f32: the order of operations the rim positions were always
-    // measured with, kept so that they stay identical to the last bit.
-    let kernel = normalised(
-        gaussian_taps(SMOOTH_SIGMA_PX / step_px, MEASURE_RADIUS_SIGMAS)
-            .into_iter()
-            .map(|v| v as f32)
-            .collect(),
-    );
-    // Sample beyond the window by the kernel's reach plus the difference stencil, so the
-    // smoothed derivative inside the window never sees the clamped ends.
-    let pad = kernel.len() / 2 + 2;
-    let half = (opts.half_width_px / step_px).ceil() as usize;
-    let samples = (half + pad) as isize;
-    let len = (2 * samples + 1) as usize;
-    let reach = samples as f64 * step_px;
-    let side = tangential.iter().fold(0f64, |m, o| m.max(o.abs()));
-    let norm = 1.0 / tangential.len() as f32;
-    let mut profile = vec![0f32; len];
-    let mut deriv = vec![0f32; len];
-    // Difference of the Gaussian's neighbours: (g * p)[k + 1] − (g * p)[k − 1] in one pass.
-    let dpad = kernel.len() / 2 + 1;
-    let dkernel: Vec<f32> = (0..2 * dpad + 1)
-        .map(|m| {
-            let at = |i: isize| {
-                usize::try_from(i)
-                    .ok()
-                    .and_then(|i| kernel.get(i).copied())
-                    .unwrap_or(0.0)
-            };
-            let m = m as isize;
-            at(m - 2) - at(m)
-        })
-        .collect();
     arc_length_parameters(guide, n)
         .into_iter()
         .enumerate()
         .map(|(i, t)| {
-            let (nx, ny) = guide.outward_normal_at(t);
-            let (px, py) = {
-                let (x, y) = guide.point_at(t);
-                let c = centres.map_or(0.0, |c| c[i]);
-                (x + c * nx, y + c * ny)
-            };
-            let (tx, ty) = (-ny, nx);
-            // The samples of a normal fill a rectangle: if its corners are in bounds, so is
-            // every sample, and the inner loop needs no test.
-            let corners = [
-                (-reach, -side),
-                (-reach, side),
-                (reach, -side),
-                (reach, side),
-            ];
-            if !corners
-                .iter()
-                .all(|&(s, o)| in_bounds(px + s * nx + o * tx, py + s * ny + o * ty, opts.bounds))
-            {
-                return None;
-            }
-            for (j, slot) in profile.iter_mut().enumerate() {
-                let s = (j as isize - samples) as f64 * step_px;
-                let mut acc = 0f32;
-                for &o in tangential {
-                    acc += bilinear(gray, px + s * nx + o * tx, py + s * ny + o * ty);
-                }
-                *slot = acc * norm;
-            }
-            let (lo, hi) = (pad, len - 1 - pad);
-            // The central difference of the smoothed profile, only where the search needs it.
-            for (k, out) in deriv[lo..=hi].iter_mut().enumerate() {
-                let window = &profile[lo + k - dpad..=lo + k + dpad];
-                let v: f32 = window.iter().zip(&dkernel).map(|(p, w)| p * w).sum();
-                *out = opts.outward_sign * v;
-            }
-            let d = |k: usize| deriv[k];
-            let mut best: Option<(usize, f32)> = None;
-            for k in lo..=hi {
-                let v = d(k);
-                if v > 0.0 && best.is_none_or(|(_, b)| v > b) {
-                    best = Some((k, v));
-                }
-            }
-            let (j, strength) = best?;
-            // A maximum on the window's edge is the slope of an edge outside it, not an edge.
-            if j == lo || j == hi {
-                return None;
-            }
-            let (a, b, c) = (d(j - 1), d(j), d(j + 1));
-            let denom = a - 2.0 * b + c;
-            let delta = if denom < 0.0 {
-                (0.5 * (a - c) / denom).clamp(-0.5, 0.5)
-            } else {
-                0.0
-            };
-            let s = ((j as isize - samples) as f64 + delta as f64) * step_px;
-            let (x, y) = (px + s * nx, py + s * ny);
-            let level = |side: f64| {
-                LEVEL_OFFSETS_PX
-                    .iter()
-                    .map(|&d| {
-                        let (bx0, by0, bx1, by1) = opts.bounds;
-                        let sx = (x + side * d * nx).clamp(bx0, bx1 - 1.0);
-                        let sy = (y + side * d * ny).clamp(by0, by1 - 1.0);
-                        bilinear(gray, sx, sy)
-                    })
-                    .sum::<f32>()
-                    / LEVEL_OFFSETS_PX.len() as f32
-            };
-            Some(RimPoint {
-                x,
-                y,
-                strength: strength / (2.0 * step_px as f32),
-                inner: level(-1.0),
-                outer: level(1.0),
-            })
+            let normal = guide.outward_normal_at(t);
+            let (x, y) = guide.point_at(t);
+            let c = centres.map_or(0.0, |c| c[i]);
+            let centre = (x + c * normal.0, y + c * normal.1);
+            stencil.locate(gray, centre, normal, opts, &mut work)
         })
         .collect()
 }
+
+/// How one normal is sampled and differentiated: the same for every normal of a search.
+struct Stencil {
+    step_px: f64,
+    tangential: &'static [f64],
+    /// Samples each side of the window's centre, the window's padding included.
+    samples: isize,
+    len: usize,
+    /// Samples at either end that only feed the smoothing.
+    pad: usize,
+    /// The smoothed central difference's half-width and taps.
+    dpad: usize,
+    dkernel: Vec<f32>,
+}
+
+/// The sample buffers of one normal, reused across normals.
+struct Profiles {
+    profile: Vec<f32>,
+    deriv: Vec<f32>,
+}
+
+impl Stencil {
+    fn new(opts: &RimSearch) -> Stencil {
+        let (step_px, tangential): (f64, &'static [f64]) = if opts.coarse {
+            (COARSE_STEP_PX, &[0.0])
+        } else {
+            (STEP_PX, &TANGENTIAL_PX)
+        };
+        // Taps in f64, normalised in f32: the order of operations the rim positions were always
+        // measured with, kept so that they stay identical to the last bit.
+        let kernel = normalised(
+            gaussian_taps(SMOOTH_SIGMA_PX / step_px, MEASURE_RADIUS_SIGMAS)
+                .into_iter()
+                .map(|v| v as f32)
+                .collect(),
+        );
+        // Sample beyond the window by the kernel's reach plus the difference stencil, so the
+        // smoothed derivative inside the window never sees the clamped ends.
+        let pad = kernel.len() / 2 + 2;
+        let half = (opts.half_width_px / step_px).ceil() as usize;
+        let samples = (half + pad) as isize;
+        // Difference of the Gaussian's neighbours: (g * p)[k + 1] − (g * p)[k − 1] in one pass.
+        let dpad = kernel.len() / 2 + 1;
+        let dkernel: Vec<f32> = (0..2 * dpad + 1)
+            .map(|m| {
+                let at = |i: isize| {
+                    usize::try_from(i)
+                        .ok()
+                        .and_then(|i| kernel.get(i).copied())
+                        .unwrap_or(0.0)
+                };
+                let m = m as isize;
+                at(m - 2) - at(m)
+            })
+            .collect();
+        Stencil {
+            step_px,
+            tangential,
+            samples,
+            len: (2 * samples + 1) as usize,
+            pad,
+            dpad,
+            dkernel,
+        }
+    }
+
+    /// The rim point on the normal through `centre`, or `None` when the window leaves the
+    /// bounds or holds no edge of the expected sign.
+    fn locate<P: GreyPixel>(
+        &self,
+        gray: &GreyImage<P>,
+        centre: (f64, f64),
+        normal: (f64, f64),
+        opts: &RimSearch,
+        work: &mut Profiles,
+    ) -> Option<RimPoint> {
+        if !self.fits(centre, normal, opts.bounds) {
+            return None;
+        }
+        self.sample(gray, centre, normal, &mut work.profile);
+        self.differentiate(&work.profile, opts.outward_sign, &mut work.deriv);
+        let (j, strength, delta) = self.strongest_edge(&work.deriv)?;
+        let s = ((j as isize - self.samples) as f64 + delta as f64) * self.step_px;
+        let (nx, ny) = normal;
+        let (x, y) = (centre.0 + s * nx, centre.1 + s * ny);
+        Some(RimPoint {
+            x,
+            y,
+            strength: strength / (2.0 * self.step_px as f32),
+            inner: side_level(gray, (x, y), normal, -1.0, opts.bounds),
+            outer: side_level(gray, (x, y), normal, 1.0, opts.bounds),
+        })
+    }
+
+    /// The samples of a normal fill a rectangle: if its corners are in bounds, so is every
+    /// sample, and the sampling loop needs no test.
+    fn fits(&self, (px, py): (f64, f64), (nx, ny): (f64, f64), bounds: Bounds) -> bool {
+        let reach = self.samples as f64 * self.step_px;
+        let side = self.tangential.iter().fold(0f64, |m, o| m.max(o.abs()));
+        let (tx, ty) = (-ny, nx);
+        [
+            (-reach, -side),
+            (-reach, side),
+            (reach, -side),
+            (reach, side),
+        ]
+        .iter()
+        .all(|&(s, o)| in_bounds(px + s * nx + o * tx, py + s * ny + o * ty, bounds))
+    }
+
+    /// The grey levels along the normal, each the mean of the tangential offsets' samples.
+    fn sample<P: GreyPixel>(
+        &self,
+        gray: &GreyImage<P>,
+        (px, py): (f64, f64),
+        (nx, ny): (f64, f64),
+        profile: &mut [f32],
+    ) {
+        let (tx, ty) = (-ny, nx);
+        let norm = 1.0 / self.tangential.len() as f32;
+        for (j, slot) in profile.iter_mut().enumerate() {
+            let s = (j as isize - self.samples) as f64 * self.step_px;
+            let mut acc = 0f32;
+            for &o in self.tangential {
+                acc += bilinear(gray, px + s * nx + o * tx, py + s * ny + o * ty);
+            }
+            *slot = acc * norm;
+        }
+    }
+
+    /// The central difference of the smoothed profile, signed so that the expected edge is
+    /// positive, only where the search needs it (inside the padding).
+    fn differentiate(&self, profile: &[f32], outward_sign: f32, deriv: &mut [f32]) {
+        let (lo, hi) = (self.pad, self.len - 1 - self.pad);
+        let dpad = self.dpad;
+        for (k, out) in deriv[lo..=hi].iter_mut().enumerate() {
+            let window = &profile[lo + k - dpad..=lo + k + dpad];
+            let v: f32 = window.iter().zip(&self.dkernel).map(|(p, w)| p * w).sum();
+            *out = outward_sign * v;
+        }
+    }
+
+    /// The index of the derivative's largest positive value, that value, and the sub-sample
+    /// offset of a parabola through it and its neighbours. A maximum on the window's edge is
+    /// the slope of an edge outside it, not an edge.
+    fn strongest_edge(&self, deriv: &[f32]) -> Option<(usize, f32, f32)> {
+        let (lo, hi) = (self.pad, self.len - 1 - self.pad);
+        let mut best: Option<(usize, f32)> = None;
+        for (k, &v) in deriv.iter().enumerate().take(hi + 1).skip(lo) {
+            if v > 0.0 && best.is_none_or(|(_, b)| v > b) {
+                best = Some((k, v));
+            }
+        }
+        let (j, strength) = best?;
+        if j == lo || j == hi {
+            return None;
+        }
+        let (a, b, c) = (deriv[j - 1], deriv[j], deriv[j + 1]);
+        let denom = a - 2.0 * b + c;
+        let delta = if denom < 0.0 {
+            (0.5 * (a - c) / denom).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        };
+        Some((j, strength, delta))
+    }
+}
+
+/// The mean grey level [`LEVEL_OFFSETS_PX`] from a located edge, on the hole's side (`side`
+/// −1) or the tissue's (+1), clamped into the bounds.
+fn side_level<P: GreyPixel>(
+    gray: &GreyImage<P>,
+    (x, y): (f64, f64),
+    (nx, ny): (f64, f64),
+    side: f64,
+    (bx0, by0, bx1, by1): Bounds,
+) -> f32 {
+    LEVEL_OFFSETS_PX
+        .iter()
+        .map(|&d| {
+            let sx = (x + side * d * nx).clamp(bx0, bx1 - 1.0);
+            let sy = (y + side * d * ny).clamp(by0, by1 - 1.0);
+            bilinear(gray, sx, sy)
+        })
+        .sum::<f32>()
+        / LEVEL_OFFSETS_PX.len() as f32
+}
+
+/// A rectangle [x0, x1) × [y0, y1) (px).
+type Bounds = (f64, f64, f64, f64);
 
 #[inline]
 fn in_bounds(x: f64, y: f64, (bx0, by0, bx1, by1): (f64, f64, f64, f64)) -> bool {
