@@ -5,9 +5,27 @@
 //! the area A = π·r1·r2, the quantity of the Minimally Invasive Puncture Criterion (Alvarez
 //! Duarte et al.; see the README).
 //!
-//! The library is pure: [`segment::find_hole`] takes a grey image and returns a fit, the
-//! [`ellipse`] fitters take points; files are read and written only by [`batch`], [`export`]
-//! and [`commands`], and clocks and terminals are left to the binary.
+//! # Where to start
+//! - [`batch::measure_image`]: a decoded frame (from [`image_io::decode_grey`]) and its scale
+//!   to the row `measure` writes ([`Measurement`]), with the fit behind it;
+//! - [`segment::find_hole_in`]: the hole alone, as a [`segment::Detection`] (a fit, or why
+//!   there is none);
+//! - [`ellipse`]: the [`Ellipse`] type and its conventions, and the fits
+//!   ([`ellipse::fit_direct`], [`ellipse::fit_geometric`], [`ellipse::fit_robust`]);
+//! - [`calibrate`]: a scale from a stage-micrometer or scale-bar photo, and the calibration
+//!   file ([`calibrate::file::Calibration`]);
+//! - [`stats::table`]: the paper's Table 3 with its trend test;
+//! - [`simulate::simulate`]: the needle–tissue model at one velocity.
+//!
+//! `examples/` holds three short programs that use the library as a user would.
+//!
+//! # Files, clocks and terminals
+//! The algorithms ([`segment`], [`ellipse`], [`stats`], [`simulate`], the measuring half of
+//! [`calibrate`]) are pure functions of their inputs. Files are read and written at the edges:
+//! [`image_io`] (frames), [`batch`] (inputs and the manifest), [`export`] (every output, written
+//! atomically), [`calibrate::file`], [`simulate::Model::load`], [`decisions`], [`imagej_roi`],
+//! [`validation`], [`synth`] (its frames) and [`commands`]. The clock is read only by
+//! [`commands`] (a run's start, end and timings) and terminals are the binary's.
 #![deny(missing_docs)]
 
 pub mod accuracy;

@@ -192,7 +192,33 @@ pub struct TableResult {
 /// Group size above which the Jonckheere–Terpstra p-value uses the normal approximation.
 pub const JT_EXACT_MAX_N: usize = 50;
 
-/// [`table_from_sources`] for rows from a single input, labelled `input`.
+/// [`table_from_sources`] for rows from a single input, labelled `input`: the paper's Table 3
+/// (largest, smallest and mean area per velocity) with its spread and the trend test.
+///
+/// # Examples
+/// ```
+/// use orifice::measurement::{Measurement, Status};
+/// use orifice::stats::{table, ReviewRows};
+///
+/// use std::f64::consts::PI;
+///
+/// // A hole's row as `measure` writes it: semi-axes in mm and A = π·r1·r2.
+/// let row = |file: &str, velocity_mm_s: f64, r1_mm: f64, r2_mm: f64| {
+///     let mut m = Measurement::empty(file, Some(velocity_mm_s), Status::Ok);
+///     (m.r1_mm, m.r2_mm, m.area_mm2) = (Some(r1_mm), Some(r2_mm), Some(PI * r1_mm * r2_mm));
+///     m
+/// };
+/// let rows = vec![
+///     row("v4/a.jpg", 4.0, 1.0, 0.9),
+///     row("v4/b.jpg", 4.0, 1.0, 0.8),
+///     row("v100/a.jpg", 100.0, 0.8, 0.7),
+///     row("v100/b.jpg", 100.0, 0.8, 0.6),
+/// ];
+/// let t = table(&rows, 0.05, ReviewRows::Exclude);
+/// assert_eq!(t.groups.len(), 2);
+/// assert!((t.groups[0].area_max_mm2 - PI * 0.9).abs() < 1e-12);
+/// assert!((t.groups[1].area_mean_mm2 - PI * 0.8 * 0.65).abs() < 1e-12);
+/// ```
 pub fn table(rows: &[Measurement], alpha: f64, review: ReviewRows) -> TableResult {
     build(rows.iter().map(|r| ("input", r, None)), alpha, review)
 }

@@ -22,9 +22,25 @@ const COLLINEAR_RATIO: f64 = 1e-12;
 /// this only improves conditioning (pixel coordinates around 1000 make the raw scatter matrix
 /// span ~12 orders of magnitude).
 ///
-/// Errors: fewer than 5 points → [`FitError::TooFewPoints`]; collinear or coincident points →
+/// # Errors
+/// Fewer than 5 points → [`FitError::TooFewPoints`]; collinear or coincident points →
 /// [`FitError::Degenerate`]; no ellipse-type solution, or points that lie on a hyperbola or
 /// parabola rather than an ellipse → [`FitError::NotAnEllipse`]; NaN/∞ → [`FitError::NonFinite`].
+///
+/// # Examples
+/// ```
+/// use orifice::ellipse::{fit_direct, FitError};
+/// use orifice::Ellipse;
+///
+/// let truth = Ellipse::new(320.0, 240.0, 90.0, 60.0, 0.3);
+/// let rim: Vec<(f64, f64)> = (0..64).map(|i| truth.point_at(f64::from(i) * 0.1)).collect();
+/// let e = fit_direct(&rim)?;
+/// assert!((e.r1_px - 90.0).abs() < 1e-6 && (e.r2_px - 60.0).abs() < 1e-6);
+///
+/// let line: Vec<(f64, f64)> = (0..10).map(|i| (f64::from(i), 2.0 * f64::from(i))).collect();
+/// assert_eq!(fit_direct(&line), Err(FitError::Degenerate));
+/// # Ok::<(), FitError>(())
+/// ```
 pub fn fit_direct(points: &[(f64, f64)]) -> Result<Ellipse, FitError> {
     check_finite(points)?;
     if points.len() < 5 {

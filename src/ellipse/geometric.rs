@@ -24,8 +24,31 @@ const MAX_AXIS_FACTOR: f64 = 1e3;
 /// Fits an ellipse minimising the sum of squared orthogonal distances, starting from `initial`
 /// or, when `None`, from [`fit_direct`]. Unlike the direct fit it does not shrink partial arcs.
 ///
-/// Errors: as [`fit_direct`] (for the initial guess and input checks), plus
+/// # Errors
+/// As [`fit_direct`] (for the initial guess and input checks), plus
 /// [`FitError::NoConvergence`] if Levenberg–Marquardt exhausts its iteration budget.
+///
+/// # Examples
+/// Half a rim, the points a quarter pixel off it alternately inwards and outwards:
+/// ```
+/// use orifice::ellipse::fit_geometric;
+/// use orifice::Ellipse;
+///
+/// let truth = Ellipse::new(500.0, 400.0, 200.0, 120.0, 0.0);
+/// let arc: Vec<(f64, f64)> = (0..100)
+///     .map(|i| {
+///         let t = f64::from(i) * 0.0314;
+///         let (x, y) = truth.point_at(t);
+///         let (nx, ny) = truth.outward_normal_at(t);
+///         let off = if i % 2 == 0 { 0.25 } else { -0.25 };
+///         (x + off * nx, y + off * ny)
+///     })
+///     .collect();
+/// let fit = fit_geometric(&arc, None)?;
+/// assert!((fit.ellipse.r1_px - 200.0).abs() < 0.1, "{:?}", fit.ellipse);
+/// assert!((fit.rms_px - 0.25).abs() < 0.01);
+/// # Ok::<(), orifice::ellipse::FitError>(())
+/// ```
 pub fn fit_geometric(
     points: &[(f64, f64)],
     initial: Option<Ellipse>,

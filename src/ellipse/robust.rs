@@ -68,10 +68,27 @@ const MAX_AXIS_OVER_SPREAD: f64 = 20.0;
 /// Fits an ellipse to points of which a minority may be outliers (hairs crossing the rim, the
 /// edge of a tissue flap, cracks, clutter). Deterministic for a given `opts.seed`.
 ///
-/// Errors: [`FitError::TooFewPoints`], [`FitError::Degenerate`], [`FitError::NonFinite`] as
+/// # Errors
+/// [`FitError::TooFewPoints`], [`FitError::Degenerate`], [`FitError::NonFinite`] as
 /// for [`super::fit_direct`]; [`FitError::NotAnEllipse`] if no sample yields an ellipse;
 /// [`FitError::TooFewInliers`] if the consensus is below `opts.min_inlier_fraction`;
 /// [`FitError::NonFinite`] also for a non-finite or non-positive threshold.
+///
+/// # Examples
+/// A rim with a hair across it: the hair's points are left out.
+/// ```
+/// use orifice::ellipse::{fit_robust, RobustOptions};
+/// use orifice::Ellipse;
+///
+/// let truth = Ellipse::new(400.0, 300.0, 150.0, 100.0, 1.0);
+/// let mut points: Vec<(f64, f64)> =
+///     (0..200).map(|i| truth.point_at(f64::from(i) * 0.0314)).collect();
+/// points.extend((0..30).map(|i| (300.0 + 4.0 * f64::from(i), 250.0)));
+/// let robust = fit_robust(&points, &RobustOptions::default())?;
+/// assert!((robust.fit.ellipse.r1_px - 150.0).abs() < 0.01);
+/// assert!(robust.inliers[..200].iter().all(|&kept| kept));
+/// # Ok::<(), orifice::ellipse::FitError>(())
+/// ```
 pub fn fit_robust(points: &[(f64, f64)], opts: &RobustOptions) -> Result<RobustFit, FitError> {
     let needed = consensus_needed(points, opts)?;
     let norm = Normalisation::of(points)?;

@@ -467,6 +467,24 @@ pub fn searched_area(roi: Option<Roi>, fw: u32, fh: u32) -> Result<Roi, SearchAr
 /// # Errors
 /// [`SearchAreaError`] when the frame (or its ROI) cannot be searched at all. A frame searched
 /// without finding a hole is `Ok(Detection::NoHole(reason))`.
+///
+/// # Examples
+/// ```
+/// use orifice::image_io::{decode_grey, MAX_PIXELS};
+/// use orifice::segment::{find_hole_in, Detection, SegmentOptions};
+/// use orifice::synth::{render_jpeg, SynthOptions};
+///
+/// let (jpeg, truth) = render_jpeg(3, 0, &SynthOptions::default());
+/// let grey = decode_grey(&jpeg, MAX_PIXELS).expect("a JPEG synth made");
+/// match find_hole_in(&grey, &SegmentOptions::default())? {
+///     Detection::Found(fit) => {
+///         let ratio = fit.ellipse.area_px2() / truth.ellipse.area_px2();
+///         assert!((ratio - 1.0).abs() < 0.005, "{ratio}");
+///     }
+///     Detection::NoHole(reason) => panic!("{reason}"),
+/// }
+/// # Ok::<(), orifice::segment::SearchAreaError>(())
+/// ```
 pub fn find_hole_in(grey: &Grey, opts: &SegmentOptions) -> Result<Detection, SearchAreaError> {
     match grey {
         Grey::U8(g) => find_hole(g, opts),

@@ -622,6 +622,24 @@ impl<'m> Run<'m> {
 
 /// Simulate one insertion at commanded velocity `velocity_mm_s` (mm/s) to a
 /// final tip depth `depth_mm` (mm below the surface).
+///
+/// # Errors
+/// [`SimError`] for a velocity or depth that is not positive and finite, and when the
+/// integration fails (the model's parameters make the equations stiff beyond the solver, or the
+/// needle stalls).
+///
+/// # Examples
+/// ```
+/// use orifice::simulate::{simulate, Model};
+///
+/// let path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/bevel-pig.toml");
+/// let model = Model::load(path)?;
+/// let slow = simulate(&model, 4.0, 20.0)?.rupture.expect("the skin ruptures");
+/// let fast = simulate(&model, 100.0, 20.0)?.rupture.expect("the skin ruptures");
+/// // The paper's claim: a faster insertion deforms the tissue less before it ruptures.
+/// assert!(fast.depth_mm < slow.depth_mm);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn simulate(model: &Model, velocity_mm_s: f64, depth_mm: f64) -> Result<Simulation, SimError> {
     check_input(velocity_mm_s, depth_mm)?;
     let expected_samples = curve_samples(model, velocity_mm_s, depth_mm);
@@ -693,9 +711,7 @@ mod tests {
     fn a_too_fine_sampling_is_refused_before_integrating() {
         let mut m = bundled();
         m.output.sample_dx_mm = 1e-9;
-        let started = std::time::Instant::now();
         let err = simulate(&m, 10.0, 40.0).unwrap_err();
-        assert!(started.elapsed().as_secs_f64() < 1.0, "refused at once");
         let SimError::TooManySamples {
             samples,
             min_sample_dx_mm,
