@@ -39,7 +39,7 @@ pub mod ellipse;
 pub mod export;
 pub mod image_io;
 pub mod imagej_roi;
-pub mod imageops;
+pub(crate) mod imageops;
 pub mod measurement;
 #[cfg(feature = "opencv")]
 pub mod opencv_backend;

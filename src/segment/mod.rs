@@ -15,14 +15,14 @@ pub mod candidates;
 pub mod crack_search;
 pub use crack_search::{find_cracks, CrackOptions, CrackSearch};
 pub mod cracks;
-pub mod labelling;
-pub mod morphology;
+pub(crate) mod labelling;
+pub(crate) mod morphology;
 mod refine;
 pub use refine::RIM_SPACING_PX;
 use refine::{refine, Frame};
 pub mod rim;
-pub mod rim_model;
-pub mod uncertainty;
+pub(crate) mod rim_model;
+pub(crate) mod uncertainty;
 
 use crate::ellipse::{Ellipse, FitError};
 #[cfg(test)]

@@ -137,14 +137,6 @@ impl RimModel {
     pub fn parameter_of(&self, x: f64, y: f64) -> f64 {
         self.ellipse.parameter_of(x, y)
     }
-
-    /// The smooth rim's point at parameter t: E(t) moved along its normal by the lobes.
-    pub fn point_at(&self, t: f64) -> (f64, f64) {
-        let (px, py) = self.ellipse.point_at(t);
-        let (nx, ny) = self.ellipse.outward_normal_at(t);
-        let h = self.lobes.at(t);
-        (px + h * nx, py + h * ny)
-    }
 }
 
 /// Fits the rim model to located edge points, starting from an approximate ellipse.
