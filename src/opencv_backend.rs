@@ -364,42 +364,27 @@ fn measure(best: &Candidate, cands: &[Candidate], roi: Roi, opts: &SegmentOption
     // contour, not how much rim is visible: a contour that passed the shape check is reported
     // however poorly, and `partial_rim` and `high_residual` say so.
     let rim_coverage = rim_coverage(&e, &best.points);
-    let mut flags = Vec::new();
-    let rival = cands.iter().filter(|c| !std::ptr::eq(*c, best)).any(|c| {
+    let rival_candidate = cands.iter().filter(|c| !std::ptr::eq(*c, best)).any(|c| {
         let d =
             (c.ellipse.center_x_px - e.center_x_px).hypot(c.ellipse.center_y_px - e.center_y_px);
         c.touches_border == best.touches_border
             && c.weight > RIVAL_FRACTION * best.weight
             && d > e.r1_px.max(c.ellipse.r1_px)
     });
-    if rival {
-        flags.push(Flag::MultipleCandidates);
-    }
-    // The Rust backend's definition of `low_contrast`.
-    let low_contrast = match best.polarity {
-        Polarity::Bright => best.contrast < 2.0,
-        _ => best.contrast > 0.5,
-    };
-    if low_contrast {
-        flags.push(Flag::LowContrast);
-    }
-    if rim_coverage < PARTIAL_RIM_COVERAGE {
-        flags.push(Flag::PartialRim);
-    }
     let fit_rms_px = rms_distance(&e, &best.points);
-    if fit_rms_px > HIGH_RESIDUAL_PX {
-        flags.push(Flag::HighResidual);
-    }
-    if best.touches_border || !crate::segment::inside(&e, roi) {
-        flags.push(Flag::TouchesBorder);
-    }
-    if let Some(r0) = opts.expected_radius_px {
-        let ratio = (e.r1_px * e.r2_px).sqrt() / r0;
-        if !(SIZE_RANGE.0..=SIZE_RANGE.1).contains(&ratio) {
-            flags.push(Flag::ImplausibleSize);
-        }
-    }
-    flags.sort();
+    let flags = flags_of(
+        &FlagEvidence {
+            ellipse: e,
+            polarity: best.polarity,
+            hole_to_tissue: best.contrast,
+            rival_candidate,
+            rim_coverage,
+            scatter_px: fit_rms_px,
+            candidate_touches_border: best.touches_border,
+            expected_radius_px: opts.expected_radius_px,
+        },
+        roi,
+    );
     let rim = best
         .points
         .iter()

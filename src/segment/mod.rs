@@ -108,6 +108,61 @@ impl Flag {
     }
 }
 
+/// What a measured hole's flags are decided from. Both backends fill it, each from its own
+/// evidence, and [`flags_of`] turns it into the same flags by the same rules.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct FlagEvidence {
+    /// The fitted ellipse (px, full frame).
+    pub ellipse: Ellipse,
+    /// The hole's polarity (never `Auto`).
+    pub polarity: Polarity,
+    /// Mean grey level inside the hole over the tissue's around it.
+    pub hole_to_tissue: f64,
+    /// Another distinct candidate was nearly as convincing.
+    pub rival_candidate: bool,
+    /// The share of the perimeter the rim was found on, in [0, 1].
+    pub rim_coverage: f64,
+    /// Scatter of the rim points about the fitted rim (px).
+    pub scatter_px: f64,
+    /// The candidate itself touched the searched area's border.
+    pub candidate_touches_border: bool,
+    /// With a scale, the expected equivalent radius (px).
+    pub expected_radius_px: Option<f64>,
+}
+
+/// A dark hole more than half as bright as the tissue, or a bright one less than twice as
+/// bright, is `low_contrast`.
+pub const LOW_CONTRAST_RATIO: (f64, f64) = (0.5, 2.0);
+
+/// The flags of a measured hole in the searched area `roi`, sorted.
+pub(crate) fn flags_of(ev: &FlagEvidence, roi: Roi) -> Vec<Flag> {
+    let e = &ev.ellipse;
+    let low_contrast = match ev.polarity {
+        Polarity::Bright => ev.hole_to_tissue < LOW_CONTRAST_RATIO.1,
+        _ => ev.hole_to_tissue > LOW_CONTRAST_RATIO.0,
+    };
+    let implausible = ev.expected_radius_px.is_some_and(|r0| {
+        let ratio = (e.r1_px * e.r2_px).sqrt() / r0;
+        !(PLAUSIBLE_SIZE_RATIO.0..=PLAUSIBLE_SIZE_RATIO.1).contains(&ratio)
+    });
+    let mut flags: Vec<Flag> = [
+        (ev.rival_candidate, Flag::MultipleCandidates),
+        (low_contrast, Flag::LowContrast),
+        (ev.rim_coverage < PARTIAL_RIM_COVERAGE, Flag::PartialRim),
+        (ev.scatter_px > HIGH_RESIDUAL_PX, Flag::HighResidual),
+        (
+            ev.candidate_touches_border || !inside(e, roi),
+            Flag::TouchesBorder,
+        ),
+        (implausible, Flag::ImplausibleSize),
+    ]
+    .into_iter()
+    .filter_map(|(on, flag)| on.then_some(flag))
+    .collect();
+    flags.sort();
+    flags
+}
+
 /// Join flags for the `flags` column.
 pub fn join_flags(flags: &[Flag]) -> String {
     flags

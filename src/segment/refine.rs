@@ -6,9 +6,9 @@
 //! are strong and lie on the hole's own grey-level step ([`consistent_steps`]).
 
 use super::{
-    background, candidates, inside, rim, rim_model, uncertainty, ClassifiedRimPoint, Flag, HoleFit,
-    NoHoleReason, Polarity, Roi, SegmentOptions, Uncertainty, HIGH_RESIDUAL_PX, MIN_RIM_COVERAGE,
-    PARTIAL_RIM_COVERAGE, PLAUSIBLE_SIZE_RATIO, RIVAL_SCORE_RATIO,
+    background, candidates, flags_of, rim, rim_model, uncertainty, ClassifiedRimPoint, Flag,
+    FlagEvidence, HoleFit, NoHoleReason, Polarity, Roi, SegmentOptions, Uncertainty,
+    MIN_RIM_COVERAGE, RIVAL_SCORE_RATIO,
 };
 use crate::ellipse::{fit_robust, Ellipse, RobustOptions};
 use crate::image_io::{GreyImage, GreyPixel};
@@ -148,9 +148,19 @@ pub(super) fn refine<P: GreyPixel>(
             y: narrow.model.ellipse.center_y_px,
         });
     }
-    let mut flags = candidate_flags(best, cands);
-    flags.extend(fit_flags(frame, &narrow.model, rim_coverage));
-    flags.sort();
+    let flags = flags_of(
+        &FlagEvidence {
+            ellipse: narrow.model.ellipse,
+            polarity: best.polarity,
+            hole_to_tissue: hole_to_tissue(best),
+            rival_candidate: has_rival(best, cands),
+            rim_coverage,
+            scatter_px: narrow.model.scatter_px,
+            candidate_touches_border: false,
+            expected_radius_px: frame.opts.expected_radius_px,
+        },
+        frame.roi,
+    );
     Ok(narrow.into_hole_fit(flags, rim_coverage, best.polarity))
 }
 
@@ -271,33 +281,6 @@ fn confirms_candidate(ellipse: &Ellipse, start: &Ellipse) -> Result<(), NoHoleRe
         });
     }
     Ok(())
-}
-
-/// The flags the measured rim earns: how much of it was found, how far it scatters, whether it
-/// stays inside the searched area and, with a scale, whether its size is plausible.
-fn fit_flags<P: GreyPixel>(
-    frame: &Frame<P>,
-    model: &rim_model::RimModel,
-    rim_coverage: f64,
-) -> Vec<Flag> {
-    let ellipse = &model.ellipse;
-    let mut flags = Vec::new();
-    if rim_coverage < PARTIAL_RIM_COVERAGE {
-        flags.push(Flag::PartialRim);
-    }
-    if model.scatter_px > HIGH_RESIDUAL_PX {
-        flags.push(Flag::HighResidual);
-    }
-    if !inside(ellipse, frame.roi) {
-        flags.push(Flag::TouchesBorder);
-    }
-    if let Some(r0) = frame.opts.expected_radius_px {
-        let ratio = (ellipse.r1_px * ellipse.r2_px).sqrt() / r0;
-        if !(PLAUSIBLE_SIZE_RATIO.0..=PLAUSIBLE_SIZE_RATIO.1).contains(&ratio) {
-            flags.push(Flag::ImplausibleSize);
-        }
-    }
-    flags
 }
 
 impl NarrowPass {
@@ -447,25 +430,22 @@ fn normals(e: &Ellipse, spacing_px: f64) -> usize {
     ((e.perimeter_px() / spacing_px).round() as usize).clamp(64, 4096)
 }
 
-/// The flags a candidate earns before its rim is measured.
-fn candidate_flags(best: &candidates::Candidate, cands: &[candidates::Candidate]) -> Vec<Flag> {
-    let mut flags = Vec::new();
-    let distinct_rival = cands.iter().filter(|c| !std::ptr::eq(*c, best)).any(|c| {
+/// Whether another distinct candidate scored nearly as well (the `multiple_candidates` flag).
+fn has_rival(best: &candidates::Candidate, cands: &[candidates::Candidate]) -> bool {
+    cands.iter().filter(|c| !std::ptr::eq(*c, best)).any(|c| {
         let d = (c.ellipse.center_x_px - best.ellipse.center_x_px)
             .hypot(c.ellipse.center_y_px - best.ellipse.center_y_px);
         c.score > RIVAL_SCORE_RATIO * best.score && d > best.ellipse.r1_px.max(c.ellipse.r1_px)
-    });
-    if distinct_rival {
-        flags.push(Flag::MultipleCandidates);
+    })
+}
+
+/// The candidate's hole-to-tissue grey ratio, from its contrast (1 − ratio for dark holes,
+/// ratio − 1 for bright ones; see [`candidates::Candidate::contrast`]).
+fn hole_to_tissue(c: &candidates::Candidate) -> f64 {
+    match c.polarity {
+        Polarity::Bright => 1.0 + c.contrast,
+        _ => 1.0 - c.contrast,
     }
-    let low_contrast = match best.polarity {
-        Polarity::Bright => best.contrast < 1.0,
-        _ => best.contrast < 0.5,
-    };
-    if low_contrast {
-        flags.push(Flag::LowContrast);
-    }
-    flags
 }
 
 /// Located points whose edge is at least a fifth as strong as the median, with the index of
