@@ -3,6 +3,20 @@
 
 use crate::backend::BackendKind;
 
+/// The crate's version, `0.1.0`.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// The git commit this binary was built from (set by build.rs), or `unknown`.
+pub const GIT_COMMIT: &str = match option_env!("ORIFICE_GIT_COMMIT") {
+    Some(c) => c,
+    None => "unknown",
+};
+
+/// `0.1.0 (abc123def456)`: the tool a run record names, version and commit.
+pub fn tool() -> String {
+    format!("{VERSION} ({GIT_COMMIT})")
+}
+
 /// The cargo features this build was compiled with, in a fixed order.
 pub fn features() -> Vec<&'static str> {
     let mut f = Vec::new();
@@ -36,9 +50,7 @@ pub fn backend_library_version(kind: BackendKind) -> Option<String> {
 /// after the program's name.
 pub fn version() -> String {
     let mut s = format!(
-        "{} (commit {}; features: {}",
-        env!("CARGO_PKG_VERSION"),
-        crate::commands::measure::GIT_COMMIT,
+        "{VERSION} (commit {GIT_COMMIT}; features: {}",
         features().join(", ")
     );
     if let Some(v) = opencv_version() {

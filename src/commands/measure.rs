@@ -4,6 +4,7 @@ use super::out_folder::{self, OutFolderError, OutputLock};
 use super::resume::{self, ResumeError, Settings};
 use super::table::TABLE_FILES;
 use crate::batch::{self, InputFile, Manifest, MeasureConfig, Outcome, RunRow};
+use crate::build_info;
 use crate::decisions::{Applied, Decisions, DecisionsError};
 use crate::export::{self, WriteError};
 use crate::imagej_roi::{self, RoiError};
@@ -356,12 +357,6 @@ const STATUSES: [Status; 5] = [
 /// Rows of each status other than `ok` that the summary names; the rest are counted.
 pub const SUMMARY_ROWS_PER_STATUS: usize = 8;
 
-/// The git commit this binary was built from (set by build.rs), or `unknown`.
-pub const GIT_COMMIT: &str = match option_env!("ORIFICE_GIT_COMMIT") {
-    Some(c) => c,
-    None => "unknown",
-};
-
 fn utc(t: SystemTime) -> String {
     humantime::format_rfc3339_millis(t).to_string()
 }
@@ -423,7 +418,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
                 .expect("parameters serialise"),
             manifest_sha256: manifest_record.as_ref().and_then(|m| m.sha256.clone()),
             calibration_sha256: opts.config.calibration.as_ref().map(|c| c.sha256.clone()),
-            tool: format!("{} ({GIT_COMMIT})", env!("CARGO_PKG_VERSION")),
+            tool: build_info::tool(),
         };
         let decisions_sha256 = decisions.as_ref().map(|d| d.sha256.as_str());
         let saved = resume::saved_rows(
@@ -809,7 +804,7 @@ fn parameters(opts: &MeasureOptions, rois: Option<FileRecord>) -> Parameters {
         cracks: opts.config.cracks,
         crack_options: opts.config.crack_options,
         backend: opts.config.backend,
-        opencv_version: crate::build_info::backend_library_version(opts.config.backend),
+        opencv_version: build_info::backend_library_version(opts.config.backend),
         imagej_rois: opts.imagej_rois,
         rois,
     }
@@ -835,8 +830,8 @@ fn run_record<'a>(
     }
     RunRecord {
         tool: batch::RUN_RECORD_TOOL,
-        version: env!("CARGO_PKG_VERSION"),
-        git_commit: GIT_COMMIT,
+        version: build_info::VERSION,
+        git_commit: build_info::GIT_COMMIT,
         command_line: &opts.command_line,
         complete,
         started_utc: utc(started),
