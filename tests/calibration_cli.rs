@@ -1,15 +1,9 @@
 //! CLI tests of calibration files in `orifice measure` (and of `orifice calibrate`).
 
-use assert_cmd::Command;
+mod common;
+
+use common::{orifice, repo, run, Out};
 use std::path::{Path, PathBuf};
-
-fn orifice() -> Command {
-    Command::cargo_bin("orifice").expect("the binary is built")
-}
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 fn rows(csv_path: &Path) -> Vec<csv::StringRecord> {
     let mut r = csv::Reader::from_path(csv_path).unwrap();
@@ -54,7 +48,9 @@ fn measure_takes_the_scale_from_the_calibration_file() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    for r in rows(&out.join("measurements.csv")) {
+    let measured = rows(&out.join("measurements.csv"));
+    assert_eq!(measured.len(), 2, "both v004 frames");
+    for r in measured {
         assert_eq!(&r[8], "250.0", "the default entry: {r:?}");
         let r1_px: f64 = r[5].parse().unwrap();
         let r1_mm: f64 = r[9].parse().unwrap();
@@ -85,9 +81,9 @@ fn measure_takes_the_scale_from_the_calibration_file() {
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(0));
-    assert!(rows(&out.join("measurements.csv"))
-        .iter()
-        .all(|r| &r[8] == "150.0"));
+    let measured = rows(&out.join("measurements.csv"));
+    assert_eq!(measured.len(), 2, "both v004 frames");
+    assert!(measured.iter().all(|r| &r[8] == "150.0"));
     let o = orifice()
         .args([
             "measure",
@@ -103,7 +99,9 @@ fn measure_takes_the_scale_from_the_calibration_file() {
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(1));
-    for r in rows(&out.join("measurements.csv")) {
+    let measured = rows(&out.join("measurements.csv"));
+    assert_eq!(measured.len(), 2, "both v004 frames");
+    for r in measured {
         assert_eq!(&r[2], "error");
         assert!(
             r[15].contains("`4x`") && r[15].contains("1x, default"),
@@ -190,19 +188,18 @@ fn real(name: &str) -> PathBuf {
     repo().join("tests/fixtures/real").join(name)
 }
 
-fn calibrate(args: &[&str]) -> (i32, String, String) {
-    let o = orifice().arg("calibrate").args(args).output().unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
+fn calibrate(args: &[&str]) -> Out {
+    run(orifice().arg("calibrate").args(args))
 }
 
 #[test]
 fn the_real_micrometer_photo_calibrates_within_its_known_answer() {
     let img = real("stage-micrometer-10um-cal10.png");
-    let (code, out, err) = calibrate(&[img.to_str().unwrap(), "--json"]);
+    let Out {
+        code,
+        stdout: out,
+        stderr: err,
+    } = calibrate(&[img.to_str().unwrap(), "--json"]);
     assert_eq!(code, 0, "{err}");
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
     for k in [
@@ -222,7 +219,9 @@ fn the_real_micrometer_photo_calibrates_within_its_known_answer() {
     assert_eq!(j["image_sha256"], orifice::image_io::sha256_hex(&bytes));
 
     // The calibration-slide check: PASS exits 0, FAIL exits 1, with the numbers.
-    let (code, out, _) = calibrate(&[
+    let Out {
+        code, stdout: out, ..
+    } = calibrate(&[
         img.to_str().unwrap(),
         "--expect",
         "773.4",
@@ -231,7 +230,9 @@ fn the_real_micrometer_photo_calibrates_within_its_known_answer() {
     ]);
     assert_eq!(code, 0);
     assert!(out.contains("PASS") && out.contains("773.400"), "{out}");
-    let (code, out, _) = calibrate(&[
+    let Out {
+        code, stdout: out, ..
+    } = calibrate(&[
         img.to_str().unwrap(),
         "--expect",
         "700",
@@ -240,7 +241,9 @@ fn the_real_micrometer_photo_calibrates_within_its_known_answer() {
     ]);
     assert_eq!(code, 1);
     assert!(out.contains("FAIL") && out.contains("+10."), "{out}");
-    let (code, _, err) = calibrate(&[
+    let Out {
+        code, stderr: err, ..
+    } = calibrate(&[
         img.to_str().unwrap(),
         "--expect",
         "0",
@@ -248,7 +251,7 @@ fn the_real_micrometer_photo_calibrates_within_its_known_answer() {
         "1",
     ]);
     assert_eq!(code, 2, "{err}");
-    let (code, _, _) = calibrate(&[img.to_str().unwrap(), "--expect", "700"]);
+    let Out { code, .. } = calibrate(&[img.to_str().unwrap(), "--expect", "700"]);
     assert_eq!(code, 2, "--expect needs --tolerance-pct");
 }
 
@@ -258,7 +261,11 @@ fn the_real_scale_bar_and_the_calibration_file() {
     let cal = dir.path().join("cal.toml");
     let overlay = dir.path().join("bar.png");
     let img = real("coral-embryos-500um-bar.jpg");
-    let (code, out, err) = calibrate(&[
+    let Out {
+        code,
+        stdout: out,
+        stderr: err,
+    } = calibrate(&[
         img.to_str().unwrap(),
         "--scale-bar-um",
         "500",
@@ -286,7 +293,9 @@ fn the_real_scale_bar_and_the_calibration_file() {
     assert_eq!((pic.width(), pic.height()), (2880, 2048));
     // A second entry keeps the first.
     let micrometer = real("stage-micrometer-10um-cal10.png");
-    let (code, _, err) = calibrate(&[micrometer.to_str().unwrap(), "--out", cal.to_str().unwrap()]);
+    let Out {
+        code, stderr: err, ..
+    } = calibrate(&[micrometer.to_str().unwrap(), "--out", cal.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
     let loaded = orifice::calibrate::file::load(&cal).unwrap();
     assert_eq!(loaded.file.zoom.len(), 2);
@@ -294,7 +303,9 @@ fn the_real_scale_bar_and_the_calibration_file() {
     assert_eq!(loaded.entry("default").unwrap().method, "micrometer");
     // A corrupt calibration file is reported, not overwritten.
     std::fs::write(&cal, "not = = toml").unwrap();
-    let (code, _, err) = calibrate(&[micrometer.to_str().unwrap(), "--out", cal.to_str().unwrap()]);
+    let Out {
+        code, stderr: err, ..
+    } = calibrate(&[micrometer.to_str().unwrap(), "--out", cal.to_str().unwrap()]);
     assert_eq!(code, 2);
     assert!(err.contains("cal.toml"), "{err}");
     assert_eq!(std::fs::read_to_string(&cal).unwrap(), "not = = toml");
@@ -303,14 +314,20 @@ fn the_real_scale_bar_and_the_calibration_file() {
 #[test]
 fn a_photo_without_a_scale_is_an_error_not_a_number() {
     let hole = repo().join("samples/standard/v004/hole_0000.jpg");
-    let (code, out, err) = calibrate(&[hole.to_str().unwrap()]);
+    let Out {
+        code,
+        stdout: out,
+        stderr: err,
+    } = calibrate(&[hole.to_str().unwrap()]);
     assert_eq!(code, 1, "{out}");
     assert!(out.is_empty(), "no number is printed: {out}");
     assert!(
         err.contains("hole_0000.jpg") && (err.contains("no scale") || err.contains("ambiguous")),
         "{err}"
     );
-    let (code, _, err) = calibrate(&[hole.to_str().unwrap(), "--scale-bar-um", "500"]);
+    let Out {
+        code, stderr: err, ..
+    } = calibrate(&[hole.to_str().unwrap(), "--scale-bar-um", "500"]);
     assert_eq!(code, 1);
     assert!(err.contains("hole_0000.jpg"), "{err}");
 }
@@ -329,7 +346,11 @@ fn synthetic_micrometer_slides_calibrate_to_their_truth() {
     assert_eq!(truth.len(), 3);
     for t in truth {
         let img = dir.path().join(&t[0]);
-        let (code, out, err) = calibrate(&[img.to_str().unwrap(), "--json"]);
+        let Out {
+            code,
+            stdout: out,
+            stderr: err,
+        } = calibrate(&[img.to_str().unwrap(), "--json"]);
         assert_eq!(code, 0, "{}: {err}", &t[0]);
         let j: serde_json::Value = serde_json::from_str(&out).unwrap();
         let want: f64 = t[1].parse().unwrap();

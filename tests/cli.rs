@@ -4,7 +4,9 @@
 //! folders (with `orifice synth --size 640x480` and the `image` crate), so the whole file takes a
 //! few seconds in the (optimised) test profile.
 
-use assert_cmd::Command;
+mod common;
+
+use common::{orifice, repo, run, s, synth_set, Out};
 use predicates::prelude::*;
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
@@ -17,37 +19,9 @@ crack_count,crack_length_px,crack_length_mm,crack_span_px,crack_span_mm,cracks";
 
 type Row = BTreeMap<String, String>;
 
-fn orifice() -> Command {
-    Command::cargo_bin("orifice").expect("the orifice binary is built")
-}
-
-fn repo() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-struct Out {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
-/// Run a command to completion and collect its exit code and output.
-fn run(cmd: &mut Command) -> Out {
-    let o = cmd.output().expect("orifice runs");
-    Out {
-        code: o.status.code().expect("exited, not killed by a signal"),
-        stdout: String::from_utf8(o.stdout).expect("stdout is UTF-8"),
-        stderr: String::from_utf8(o.stderr).expect("stderr is UTF-8"),
-    }
-}
-
 /// `orifice measure ARGS…` run from the repository root (so `samples` is a relative path).
 fn measure(args: &[&str]) -> Out {
     run(orifice().current_dir(repo()).arg("measure").args(args))
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("UTF-8 temporary path")
 }
 
 /// The header line and the rows of a CSV file, each row keyed by column name.
@@ -144,12 +118,7 @@ fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
 /// One 640×480 synthetic frame (seed 3: a dark hole of about 110 × 86 px near (344, 167)) and
 /// its truth row.
 fn synth_frame(dir: &Path) -> (PathBuf, Row) {
-    let set = dir.join("synth");
-    let o = run(orifice()
-        .arg("synth")
-        .arg(&set)
-        .args(["--count", "1", "--seed", "3", "--size", "640x480"]));
-    assert_eq!(o.code, 0, "{}", o.stderr);
+    let set = synth_set(&dir.join("synth"), 1, 3, "640x480");
     let (_, truth) = read_csv(&set.join("truth.csv"));
     assert_eq!(truth.len(), 1);
     let frame = set.join(&truth[0]["file"]);
@@ -644,8 +613,21 @@ fn run_json_hashes_every_input_that_could_be_read() {
     measure(&[s(&dir), "--max-pixels", "400000", "--out", s(&out)]);
     let json: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
-    for rec in json["inputs"].as_array().unwrap() {
-        let file = rec["file"].as_str().unwrap();
+    let inputs = json["inputs"].as_array().unwrap();
+    let files: Vec<&str> = inputs.iter().map(|r| r["file"].as_str().unwrap()).collect();
+    // Every row's file, the unreadable ones too (their bytes are still hashed); not the
+    // skipped notes.docx.
+    assert_eq!(
+        files,
+        [
+            "big.png",
+            "empty.jpg",
+            "good.jpg",
+            "text.png",
+            "truncated.png"
+        ]
+    );
+    for (rec, file) in inputs.iter().zip(files) {
         let bytes = std::fs::read(dir.join(file)).unwrap();
         assert_eq!(rec["sha256"], sha256_hex(&bytes), "{file}");
     }
@@ -1547,6 +1529,7 @@ fn synth_is_reproducible_and_writes_the_measurement_columns() {
     assert_eq!(truth.len(), 2);
     let (mheader, manifest) = read_csv(&tmp.path().join("a/manifest.csv"));
     assert!(mheader.starts_with("file,"), "{mheader}");
+    assert_eq!(manifest.len(), truth.len(), "a manifest row per frame");
     for (t, m) in truth.iter().zip(&manifest) {
         assert_eq!(t["file"], m["file"]);
         assert_eq!(num(t, "px_per_mm"), num(m, "px_per_mm"));
@@ -1600,12 +1583,7 @@ fn synth_makes_irregular_tight_and_small_frames_with_their_rim_area() {
 #[test]
 fn evaluate_reports_zero_error_for_the_truth_itself_and_small_error_for_a_measurement() {
     let tmp = tempfile::tempdir().unwrap();
-    let set = tmp.path().join("set");
-    let o = run(orifice()
-        .arg("synth")
-        .arg(&set)
-        .args(["--count", "2", "--seed", "11", "--size", "640x480"]));
-    assert_eq!(o.code, 0, "{}", o.stderr);
+    let set = synth_set(&tmp.path().join("set"), 2, 11, "640x480");
     let truth = set.join("truth.csv");
 
     let o = run(orifice().arg("evaluate").arg(&truth).arg(&truth));

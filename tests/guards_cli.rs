@@ -2,34 +2,14 @@
 //! (issue 12): one exit-status policy, `--jobs` capped, `calibrate --max-pixels`, model
 //! sampling bounded, non-UTF-8 file names kept apart.
 
-use assert_cmd::Command;
+mod common;
+
+use common::{model, orifice, repo, run, s, Out};
 use std::path::{Path, PathBuf};
 
-fn repo() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// Run `orifice ARGS…` from `dir`: exit code, stdout, stderr.
-fn run_in(dir: &Path, args: &[&str]) -> (i32, String, String) {
-    let o = Command::cargo_bin("orifice")
-        .expect("the orifice binary is built")
-        .current_dir(dir)
-        .args(args)
-        .output()
-        .expect("orifice runs");
-    (
-        o.status.code().expect("exited, not killed by a signal"),
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("UTF-8 temporary path")
-}
-
-fn model() -> PathBuf {
-    repo().join("models/bevel-pig.toml")
+/// Run `orifice ARGS…` from `dir`.
+fn run_in(dir: &Path, args: &[&str]) -> Out {
+    run(orifice().current_dir(dir).args(args))
 }
 
 /// A measurements.csv with two velocities, enough for `crosscheck` to simulate.
@@ -69,7 +49,9 @@ fn a_missing_input_is_exit_2_naming_it_in_every_subcommand() {
         &["evaluate", "missing.csv", s(&measurements)],
     ];
     for args in cases {
-        let (code, _, err) = run_in(dir, args);
+        let Out {
+            code, stderr: err, ..
+        } = run_in(dir, args);
         assert_eq!(code, 2, "{args:?}: a missing input is exit 2\n{err}");
         assert!(
             err.contains("missing."),
@@ -89,7 +71,9 @@ fn an_output_that_cannot_be_written_is_exit_1_naming_it() {
         &["measure", s(&frame), "--out", "plain/out"][..],
         &["synth", "plain/frames", "--count", "1", "--size", "64x64"],
     ] {
-        let (code, _, err) = run_in(dir, args);
+        let Out {
+            code, stderr: err, ..
+        } = run_in(dir, args);
         assert_eq!(code, 1, "{args:?}\n{err}");
         assert!(err.contains("plain"), "{args:?}: names the output\n{err}");
     }
@@ -107,7 +91,9 @@ fn jobs_far_above_the_cores_are_capped_with_a_warning() {
             .to_string()
     });
     let started = std::time::Instant::now();
-    let (code, _, err) = run_in(
+    let Out {
+        code, stderr: err, ..
+    } = run_in(
         repo(),
         &[
             "measure",
@@ -143,7 +129,11 @@ fn calibrate_refuses_a_frame_above_max_pixels_naming_the_file_and_the_limit() {
     image::GrayImage::from_pixel(800, 600, image::Luma([128]))
         .save(&big)
         .unwrap();
-    let (code, out, err) = run_in(
+    let Out {
+        code,
+        stdout: out,
+        stderr: err,
+    } = run_in(
         tmp.path(),
         &["calibrate", s(&big), "--max-pixels", "400000"],
     );
@@ -176,7 +166,9 @@ fn a_too_fine_model_sampling_is_refused_naming_the_file_the_key_and_the_limit() 
         &["crosscheck", s(&measurements), "--model", s(&fine)],
     ] {
         let started = std::time::Instant::now();
-        let (code, _, err) = run_in(tmp.path(), args);
+        let Out {
+            code, stderr: err, ..
+        } = run_in(tmp.path(), args);
         assert_eq!(code, 2, "{args:?}\n{err}");
         for word in ["fine.toml", "output.sample_dx_mm", "limit of 1000000"] {
             assert!(err.contains(word), "{args:?}: lacks `{word}`\n{err}");
@@ -201,7 +193,9 @@ fn names_that_differ_only_in_invalid_bytes_keep_their_own_rows_and_overlays() {
         std::fs::copy(&frame, dir.join(OsStr::from_bytes(raw))).unwrap();
     }
     let out = tmp.path().join("out");
-    let (code, _, err) = run_in(tmp.path(), &["measure", "in", "--overlays", "--out", "out"]);
+    let Out {
+        code, stderr: err, ..
+    } = run_in(tmp.path(), &["measure", "in", "--overlays", "--out", "out"]);
     assert_eq!(code, 0, "{err}");
     let csv = std::fs::read_to_string(out.join("measurements.csv")).unwrap();
     let files: Vec<&str> = csv

@@ -6,70 +6,36 @@
 //! per test in a temporary folder. The ROIs are read back with the library's decoder, whose
 //! byte layout the unit tests check against ImageJ's RoiDecoder/RoiEncoder.
 
+mod common;
+
+use common::{measurements, orifice, run, s, synth_set, Out};
 use orifice::imagej_roi::{
     decode_roi_set, encode_ellipse, encode_polygon, encode_roi_set, read_rois, RoiKind, RoiShape,
 };
 use orifice::{Ellipse, Measurement, Source, Status};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 const FRAMES: usize = 4;
 /// How close the ellipse read back from an ROI is to the row's (px): f32 storage of
 /// coordinates of a few hundred px.
 const ROUND_TRIP_TOL_PX: f64 = 1e-3;
 
-fn orifice() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_orifice"))
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("UTF-8 temporary path")
-}
-
-struct Output {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
-fn run(c: &mut Command) -> Output {
-    let o = c.output().unwrap();
-    Output {
-        code: o.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
-    }
-}
-
 /// Synthetic frames in velocity folders, plus `v004/blank.png`, which has no hole.
 fn frames(dir: &Path) -> PathBuf {
-    let set = dir.join("frames");
-    let o = run(orifice().arg("synth").arg(&set).args([
-        "--count",
-        &FRAMES.to_string(),
-        "--seed",
-        "5",
-        "--size",
-        "480x360",
-    ]));
-    assert_eq!(o.code, 0, "{}", o.stderr);
+    let set = synth_set(&dir.join("frames"), FRAMES, 5, "480x360");
     image::GrayImage::from_pixel(200, 150, image::Luma([128]))
         .save(set.join("v004").join("blank.png"))
         .unwrap();
     set
 }
 
-fn measure(set: &Path, out: &Path, extra: &[&str]) -> Output {
+fn measure(set: &Path, out: &Path, extra: &[&str]) -> Out {
     run(orifice()
         .arg("measure")
         .arg(set)
         .args(["--manifest", s(&set.join("manifest.csv"))])
         .args(["--jobs", "1", "--no-report", "--out", s(out)])
         .args(extra))
-}
-
-fn rows(out: &Path) -> Vec<Measurement> {
-    orifice::export::read_measurements(&out.join("measurements.csv")).unwrap()
 }
 
 fn assert_same(got: &Ellipse, want: &Ellipse, tol: f64, what: &str) {
@@ -106,7 +72,7 @@ fn measure_writes_every_ellipse_as_an_imagej_roi_and_fit_reads_them_back() {
     let out = tmp.path().join("out");
     let o = measure(&set, &out, &["--imagej-rois", "rim"]);
     assert_eq!(o.code, 0, "{}", o.stderr);
-    let rows = rows(&out);
+    let rows = measurements(&out);
     assert_eq!(rows.len(), FRAMES + 1);
     let with_ellipse: Vec<&Measurement> = rows.iter().filter(|r| r.ellipse().is_some()).collect();
     assert_eq!(with_ellipse.len(), FRAMES, "{rows:?}");
@@ -229,7 +195,7 @@ fn the_rois_are_the_runs_own_files_for_overwrite_and_resume() {
         FRAMES,
         "no rim unless asked for"
     );
-    let first = rows(&out)
+    let first = measurements(&out)
         .into_iter()
         .find(|r| r.ellipse().is_some())
         .unwrap();
@@ -280,7 +246,7 @@ fn measure_takes_a_persons_rois_for_the_frames_they_name() {
     let set = frames(tmp.path());
     let auto_out = tmp.path().join("auto");
     assert_eq!(measure(&set, &auto_out, &[]).code, 0);
-    let auto = rows(&auto_out);
+    let auto = measurements(&auto_out);
     let holes: Vec<&Measurement> = auto.iter().filter(|r| r.ellipse().is_some()).collect();
     // A person moves one ellipse, outlines another as a polygon, and gives the blank frame
     // (no hole found) an oval-like ellipse of their own.
@@ -316,7 +282,7 @@ fn measure_takes_a_persons_rois_for_the_frames_they_name() {
     let out = tmp.path().join("manual");
     let o = measure(&set, &out, &["--rois", s(&zip)]);
     assert_eq!(o.code, 0, "{}", o.stderr);
-    let manual = rows(&out);
+    let manual = measurements(&out);
     assert_eq!(manual.len(), auto.len());
     for (m, a) in manual.iter().zip(&auto) {
         let want = if m.file == holes[0].file {
@@ -362,7 +328,7 @@ fn measure_takes_a_persons_rois_for_the_frames_they_name() {
     .unwrap();
     let out2 = tmp.path().join("folder");
     assert_eq!(measure(&set, &out2, &["--rois", s(&dir)]).code, 0);
-    let from_folder = rows(&out2);
+    let from_folder = measurements(&out2);
     let row = from_folder
         .iter()
         .find(|r| r.file == holes[0].file)

@@ -8,14 +8,13 @@
 //! without it that test says so and passes, unless `ORIFICE_REQUIRE_IMAGEJ` is set, as `.ci/run`
 //! does after installing it.
 
+mod common;
+
+use common::{orifice, synth_set};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 const IJ_JAR: &str = "/usr/share/java/ij.jar";
-
-fn orifice() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_orifice"))
-}
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/imagej")
@@ -69,14 +68,7 @@ fn imagej_measures_the_roi_set_as_orifice_does() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
-    let set = tmp.path().join("frames");
-    let o = orifice()
-        .arg("synth")
-        .arg(&set)
-        .args(["--count", "4", "--seed", "21", "--size", "640x480"])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let set = synth_set(&tmp.path().join("frames"), 4, 21, "640x480");
     let out = tmp.path().join("out");
     let o = orifice()
         .arg("measure")

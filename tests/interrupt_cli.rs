@@ -7,6 +7,9 @@
 //! machine as on a fast one.
 #![cfg(unix)]
 
+mod common;
+
+use common::{orifice_process, s, synth_set};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -14,36 +17,13 @@ use std::time::{Duration, Instant};
 
 const FRAMES: usize = 12;
 
-fn orifice() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_orifice"))
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("UTF-8 temporary path")
-}
-
 /// A folder of synthetic frames with a manifest (velocities and scale, so tables are written).
 fn frames(dir: &Path) -> PathBuf {
-    let set = dir.join("frames");
-    let o = orifice()
-        .arg("synth")
-        .arg(&set)
-        .args([
-            "--count",
-            &FRAMES.to_string(),
-            "--seed",
-            "11",
-            "--size",
-            "640x480",
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    set
+    synth_set(&dir.join("frames"), FRAMES, 11, "640x480")
 }
 
 fn measure_cmd(set: &Path, out: &Path, extra: &[&str]) -> Command {
-    let mut c = orifice();
+    let mut c = orifice_process();
     c.arg("measure")
         .arg(set)
         .args(["--manifest", s(&set.join("manifest.csv"))])

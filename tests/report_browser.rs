@@ -18,29 +18,16 @@ mod bidi;
 #[path = "common/cdp.rs"]
 mod cdp;
 
-use assert_cmd::Command;
+mod common;
+
+use common::{measurements, orifice, s, synth_set};
 use orifice::{Measurement, Status};
 use serde_json::Value;
 use std::path::Path;
 
-fn orifice() -> Command {
-    Command::cargo_bin("orifice").expect("the binary is built")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("UTF-8 temporary path")
-}
-
 /// A batch of eight synthetic frames (two per velocity) and one file that is not an image.
 fn batch(dir: &Path) -> std::path::PathBuf {
-    let set = dir.join("frames");
-    let o = orifice()
-        .arg("synth")
-        .arg(&set)
-        .args(["--count", "8", "--seed", "3", "--size", "640x480"])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let set = synth_set(&dir.join("frames"), 8, 3, "640x480");
     std::fs::write(set.join("v040").join("zz_broken.jpg"), b"not an image").unwrap();
     let out = dir.join("out");
     let o = orifice()
@@ -174,7 +161,7 @@ fn the_report_works_in_headless_firefox() {
 fn check_the_page(b: &mut dyn Page) {
     let tmp = tempfile::tempdir().unwrap();
     let out = batch(tmp.path());
-    let rows = orifice::export::read_measurements(&out.join("measurements.csv")).unwrap();
+    let rows = measurements(&out);
     assert_eq!(rows.len(), 9);
     b.navigate(&cdp::file_url(&out.join("report.html")))
         .unwrap();
@@ -400,21 +387,7 @@ fn report_size_and_load_time() {
     println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     for n in sizes.split(',').map(|s| s.trim().parse::<usize>().unwrap()) {
         let tmp = tempfile::tempdir().unwrap();
-        let set = tmp.path().join("frames");
-        let o = orifice()
-            .arg("synth")
-            .arg(&set)
-            .args([
-                "--count",
-                &n.to_string(),
-                "--seed",
-                "7",
-                "--size",
-                "640x480",
-            ])
-            .output()
-            .unwrap();
-        assert!(o.status.success());
+        let set = synth_set(&tmp.path().join("frames"), n, 7, "640x480");
         let out = tmp.path().join("out");
         let time = |extra: &[&str]| {
             let t = std::time::Instant::now();

@@ -2,28 +2,15 @@
 //! `--no-report` skips it, `orifice report DIR` rebuilds the same bytes, and `--overwrite`
 //! removes it with the rest of the run.
 
-use assert_cmd::Command;
+mod common;
+
+use common::{measurements as rows, orifice, s, synth_set};
 use std::path::{Path, PathBuf};
-
-fn orifice() -> Command {
-    Command::cargo_bin("orifice").expect("the binary is built")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("UTF-8 temporary path")
-}
 
 /// Six synthetic 640×480 frames with their manifest, a copy of one under a name full of
 /// markup, and a file that is not an image (an `error` row).
 fn frames(dir: &Path) -> PathBuf {
-    let set = dir.join("frames");
-    let o = orifice()
-        .arg("synth")
-        .arg(&set)
-        .args(["--count", "6", "--seed", "5", "--size", "640x480"])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let set = synth_set(&dir.join("frames"), 6, 5, "640x480");
     let first = std::fs::read_dir(set.join("v004"))
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -50,10 +37,6 @@ fn measure(set: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
         .args(extra)
         .output()
         .unwrap()
-}
-
-fn rows(out: &Path) -> Vec<orifice::Measurement> {
-    orifice::export::read_measurements(&out.join("measurements.csv")).unwrap()
 }
 
 /// The cards section: everything from the frames' heading on (the header names the folder).

@@ -23,6 +23,7 @@ fn assert_within(name: &str, tolerance_pct: f64) -> orifice::accuracy::AccuracyR
     let SetReport::Frames(report) = set(name) else {
         panic!("{name} has ellipse truth");
     };
+    assert!(!report.frames.is_empty(), "{name}: no frames to check");
     for f in &report.frames {
         assert_eq!(f.status, Status::Ok, "{name} {}: {f:?}", f.file);
         let err = f.area_error_pct.expect("measured");
@@ -82,6 +83,7 @@ fn real_pores_are_their_openings() {
     // 0.8 % at r = 20 px), so most are `review` at the default --max-area-se-pct.
     // The opening lies inside the annotated outline (10–15 % smaller), and every crop's
     // opening is found at the same edge: no ratio strays far from the others.
+    assert!(!report.ratios.is_empty(), "no crops to check: {report:?}");
     let median = report.median_ratio();
     for (file, ratio) in &report.ratios {
         assert!((0.75..=1.0).contains(ratio), "{file}: {ratio:.3}");

@@ -1,18 +1,14 @@
 //! CLI tests of `orifice simulate` with the bundled model.
 
-use assert_cmd::Command;
-use std::path::PathBuf;
+mod common;
 
-fn model() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/bevel-pig.toml")
-}
+use common::{model, orifice, run_args, Out};
 
 #[test]
 fn predictions_at_the_papers_velocities() {
     let dir = tempfile::tempdir().unwrap();
     let curves = dir.path().join("curves");
-    let o = Command::cargo_bin("orifice")
-        .unwrap()
+    let o = orifice()
         .args(["simulate", "--velocity", "4,40,80,100", "--json", "--model"])
         .arg(model())
         .arg("--curves")
@@ -68,8 +64,7 @@ fn a_broken_model_file_names_the_key() {
     assert_ne!(broken, text, "the model has a tau_s_s key");
     let p = dir.path().join("broken.toml");
     std::fs::write(&p, broken).unwrap();
-    let o = Command::cargo_bin("orifice")
-        .unwrap()
+    let o = orifice()
         .args(["simulate", "--velocity", "10", "--model"])
         .arg(&p)
         .output()
@@ -77,26 +72,12 @@ fn a_broken_model_file_names_the_key() {
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("broken.toml") && err.contains("tau"), "{err}");
-    let o = Command::cargo_bin("orifice")
-        .unwrap()
+    let o = orifice()
         .args(["simulate", "--velocity", "0", "--model"])
         .arg(model())
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
-}
-
-fn run(args: &[&str]) -> (i32, String, String) {
-    let o = Command::cargo_bin("orifice")
-        .unwrap()
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
 }
 
 fn measurements(dir: &std::path::Path, areas: &[(f64, [f64; 3])]) -> String {
@@ -125,7 +106,11 @@ fn crosscheck_gives_a_verdict_with_reasons() {
             (100.0, [1.6, 1.7, 1.8]),
         ],
     );
-    let (code, out, err) = run(&["crosscheck", &falling, "--model", model, "--json"]);
+    let Out {
+        code,
+        stdout: out,
+        stderr: err,
+    } = run_args(&["crosscheck", &falling, "--model", model, "--json"]);
     assert_eq!(code, 0, "{err}");
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(j["verdict"], "consistent");
@@ -144,12 +129,16 @@ fn crosscheck_gives_a_verdict_with_reasons() {
             (100.0, [2.8, 2.9, 3.0]),
         ],
     );
-    let (code, out, _) = run(&["crosscheck", &rising, "--model", model]);
+    let Out {
+        code, stdout: out, ..
+    } = run_args(&["crosscheck", &rising, "--model", model]);
     assert_eq!(code, 0);
     assert!(out.contains("verdict: inconsistent"), "{out}");
     assert!(out.contains("does not fall"), "{out}");
     let one = measurements(dir.path(), &[(4.0, [2.0, 2.1, 2.2])]);
-    let (code, _, err) = run(&["crosscheck", &one, "--model", model]);
+    let Out {
+        code, stderr: err, ..
+    } = run_args(&["crosscheck", &one, "--model", model]);
     assert_eq!(code, 2);
     assert!(err.contains("two velocities"), "{err}");
 }
@@ -169,7 +158,11 @@ fn fracture_work_integrates_the_difference() {
     };
     let p = write("p.csv", &|x| 0.1 * x + 1.0, 81, 20.0);
     let q = write("q.csv", &|x| 0.05 * x, 41, 30.0);
-    let (code, out, err) = run(&["fracture-work", "--first", &p, "--second", &q, "--json"]);
+    let Out {
+        code,
+        stdout: out,
+        stderr: err,
+    } = run_args(&["fracture-work", "--first", &p, "--second", &q, "--json"]);
     assert_eq!(code, 0, "{err}");
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
     // ∫₀²⁰ (0.05·x + 1) dx = 30 mJ.
@@ -179,12 +172,18 @@ fn fracture_work_integrates_the_difference() {
     );
     assert!(!err.contains("warning"), "{err}");
     // The curves the wrong way round: the number is printed, and a warning says why it is odd.
-    let (code, out, err) = run(&["fracture-work", "--first", &q, "--second", &p]);
+    let Out {
+        code,
+        stdout: out,
+        stderr: err,
+    } = run_args(&["fracture-work", "--first", &q, "--second", &p]);
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("fracture_work_mj -30.0"), "{out}");
     assert!(err.contains("negative") && err.contains("swapped"), "{err}");
     let svg = dir.path().join("fw.svg");
-    let (code, _, err) = run(&[
+    let Out {
+        code, stderr: err, ..
+    } = run_args(&[
         "fracture-work",
         "--first",
         &p,
@@ -201,7 +200,9 @@ fn fracture_work_integrates_the_difference() {
     );
     let bad = dir.path().join("bad.csv");
     std::fs::write(&bad, "depth,force\n1,2\n").unwrap();
-    let (code, _, err) = run(&[
+    let Out {
+        code, stderr: err, ..
+    } = run_args(&[
         "fracture-work",
         "--first",
         bad.to_str().unwrap(),
@@ -218,7 +219,9 @@ fn the_papers_figures_are_drawn() {
     let m = model();
     for name in ["figs.svg", "figs.png"] {
         let p = dir.path().join(name);
-        let (code, _, err) = run(&[
+        let Out {
+            code, stderr: err, ..
+        } = run_args(&[
             "simulate",
             "--velocity",
             "10",
@@ -244,7 +247,9 @@ fn the_papers_figures_are_drawn() {
             assert_eq!((img.width(), img.height()), (1400, 560));
         }
     }
-    let (code, _, err) = run(&[
+    let Out {
+        code, stderr: err, ..
+    } = run_args(&[
         "simulate",
         "--velocity",
         "10",

@@ -1,26 +1,13 @@
 //! CLI tests of `orifice table`: the paper's Table 3 reproduced, every format, the plot, and
 //! bad input.
 
-use assert_cmd::Command;
+mod common;
+
+use common::{orifice, run, s, Out};
 use std::path::Path;
 
-fn orifice() -> Command {
-    Command::cargo_bin("orifice").expect("the binary is built")
-}
-
-struct Out {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
 fn table(args: &[&str]) -> Out {
-    let o = orifice().arg("table").args(args).output().unwrap();
-    Out {
-        code: o.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
-    }
+    run(orifice().arg("table").args(args))
 }
 
 /// The paper's Table 3 (4, 40, 80, 100 mm/s: A_M, A_m, A_a), ten holes per velocity: the two
@@ -224,10 +211,9 @@ v40/e.jpg,40,no_hole,,,,no hole found,
 v40/f.jpg,40,rejected,1.9,1.6,9.9,rejected by decision,
 ";
 
+/// Write `dir/name` and return its path as an argument.
 fn write(dir: &Path, name: &str, text: &str) -> String {
-    let path = dir.join(name);
-    std::fs::write(&path, text).unwrap();
-    path.to_str().unwrap().to_string()
+    s(&common::write(dir, name, text)).to_string()
 }
 
 fn json_of(o: &Out) -> serde_json::Value {

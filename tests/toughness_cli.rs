@@ -1,48 +1,16 @@
 //! CLI tests of `orifice toughness`: J_ic against a hand-computed case in every format, the
 //! atomic `--out`, and each error and note naming its file.
 
-use assert_cmd::Command;
+mod common;
+
+use common::{assert_fails, orifice, run, s, write, Out};
 use orifice::ellipse::Ellipse;
 use orifice::segment::cracks::Crack;
 use orifice::{Measurement, Status};
 use std::path::{Path, PathBuf};
 
-fn orifice() -> Command {
-    Command::cargo_bin("orifice").expect("the binary is built")
-}
-
-struct Out {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
 fn toughness(args: &[&str]) -> Out {
-    let o = orifice().arg("toughness").args(args).output().unwrap();
-    Out {
-        code: o.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
-    }
-}
-
-/// The run exited with `code`, its message on stderr holding each of `needles`.
-#[track_caller]
-fn assert_fails(o: &Out, code: i32, needles: &[&str]) {
-    assert_eq!(o.code, code, "{}", o.stderr);
-    for n in needles {
-        assert!(o.stderr.contains(n), "no `{n}` in: {}", o.stderr);
-    }
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
+    run(orifice().arg("toughness").args(args))
 }
 
 /// An `ok` frame at `v` mm/s, measured at 100 px/mm, whose crack search found one crack per
