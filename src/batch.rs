@@ -210,10 +210,10 @@ pub const RUN_RECORD_FILE: &str = "run.json";
 pub const RUN_RECORD_TOOL: &str = "orifice";
 
 /// What orifice reads back from a run record (`run.json`, written by `orifice measure`): the
-/// one reader of that file for discovery, `table`, `--overwrite` and `--resume`. Every field is
-/// optional, so a record of an older orifice, or another program's `run.json`, still parses;
-/// [`RecordedRun::is_orifice`] tells them apart.
-#[derive(Debug, Default, serde::Deserialize)]
+/// one reader of that file for discovery, `table`, `--overwrite`, `--resume` and the review
+/// page. Every field is optional, so a record of an older orifice, or another program's
+/// `run.json`, still parses; [`RecordedRun::is_orifice`] tells them apart.
+#[derive(Debug, Clone, Default, PartialEq, serde::Deserialize)]
 #[serde(default)]
 pub struct RecordedRun {
     /// `orifice` for orifice's own records.
@@ -222,9 +222,17 @@ pub struct RecordedRun {
     pub version: String,
     /// The git commit of that build.
     pub git_commit: String,
+    /// The command line.
+    pub command_line: Vec<String>,
     /// False while the run was still going (a checkpoint) or after an interrupt.
     pub complete: bool,
-    /// The settings that shaped the rows, as written.
+    /// When the run started (RFC 3339, UTC).
+    pub started_utc: String,
+    /// When it finished.
+    pub finished_utc: Option<String>,
+    /// Wall time (s).
+    pub elapsed_s: f64,
+    /// The settings that shaped the rows, as written (`--resume` compares them key by key).
     pub parameters: serde_json::Value,
     /// The manifest, if one was given.
     pub manifest: Option<RecordedFile>,
@@ -232,20 +240,28 @@ pub struct RecordedRun {
     pub decisions: Option<RecordedFile>,
     /// The calibration file, if one was given.
     pub calibration: Option<RecordedFile>,
+    /// Every input the run set out to measure.
+    pub planned: Vec<RecordedInput>,
     /// The inputs measured, with their outcome.
     pub inputs: Vec<RecordedInput>,
+    /// What `measure` warned about while running that the rows do not show.
+    pub warnings: Vec<String>,
 }
 
-/// A side file of a recorded run.
-#[derive(Debug, Default, serde::Deserialize)]
+/// A side file of a recorded run (manifest, decisions, calibration).
+#[derive(Debug, Clone, Default, PartialEq, serde::Deserialize)]
 #[serde(default)]
 pub struct RecordedFile {
+    /// As given on the command line.
+    pub path: String,
     /// Its SHA-256, when it could be read.
     pub sha256: Option<String>,
+    /// The calibration entry chosen with `--zoom`.
+    pub zoom: Option<String>,
 }
 
-/// One measured input of a recorded run.
-#[derive(Debug, Default, serde::Deserialize)]
+/// One input of a recorded run.
+#[derive(Debug, Clone, Default, PartialEq, serde::Deserialize)]
 #[serde(default)]
 pub struct RecordedInput {
     /// The row's `file`.
@@ -621,22 +637,35 @@ pub const DEFAULT_MAX_AREA_SE_PCT: f64 = 1.0;
 /// paper's holes (1.22–3.33 mm² from a 2.10 mm needle) have √(A/π) = 0.62–1.03 mm.
 pub const HOLE_TO_NEEDLE_RADIUS: f64 = 0.8;
 
-/// The result of one file.
+/// The result of one file: what the run keeps of it, and the pictures that live only until
+/// they are written.
 #[derive(Debug, Clone)]
-pub struct Outcome {
-    /// The CSV row.
-    pub row: Measurement,
-    /// The input file's SHA-256, when it could be read.
-    pub sha256: Option<String>,
+pub struct FileOutcome {
+    /// The row, the input's hash and the calibration entry: what the run record keeps.
+    pub recorded: RunRow,
     /// The overlay picture, when asked for and the image was decoded.
     pub overlay: Option<image::RgbImage>,
-    /// The calibration entry (zoom label) the scale came from, if any.
-    pub calibration_zoom: Option<String>,
     /// The frame's thumbnail for the review page, when asked for and the row is not `error`.
     pub thumbnail: Option<crate::export::report::Thumbnail>,
     /// The rim points the fit accepted, in order around the ellipse (px; empty without a fit):
     /// the outline of `measure --imagej-rois rim`.
     pub rim_px: Vec<(f64, f64)>,
+}
+
+impl FileOutcome {
+    /// The outcome of a file that gave no picture: its row alone.
+    fn failed(row: Measurement) -> Self {
+        FileOutcome {
+            recorded: RunRow {
+                row,
+                sha256: None,
+                calibration_zoom: None,
+            },
+            overlay: None,
+            thumbnail: None,
+            rim_px: Vec::new(),
+        }
+    }
 }
 
 /// Measure one file: read, decode, find the hole, fill the row. Never panics on bad input;
@@ -645,45 +674,20 @@ pub fn measure_file(
     input: &InputFile,
     manifest: Option<&Manifest>,
     cfg: &MeasureConfig,
-) -> Outcome {
+) -> FileOutcome {
     let entry = manifest.and_then(|m| m.entries.get(&resolve(&input.path)));
     let velocity_mm_s = entry
         .and_then(|e| e.velocity_mm_s)
         .or(cfg.velocity_mm_s)
         .or_else(|| velocity_from_path(&input.velocity_hint));
-    let fail = |msg: String| Outcome {
-        row: Measurement::error(&input.file, velocity_mm_s, msg),
-        sha256: None,
-        overlay: None,
-        calibration_zoom: None,
-        thumbnail: None,
-        rim_px: Vec::new(),
-    };
+    let fail =
+        |msg: String| FileOutcome::failed(Measurement::error(&input.file, velocity_mm_s, msg));
     if let Some(p) = &input.problem {
         return fail(p.clone());
     }
-    // The scale: the manifest's own px_per_mm, else the calibration entry of the image's zoom
-    // (manifest `zoom`, else --zoom, else `default`), else --scale.
-    let mut calibration_zoom = None;
-    let scale = match (entry.and_then(|e| e.px_per_mm), &cfg.calibration) {
-        (Some(s), _) => Some(Scale::exact(s)),
-        (None, Some(cal)) => {
-            let zoom = entry
-                .and_then(|e| e.zoom.clone())
-                .or_else(|| cfg.zoom.clone())
-                .unwrap_or_else(|| crate::calibrate::DEFAULT_ZOOM.to_string());
-            match cal.entry(&zoom) {
-                Ok(c) => {
-                    calibration_zoom = Some(zoom);
-                    Some(Scale {
-                        px_per_mm: c.px_per_mm,
-                        px_per_mm_se: c.px_per_mm_se,
-                    })
-                }
-                Err(msg) => return fail(msg),
-            }
-        }
-        (None, None) => cfg.px_per_mm.map(Scale::exact),
+    let (scale, calibration_zoom) = match scale_of(entry, cfg) {
+        Ok(found) => found,
+        Err(msg) => return fail(msg),
     };
     let backend = match cfg.backend.backend() {
         Ok(b) => b,
@@ -695,8 +699,8 @@ pub fn measure_file(
         Ok(img) => img,
         Err(e) => {
             let mut out = fail(e.to_string());
-            out.sha256 = sha;
-            out.calibration_zoom = calibration_zoom;
+            out.recorded.sha256 = sha;
+            out.recorded.calibration_zoom = calibration_zoom;
             return out;
         }
     };
@@ -714,13 +718,40 @@ pub fn measure_file(
     let thumbnail =
         (cfg.report && row.status != Status::Error).then(|| crate::export::report::thumbnail(&img));
     let rim_px = fit.as_ref().map(accepted_rim).unwrap_or_default();
-    Outcome {
-        row,
-        sha256: sha,
+    FileOutcome {
+        recorded: RunRow {
+            row,
+            sha256: sha,
+            calibration_zoom,
+        },
         overlay,
-        calibration_zoom,
         thumbnail,
         rim_px,
+    }
+}
+
+/// The scale of a file, and the calibration entry (zoom label) it came from: the manifest's
+/// own px_per_mm, else the calibration entry of the image's zoom (manifest `zoom`, else
+/// `--zoom`, else `default`), else `--scale`. `Err` names a zoom the calibration lacks.
+fn scale_of(
+    entry: Option<&ManifestEntry>,
+    cfg: &MeasureConfig,
+) -> Result<(Option<Scale>, Option<String>), String> {
+    match (entry.and_then(|e| e.px_per_mm), &cfg.calibration) {
+        (Some(s), _) => Ok((Some(Scale::exact(s)), None)),
+        (None, Some(cal)) => {
+            let zoom = entry
+                .and_then(|e| e.zoom.clone())
+                .or_else(|| cfg.zoom.clone())
+                .unwrap_or_else(|| crate::calibrate::DEFAULT_ZOOM.to_string());
+            let c = cal.entry(&zoom)?;
+            let scale = Scale {
+                px_per_mm: c.px_per_mm,
+                px_per_mm_se: c.px_per_mm_se,
+            };
+            Ok((Some(scale), Some(zoom)))
+        }
+        (None, None) => Ok((cfg.px_per_mm.map(Scale::exact), None)),
     }
 }
 
@@ -874,7 +905,7 @@ fn overlay_text(row: &Measurement) -> Vec<String> {
     lines
 }
 
-/// What a finished file leaves for the run record.
+/// What a finished file leaves for the run record (and for a resumed run, read back from it).
 #[derive(Debug, Clone)]
 pub struct RunRow {
     /// The CSV row.
@@ -909,7 +940,7 @@ pub fn run(
     cfg: &MeasureConfig,
     jobs: usize,
     stop: &AtomicBool,
-    done: &(dyn Fn(usize, &Outcome) + Sync),
+    done: &(dyn Fn(usize, &FileOutcome) + Sync),
 ) -> Vec<Option<RunRow>> {
     let work = || {
         inputs
@@ -924,27 +955,18 @@ pub fn run(
                 let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                     measure_file(input, manifest, cfg)
                 }))
-                .unwrap_or_else(|panic| Outcome {
-                    row: Measurement::error(
+                .unwrap_or_else(|panic| {
+                    FileOutcome::failed(Measurement::error(
                         &input.file,
                         None,
                         format!(
                             "internal error while measuring (please report it): {}",
                             panic_message(&panic)
                         ),
-                    ),
-                    sha256: None,
-                    overlay: None,
-                    calibration_zoom: None,
-                    thumbnail: None,
-                    rim_px: Vec::new(),
+                    ))
                 });
                 done(i, &out);
-                Some(RunRow {
-                    row: out.row,
-                    sha256: out.sha256,
-                    calibration_zoom: out.calibration_zoom,
-                })
+                Some(out.recorded)
             })
             .collect()
     };
@@ -1220,9 +1242,9 @@ mod tests {
             velocity_hint: "empty.jpg".into(),
         };
         let out = measure_file(&input, None, &cfg);
-        assert_eq!(out.row.status, Status::Error);
-        assert_eq!(out.row.message, "empty file");
-        assert_eq!(out.row.velocity_mm_s, Some(4.0));
+        assert_eq!(out.recorded.row.status, Status::Error);
+        assert_eq!(out.recorded.row.message, "empty file");
+        assert_eq!(out.recorded.row.velocity_mm_s, Some(4.0));
         assert!(out.overlay.is_none());
     }
 }

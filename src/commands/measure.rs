@@ -3,15 +3,17 @@
 use super::out_folder::{self, OutFolderError, OutputLock};
 use super::resume::{self, ResumeError, Settings};
 use super::table::TABLE_FILES;
-use crate::batch::{self, InputFile, Manifest, MeasureConfig, Outcome, RunRow};
+use crate::batch::{self, FileOutcome, InputFile, Manifest, MeasureConfig, RunRow};
 use crate::build_info;
 use crate::decisions::{Applied, Decisions, DecisionsError};
+use crate::export::report::Thumbnail;
 use crate::export::{self, WriteError};
 use crate::imagej_roi::{self, RoiError};
 use crate::measurement::{Measurement, Status};
 use crate::stats::ReviewRows;
 use serde::Serialize;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
@@ -362,8 +364,51 @@ fn utc(t: SystemTime) -> String {
 }
 
 /// Run the batch and write its outputs.
+///
+/// The steps: [`plan`] the inputs, take the output folder, start from the rows `--resume`
+/// keeps (or none), [`measure_missing`] frames, then [`finish`] (decisions, the final record,
+/// tables and the review page).
 pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureReport, MeasureError> {
     let started = SystemTime::now();
+    let mut plan = plan(opts)?;
+    // Fail on an unwritable output folder before spending minutes measuring: creating the lock
+    // file is the test write. The lock is held until this function returns, on every path.
+    std::fs::create_dir_all(&opts.out_dir).map_err(|source| WriteError {
+        path: opts.out_dir.clone(),
+        source,
+    })?;
+    let _lock = OutputLock::acquire(&opts.out_dir)?;
+    // Checkpoints and a run whose decisions do not fit hold the rows as measured.
+    let undecided = SideFiles::undecided(opts);
+    let saved = match starting_rows(opts, &mut plan, &undecided)? {
+        Start::Complete(rows) => {
+            let csv_path = opts.out_dir.join(MEASUREMENTS_FILE);
+            let run_json_path = opts.out_dir.join(batch::RUN_RECORD_FILE);
+            return already_complete(opts, rows, plan.warnings, csv_path, run_json_path);
+        }
+        Start::Rows(rows) => rows,
+    };
+    let outputs = Outputs::new(opts, &plan.inputs, started);
+    // The plan and the CSV header are on disk before the first frame, so a run killed at
+    // any point leaves a folder that `--resume` understands.
+    outputs.save(&saved, false, &undecided, &plan.warnings)?;
+    let measured = measure_missing(opts, &plan, &outputs, saved, &undecided, progress)?;
+    finish(opts, &plan, &outputs, measured, undecided)
+}
+
+/// What a run measures: the inputs found (and the manifest's), the manifest and decisions that
+/// apply to them, the per-image configuration, and the warnings so far.
+struct Plan {
+    manifest: Option<Manifest>,
+    decisions: Option<Decisions>,
+    inputs: Vec<InputFile>,
+    warnings: Vec<String>,
+    config: MeasureConfig,
+}
+
+/// Read the manifest, the decisions and the `--rois`, and find the inputs: everything that can
+/// fail before the output folder is touched.
+fn plan(opts: &MeasureOptions) -> Result<Plan, MeasureError> {
     let manifest: Option<Manifest> = opts
         .manifest
         .as_deref()
@@ -371,7 +416,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
         .transpose()?;
     let decisions: Option<Decisions> =
         opts.decisions.as_deref().map(Decisions::read).transpose()?;
-    let (mut inputs, mut warnings): (Vec<InputFile>, Vec<String>) =
+    let (mut inputs, warnings): (Vec<InputFile>, Vec<String>) =
         batch::discover(&opts.inputs, std::slice::from_ref(&opts.out_dir))?;
     if let Some(m) = &manifest {
         batch::apply_manifest(&mut inputs, m, opts.inputs.is_empty());
@@ -395,127 +440,228 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
     if let Some(path) = &opts.manual_rois {
         config.manual = manual_ellipses(path, &inputs)?;
     }
-    let csv_path = opts.out_dir.join(MEASUREMENTS_FILE);
-    let run_json_path = opts.out_dir.join(batch::RUN_RECORD_FILE);
-    // Fail on an unwritable output folder before spending minutes measuring: creating the lock
-    // file is the test write. The lock is held until this function returns, on every path.
-    std::fs::create_dir_all(&opts.out_dir).map_err(|source| WriteError {
-        path: opts.out_dir.clone(),
-        source,
-    })?;
-    let _lock = OutputLock::acquire(&opts.out_dir)?;
-    let manifest_record = opts.manifest.as_ref().map(|p| FileRecord {
-        path: p.display().to_string(),
-        sha256: crate::image_io::sha256_of_file(p).ok(),
-    });
-    let rois_record = opts.manual_rois.as_ref().map(|p| FileRecord {
-        path: p.display().to_string(),
-        sha256: rois_sha256(p).ok(),
-    });
-    let saved: Vec<Option<RunRow>> = if opts.resume {
-        let now = Settings {
-            parameters: serde_json::to_value(parameters(opts, rois_record.clone()))
-                .expect("parameters serialise"),
-            manifest_sha256: manifest_record.as_ref().and_then(|m| m.sha256.clone()),
-            calibration_sha256: opts.config.calibration.as_ref().map(|c| c.sha256.clone()),
-            tool: build_info::tool(),
-        };
-        let decisions_sha256 = decisions.as_ref().map(|d| d.sha256.as_str());
-        let saved = resume::saved_rows(
-            &opts.out_dir,
-            &inputs,
-            &now,
-            decisions_sha256,
-            opts.config.overlays,
-            opts.imagej_rois.is_some(),
-        )?;
-        if saved.complete {
-            return already_complete(opts, saved.rows, warnings, csv_path, run_json_path);
+    Ok(Plan {
+        manifest,
+        decisions,
+        inputs,
+        warnings,
+        config,
+    })
+}
+
+impl SideFiles {
+    /// The manifest and `--rois` of the run, hashed; no decisions (they are recorded only once
+    /// they are applied).
+    fn undecided(opts: &MeasureOptions) -> Self {
+        SideFiles {
+            manifest: opts.manifest.as_ref().map(|p| FileRecord {
+                path: p.display().to_string(),
+                sha256: crate::image_io::sha256_of_file(p).ok(),
+            }),
+            decisions: None,
+            rois: opts.manual_rois.as_ref().map(|p| FileRecord {
+                path: p.display().to_string(),
+                sha256: rois_sha256(p).ok(),
+            }),
         }
-        let saved = saved.rows;
-        let kept = saved.iter().flatten().count();
-        warnings.push(format!(
-            "resumed {}: {kept} of {} frame(s) kept from the interrupted run, {} measured now",
-            opts.out_dir.display(),
-            inputs.len(),
-            inputs.len() - kept
-        ));
-        saved
-    } else {
+    }
+}
+
+/// The rows a run starts from, one slot per input.
+enum Start {
+    /// `--resume` found the run complete and unchanged: nothing to measure.
+    Complete(Vec<Option<RunRow>>),
+    /// The rows kept (all `None` for a new run); the rest are measured.
+    Rows(Vec<Option<RunRow>>),
+}
+
+/// With `--resume`, the rows of the interrupted run that still hold (a warning says how many);
+/// else an empty slot per input, after clearing the folder of a previous run as `--overwrite`
+/// allows.
+fn starting_rows(
+    opts: &MeasureOptions,
+    plan: &mut Plan,
+    files: &SideFiles,
+) -> Result<Start, MeasureError> {
+    let inputs = &plan.inputs;
+    if !opts.resume {
         out_folder::prepare(&opts.out_dir, opts.overwrite)?;
-        vec![None; inputs.len()]
+        return Ok(Start::Rows(vec![None; inputs.len()]));
+    }
+    let now = Settings {
+        parameters: serde_json::to_value(parameters(opts, files.rois.clone()))
+            .expect("parameters serialise"),
+        manifest_sha256: files.manifest.as_ref().and_then(|m| m.sha256.clone()),
+        calibration_sha256: opts.config.calibration.as_ref().map(|c| c.sha256.clone()),
+        tool: build_info::tool(),
     };
-    let overlay_dir = opts.out_dir.join(OVERLAY_DIR);
-    let overlay_errors = Mutex::new(Vec::<String>::new());
-    // Checkpoints and a run whose decisions do not fit hold the rows as measured.
-    let undecided = SideFiles {
-        manifest: manifest_record.clone(),
-        decisions: None,
-        rois: rois_record,
+    let decisions_sha256 = plan.decisions.as_ref().map(|d| d.sha256.as_str());
+    let saved = resume::saved_rows(
+        &opts.out_dir,
+        inputs,
+        &now,
+        decisions_sha256,
+        opts.config.overlays,
+        opts.imagej_rois.is_some(),
+    )?;
+    if saved.complete {
+        return Ok(Start::Complete(saved.rows));
+    }
+    let kept = saved.rows.iter().flatten().count();
+    plan.warnings.push(format!(
+        "resumed {}: {kept} of {} frame(s) kept from the interrupted run, {} measured now",
+        opts.out_dir.display(),
+        inputs.len(),
+        inputs.len() - kept
+    ));
+    Ok(Start::Rows(saved.rows))
+}
+
+/// Where a run saves its rows and its record, and since when it runs: what every save needs.
+struct Outputs<'a> {
+    opts: &'a MeasureOptions,
+    inputs: &'a [InputFile],
+    csv_path: PathBuf,
+    run_json_path: PathBuf,
+    started: SystemTime,
+    clock: Instant,
+}
+
+impl<'a> Outputs<'a> {
+    fn new(opts: &'a MeasureOptions, inputs: &'a [InputFile], started: SystemTime) -> Self {
+        Outputs {
+            opts,
+            inputs,
+            csv_path: opts.out_dir.join(MEASUREMENTS_FILE),
+            run_json_path: opts.out_dir.join(batch::RUN_RECORD_FILE),
+            started,
+            clock: Instant::now(),
+        }
+    }
+
+    /// Write measurements.csv with the finished rows and run.json with the whole plan, each
+    /// replaced atomically.
+    fn save(
+        &self,
+        results: &[Option<RunRow>],
+        complete: bool,
+        files: &SideFiles,
+        warnings: &[String],
+    ) -> Result<(), WriteError> {
+        let rows: Vec<Measurement> = results.iter().flatten().map(|r| r.row.clone()).collect();
+        export::write_measurements(&self.csv_path, &rows)?;
+        let record = run_record(
+            self.opts,
+            self.inputs,
+            results,
+            complete,
+            (self.started, self.clock.elapsed()),
+            files.clone(),
+            warnings,
+        );
+        let json = serde_json::to_vec_pretty(&record).expect("the run record serialises");
+        export::write_atomic(&self.run_json_path, |w| {
+            w.write_all(&json)?;
+            w.write_all(b"\n")
+        })
+    }
+}
+
+/// What the batch left: a row per input (`None` where an interrupt stopped it), the warnings
+/// of the run so far, and the thumbnails made while decoding.
+struct Measured {
+    results: Vec<Option<RunRow>>,
+    warnings: Vec<String>,
+    thumbnails: HashMap<String, Thumbnail>,
+}
+
+/// Measure the inputs that have no row in `saved`, writing each frame's overlay and ROIs as it
+/// finishes and saving the rows every [`MeasureOptions::checkpoint_interval`].
+fn measure_missing(
+    opts: &MeasureOptions,
+    plan: &Plan,
+    outputs: &Outputs,
+    saved: Vec<Option<RunRow>>,
+    undecided: &SideFiles,
+    progress: &dyn Progress,
+) -> Result<Measured, MeasureError> {
+    let todo: Vec<usize> = (0..plan.inputs.len())
+        .filter(|&i| saved[i].is_none())
+        .collect();
+    let todo_inputs: Vec<InputFile> = todo.iter().map(|&i| plan.inputs[i].clone()).collect();
+    let sink = FrameSink {
+        opts,
+        outputs,
+        undecided,
+        warnings: &plan.warnings,
+        todo,
+        overlay_dir: opts.out_dir.join(OVERLAY_DIR),
+        roi_dir: opts.out_dir.join(ROI_DIR),
+        checkpoint: Mutex::new((saved, Instant::now())),
+        checkpoint_error: Mutex::new(None),
+        side_errors: Mutex::new(Vec::new()),
+        thumbnails: Mutex::new(HashMap::new()),
+        progress,
     };
-    let clock = Instant::now();
-    let write_outputs =
-        |results: &[Option<RunRow>], complete: bool, files: &SideFiles, warnings: &[String]| {
-            let rows: Vec<Measurement> = results.iter().flatten().map(|r| r.row.clone()).collect();
-            export::write_measurements(&csv_path, &rows)?;
-            let record = run_record(
-                opts,
-                &inputs,
-                results,
-                complete,
-                (started, clock.elapsed()),
-                files.clone(),
-                warnings,
-            );
-            let json = serde_json::to_vec_pretty(&record).expect("the run record serialises");
-            export::write_atomic(&run_json_path, |w| {
-                w.write_all(&json)?;
-                w.write_all(b"\n")
-            })
-        };
-    // The plan and the CSV header are on disk before the first frame, so a run killed at
-    // any point leaves a folder that `--resume` understands.
-    write_outputs(&saved, false, &undecided, &warnings)?;
-    let todo: Vec<usize> = (0..inputs.len()).filter(|&i| saved[i].is_none()).collect();
-    let todo_inputs: Vec<InputFile> = todo.iter().map(|&i| inputs[i].clone()).collect();
-    let checkpoint = Mutex::new((saved, Instant::now()));
-    let checkpoint_errors = Mutex::new(None::<WriteError>);
-    // The report's thumbnails, by file: small JPEGs, made while each frame was decoded.
-    let thumbnails = Mutex::new(std::collections::HashMap::new());
-    progress.start(todo.len());
-    let roi_dir = opts.out_dir.join(ROI_DIR);
-    let on_done = |i: usize, out: &Outcome| {
-        if let Some(img) = &out.overlay {
-            let path = overlay_path(&overlay_dir, &out.row.file);
-            if let Err(e) = write_png(&path, img) {
-                overlay_errors
-                    .lock()
-                    .expect("not poisoned")
-                    .push(e.to_string());
-            }
-        }
-        if let Some(what) = opts.imagej_rois {
-            // Like an overlay's, a failed ROI is a warning: the row itself is measured.
-            if let Err(e) = write_frame_rois(&roi_dir, out, what) {
-                overlay_errors
-                    .lock()
-                    .expect("not poisoned")
-                    .push(e.to_string());
-            }
-        }
+    progress.start(sink.todo.len());
+    batch::run(
+        &todo_inputs,
+        plan.manifest.as_ref(),
+        &plan.config,
+        opts.jobs,
+        &opts.stop,
+        &|i, out| sink.frame_done(i, out),
+    );
+    progress.finish();
+    if let Some(e) = sink.checkpoint_error.into_inner().expect("not poisoned") {
+        return Err(e.into());
+    }
+    let mut warnings = plan.warnings.clone();
+    warnings.extend(sink.side_errors.into_inner().expect("not poisoned"));
+    Ok(Measured {
+        results: sink.checkpoint.into_inner().expect("not poisoned").0,
+        warnings,
+        thumbnails: sink.thumbnails.into_inner().expect("not poisoned"),
+    })
+}
+
+/// What the batch's workers share while frames finish: the rows so far (with the time of the
+/// last save), and what went wrong beside the rows.
+struct FrameSink<'a> {
+    opts: &'a MeasureOptions,
+    outputs: &'a Outputs<'a>,
+    undecided: &'a SideFiles,
+    warnings: &'a [String],
+    /// The index in the plan of each input the batch measures.
+    todo: Vec<usize>,
+    overlay_dir: PathBuf,
+    roi_dir: PathBuf,
+    checkpoint: Mutex<(Vec<Option<RunRow>>, Instant)>,
+    /// The first checkpoint that could not be saved: it ends the run once the batch is over.
+    checkpoint_error: Mutex<Option<WriteError>>,
+    /// Overlays and ROIs that could not be written: warnings, as the rows themselves are measured.
+    side_errors: Mutex<Vec<String>>,
+    thumbnails: Mutex<HashMap<String, Thumbnail>>,
+    progress: &'a dyn Progress,
+}
+
+impl FrameSink<'_> {
+    /// Frame `i` of the batch is measured: write its pictures, keep its row, save if a
+    /// checkpoint is due.
+    fn frame_done(&self, i: usize, out: &FileOutcome) {
+        self.write_pictures(out);
         if let Some(t) = &out.thumbnail {
-            let mut thumbs = thumbnails.lock().expect("not poisoned");
-            thumbs.insert(out.row.file.clone(), t.clone());
+            let mut thumbs = self.thumbnails.lock().expect("not poisoned");
+            thumbs.insert(out.recorded.row.file.clone(), t.clone());
         }
-        let mut cp = checkpoint.lock().expect("not poisoned");
-        cp.0[todo[i]] = Some(RunRow {
-            row: out.row.clone(),
-            sha256: out.sha256.clone(),
-            calibration_zoom: out.calibration_zoom.clone(),
-        });
-        if cp.1.elapsed() >= opts.checkpoint_interval {
-            if let Err(e) = write_outputs(&cp.0, false, &undecided, &warnings) {
-                checkpoint_errors
+        let mut cp = self.checkpoint.lock().expect("not poisoned");
+        cp.0[self.todo[i]] = Some(out.recorded.clone());
+        if cp.1.elapsed() >= self.opts.checkpoint_interval {
+            if let Err(e) = self
+                .outputs
+                .save(&cp.0, false, self.undecided, self.warnings)
+            {
+                self.checkpoint_error
                     .lock()
                     .expect("not poisoned")
                     .get_or_insert(e);
@@ -523,36 +669,58 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
             cp.1 = Instant::now();
         }
         drop(cp);
-        progress.advance(&out.row);
-    };
-    batch::run(
-        &todo_inputs,
-        manifest.as_ref(),
-        &config,
-        opts.jobs,
-        &opts.stop,
-        &on_done,
-    );
-    progress.finish();
-    if let Some(e) = checkpoint_errors.into_inner().expect("not poisoned") {
-        return Err(e.into());
+        self.progress.advance(&out.recorded.row);
     }
-    warnings.extend(overlay_errors.into_inner().expect("not poisoned"));
-    let mut results = checkpoint.into_inner().expect("not poisoned").0;
+
+    /// The frame's overlay and ImageJ ROIs, when asked for.
+    fn write_pictures(&self, out: &FileOutcome) {
+        let mut failed = Vec::new();
+        if let Some(img) = &out.overlay {
+            let path = overlay_path(&self.overlay_dir, &out.recorded.row.file);
+            if let Err(e) = write_png(&path, img) {
+                failed.push(e.to_string());
+            }
+        }
+        if let Some(what) = self.opts.imagej_rois {
+            if let Err(e) = write_frame_rois(&self.roi_dir, out, what) {
+                failed.push(e.to_string());
+            }
+        }
+        if !failed.is_empty() {
+            let mut errors = self.side_errors.lock().expect("not poisoned");
+            errors.extend(failed);
+        }
+    }
+}
+
+/// After the batch: an interrupted run saves what it has and stops; a whole one applies the
+/// decisions, saves its complete record, and writes the tables and the review page.
+fn finish(
+    opts: &MeasureOptions,
+    plan: &Plan,
+    outputs: &Outputs,
+    measured: Measured,
+    undecided: SideFiles,
+) -> Result<MeasureReport, MeasureError> {
+    let Measured {
+        mut results,
+        mut warnings,
+        thumbnails,
+    } = measured;
     let saved_count = results.iter().flatten().count();
     if saved_count < results.len() {
         // Only an interrupt leaves a frame unmeasured.
-        write_outputs(&results, false, &undecided, &warnings)?;
+        outputs.save(&results, false, &undecided, &warnings)?;
         return Err(MeasureError::Interrupted {
             saved: saved_count,
             planned: results.len(),
             out_dir: opts.out_dir.clone(),
         });
     }
-    let elapsed = clock.elapsed();
+    let elapsed = outputs.clock.elapsed();
     let mut applied = None;
     let mut files = undecided.clone();
-    if let Some(d) = &decisions {
+    if let Some(d) = &plan.decisions {
         match d.apply(results.iter_mut().flatten().map(|r| &mut r.row)) {
             Ok(a) => {
                 applied = Some((d.path.clone(), a));
@@ -562,12 +730,13 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
                 });
             }
             Err(source) => {
-                write_outputs(&results, true, &undecided, &warnings)?;
+                outputs.save(&results, true, &undecided, &warnings)?;
+                let csv_path = outputs.csv_path.clone();
                 return Err(MeasureError::DecisionsDoNotFit { source, csv_path });
             }
         }
     }
-    write_outputs(&results, true, &files, &warnings)?;
+    outputs.save(&results, true, &files, &warnings)?;
     let rows: Vec<Measurement> = results.into_iter().flatten().map(|r| r.row).collect();
     let no_scale = rows
         .iter()
@@ -578,14 +747,13 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
             "{no_scale} image(s) have no scale: the mm columns are empty (give --scale or a manifest px_per_mm column)"
         ));
     }
-    let thumbnails = thumbnails.into_inner().expect("not poisoned");
     let (table_markdown, report_html) = write_derived(opts, &rows, thumbnails, &mut warnings)?;
     Ok(MeasureReport {
         rows,
         warnings,
         elapsed,
-        csv_path,
-        run_json_path,
+        csv_path: outputs.csv_path.clone(),
+        run_json_path: outputs.run_json_path.clone(),
         table_markdown,
         review: opts.review,
         decisions: applied,
@@ -599,7 +767,7 @@ pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureRepo
 fn write_derived(
     opts: &MeasureOptions,
     rows: &[Measurement],
-    thumbnails: std::collections::HashMap<String, crate::export::report::Thumbnail>,
+    thumbnails: HashMap<String, Thumbnail>,
     warnings: &mut Vec<String>,
 ) -> Result<(Option<String>, Option<PathBuf>), MeasureError> {
     let with_velocity = has_table(rows);
@@ -716,9 +884,9 @@ fn already_complete(
 pub fn manual_ellipses(
     path: &Path,
     inputs: &[InputFile],
-) -> Result<std::collections::HashMap<String, batch::ManualEllipse>, MeasureError> {
+) -> Result<HashMap<String, batch::ManualEllipse>, MeasureError> {
     let files: std::collections::HashSet<&str> = inputs.iter().map(|i| i.file.as_str()).collect();
-    let mut manual = std::collections::HashMap::new();
+    let mut manual = HashMap::new();
     for roi in imagej_roi::read_rois(path)? {
         let name = roi.name.clone().unwrap_or_default();
         if !files.contains(name.as_str()) {
@@ -908,12 +1076,12 @@ fn mirrored_path(dir: &Path, file: &str, suffix: &str) -> PathBuf {
 
 /// The frame's ROIs, beside where its overlay would be: the ellipse (none for a frame without
 /// one), and with [`RoiOutput::Rim`] its accepted rim points (none when there are none).
-fn write_frame_rois(dir: &Path, out: &Outcome, what: RoiOutput) -> Result<(), MeasureError> {
-    let Some(ellipse) = out.row.ellipse() else {
+fn write_frame_rois(dir: &Path, out: &FileOutcome, what: RoiOutput) -> Result<(), MeasureError> {
+    let Some(ellipse) = out.recorded.row.ellipse() else {
         return Ok(());
     };
-    let path = roi_path(dir, &out.row.file);
-    let bytes = imagej_roi::encode_ellipse(&ellipse, &out.row.file).map_err(|source| {
+    let path = roi_path(dir, &out.recorded.row.file);
+    let bytes = imagej_roi::encode_ellipse(&ellipse, &out.recorded.row.file).map_err(|source| {
         MeasureError::Roi {
             path: path.clone(),
             source,
@@ -921,8 +1089,8 @@ fn write_frame_rois(dir: &Path, out: &Outcome, what: RoiOutput) -> Result<(), Me
     })?;
     export::write_atomic(&path, |w| w.write_all(&bytes))?;
     if what == RoiOutput::Rim && !out.rim_px.is_empty() {
-        let path = rim_roi_path(dir, &out.row.file);
-        let name = format!("{}{RIM_ROI_SUFFIX}", out.row.file);
+        let path = rim_roi_path(dir, &out.recorded.row.file);
+        let name = format!("{}{RIM_ROI_SUFFIX}", out.recorded.row.file);
         let bytes =
             imagej_roi::encode_polygon(&out.rim_px, &name).map_err(|source| MeasureError::Roi {
                 path: path.clone(),
@@ -984,7 +1152,16 @@ fn write_png(path: &Path, img: &image::RgbImage) -> Result<(), WriteError> {
 /// The one-screen summary printed at the end of a run: the counts, Table 3, and the rows that
 /// are not `ok` by name, `review` ones first (they wait for a person's look).
 pub fn summary(report: &MeasureReport) -> String {
-    use std::fmt::Write;
+    let mut s = summary_counts(report);
+    s.push_str(&summary_table(report));
+    s.push_str(&summary_rows(report));
+    s.push_str(&summary_review(report));
+    s.push_str(&summary_files(report));
+    s
+}
+
+/// The first lines: how many rows of each status, how fast, and what the decisions changed.
+fn summary_counts(report: &MeasureReport) -> String {
     let mut s = String::new();
     let n = report.rows.len();
     let secs = report.elapsed.as_secs_f64();
@@ -1016,7 +1193,12 @@ pub fn summary(report: &MeasureReport) -> String {
             a.rejected
         );
     }
-    // With velocities the Markdown Table 3 says it all; without, every hole is in one group.
+    s
+}
+
+/// Table 3 in Markdown; without velocities, every counted hole in one group.
+fn summary_table(report: &MeasureReport) -> String {
+    let mut s = String::new();
     let counted: Vec<&Measurement> = report
         .rows
         .iter()
@@ -1034,6 +1216,13 @@ pub fn summary(report: &MeasureReport) -> String {
         let _ = writeln!(s, "\n  velocity (mm/s)    n   mean area (mm²)");
         let _ = writeln!(s, "  {:>15} {:>4}   {mean}", "(none)", counted.len());
     }
+    s
+}
+
+/// The rows that are not `ok`, up to [`SUMMARY_ROWS_PER_STATUS`] of each status, after a blank
+/// line.
+fn summary_rows(report: &MeasureReport) -> String {
+    let mut s = String::new();
     if report.rows.iter().any(|r| r.status != Status::Ok) {
         let _ = writeln!(s);
     }
@@ -1047,18 +1236,28 @@ pub fn summary(report: &MeasureReport) -> String {
             let _ = writeln!(s, "  … and {more} more {status} (see measurements.csv)");
         }
     }
+    s
+}
+
+/// What happens to the review rows, and what to do about them; nothing without any.
+fn summary_review(report: &MeasureReport) -> String {
     let review = report.count(Status::Review);
-    if review > 0 {
-        let fate = match report.review {
-            ReviewRows::Exclude => "are left out of Table 3",
-            ReviewRows::Include => "are counted in Table 3 (--include-review)",
-        };
-        let _ = writeln!(
-            s,
-            "\n{review} review row(s) {fate}: look at their overlays, then accept or reject them \
-             with --decisions FILE.csv"
-        );
+    if review == 0 {
+        return String::new();
     }
+    let fate = match report.review {
+        ReviewRows::Exclude => "are left out of Table 3",
+        ReviewRows::Include => "are counted in Table 3 (--include-review)",
+    };
+    format!(
+        "\n{review} review row(s) {fate}: look at their overlays, then accept or reject them \
+         with --decisions FILE.csv\n"
+    )
+}
+
+/// Where the results went.
+fn summary_files(report: &MeasureReport) -> String {
+    let mut s = String::new();
     let _ = writeln!(
         s,
         "\nresults: {}\n         {}",
