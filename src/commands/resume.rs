@@ -114,36 +114,101 @@ pub fn saved_rows(
     overlays: bool,
     imagej_rois: bool,
 ) -> Result<Saved, ResumeError> {
+    let Some(record) = orifice_record(dir)? else {
+        return Ok(Saved {
+            rows: vec![None; inputs.len()],
+            complete: false,
+        });
+    };
+    check_same(dir, &Settings::recorded(&record), now)?;
+    let csv_rows = saved_csv_rows(dir)?;
+    let wanted = Wanted {
+        overlays,
+        imagej_rois,
+    };
+    let rows = rows_that_hold(dir, inputs, &record, &csv_rows, wanted);
+    if record.complete {
+        let applied = record.decisions.as_ref().and_then(|d| d.sha256.as_deref());
+        let change = if rows.iter().any(Option::is_none) || record.inputs.len() != inputs.len() {
+            Some("its inputs have changed")
+        } else if applied != decisions_sha256 {
+            Some("the decisions file has changed")
+        } else {
+            None
+        };
+        if let Some(change) = change {
+            return Err(ResumeError::Complete {
+                dir: dir.to_path_buf(),
+                change: change.into(),
+            });
+        }
+        // A run killed while writing its tables or page leaves a temporary file.
+        out_folder::remove_temp_files(dir, false)?;
+        out_folder::remove_temp_files(&dir.join(ROI_DIR), true)?;
+        return Ok(Saved {
+            rows,
+            complete: true,
+        });
+    }
+    clear_unkept(dir, &record, &rows)?;
+    Ok(Saved {
+        rows,
+        complete: false,
+    })
+}
+
+/// The orifice run record in `dir`; `None` when there is none (a run killed before it wrote
+/// one), an error when it cannot be read or is another program's.
+fn orifice_record(dir: &Path) -> Result<Option<RecordedRun>, ResumeError> {
     let record_path = dir.join(RUN_RECORD_FILE);
-    let record = match RecordedRun::read(dir) {
-        Ok(Some(r)) if r.is_orifice() => r,
-        Ok(Some(_)) => {
-            return Err(unreadable(&record_path, "not an orifice run record".into()));
+    match RecordedRun::read(dir) {
+        Ok(Some(r)) if r.is_orifice() => Ok(Some(r)),
+        Ok(Some(_)) => Err(unreadable(&record_path, "not an orifice run record".into())),
+        Ok(None) => Ok(None),
+        Err(problem) => Err(unreadable(&record_path, problem)),
+    }
+}
+
+impl Settings {
+    /// The settings an earlier run recorded.
+    fn recorded(record: &RecordedRun) -> Self {
+        Settings {
+            parameters: record.parameters.clone(),
+            manifest_sha256: record.manifest.as_ref().and_then(|m| m.sha256.clone()),
+            calibration_sha256: record.calibration.as_ref().and_then(|c| c.sha256.clone()),
+            tool: format!("{} ({})", record.version, record.git_commit),
         }
-        Ok(None) => {
-            return Ok(Saved {
-                rows: vec![None; inputs.len()],
-                complete: false,
-            })
-        }
-        Err(problem) => return Err(unreadable(&record_path, problem)),
-    };
-    let before = Settings {
-        parameters: record.parameters.clone(),
-        manifest_sha256: record.manifest.as_ref().and_then(|m| m.sha256.clone()),
-        calibration_sha256: record.calibration.as_ref().and_then(|c| c.sha256.clone()),
-        tool: format!("{} ({})", record.version, record.git_commit),
-    };
-    check_same(dir, &before, now)?;
+    }
+}
+
+/// The rows of the earlier run's measurements.csv by `file` (none when it has no CSV yet).
+fn saved_csv_rows(dir: &Path) -> Result<HashMap<String, Measurement>, ResumeError> {
     let csv_path = dir.join(MEASUREMENTS_FILE);
-    let rows: HashMap<String, Measurement> = match std::fs::metadata(&csv_path) {
-        Err(_) => HashMap::new(),
-        Ok(_) => crate::export::read_measurements(&csv_path)
-            .map_err(|problem| unreadable(&csv_path, problem))?
-            .into_iter()
-            .map(|r| (r.file.clone(), r))
-            .collect(),
-    };
+    if std::fs::metadata(&csv_path).is_err() {
+        return Ok(HashMap::new());
+    }
+    Ok(crate::export::read_measurements(&csv_path)
+        .map_err(|problem| unreadable(&csv_path, problem))?
+        .into_iter()
+        .map(|r| (r.file.clone(), r))
+        .collect())
+}
+
+/// Which per-frame files a run writes beside its rows.
+#[derive(Debug, Clone, Copy)]
+struct Wanted {
+    overlays: bool,
+    imagej_rois: bool,
+}
+
+/// For each input, its saved row if it still holds (see the module's list), else `None`.
+fn rows_that_hold(
+    dir: &Path,
+    inputs: &[InputFile],
+    record: &RecordedRun,
+    csv_rows: &HashMap<String, Measurement>,
+    wanted: Wanted,
+) -> Vec<Option<RunRow>> {
     let recorded: HashMap<(&str, &str), &RecordedInput> = record
         .inputs
         .iter()
@@ -151,17 +216,19 @@ pub fn saved_rows(
         .collect();
     let overlay_dir = dir.join(OVERLAY_DIR);
     let roi_dir = dir.join(ROI_DIR);
-    let rows: Vec<Option<RunRow>> = inputs
+    inputs
         .iter()
         .map(|input| {
             let path = input.path.display().to_string();
             let rec = recorded.get(&(input.file.as_str(), path.as_str()))?;
-            let row = rows.get(&input.file)?;
+            let row = csv_rows.get(&input.file)?;
             let sha = rec.sha256.as_deref()?;
-            if overlays && !overlay_path(&overlay_dir, &input.file).is_file() {
+            if wanted.overlays && !overlay_path(&overlay_dir, &input.file).is_file() {
                 return None;
             }
-            if imagej_rois && row.ellipse().is_some() && !roi_path(&roi_dir, &input.file).is_file()
+            if wanted.imagej_rois
+                && row.ellipse().is_some()
+                && !roi_path(&roi_dir, &input.file).is_file()
             {
                 return None;
             }
@@ -172,32 +239,18 @@ pub fn saved_rows(
                 calibration_zoom: rec.calibration_zoom.clone(),
             })
         })
-        .collect();
-    if record.complete {
-        let applied = record.decisions.as_ref().and_then(|d| d.sha256.as_deref());
-        let change = if rows.iter().any(Option::is_none) || record.inputs.len() != inputs.len() {
-            Some("its inputs have changed")
-        } else if applied != decisions_sha256 {
-            Some("the decisions file has changed")
-        } else {
-            None
-        };
-        return match change {
-            Some(change) => Err(ResumeError::Complete {
-                dir: dir.to_path_buf(),
-                change: change.into(),
-            }),
-            None => {
-                // A run killed while writing its tables or page leaves a temporary file.
-                out_folder::remove_temp_files(dir, false)?;
-                out_folder::remove_temp_files(&roi_dir, true)?;
-                Ok(Saved {
-                    rows,
-                    complete: true,
-                })
-            }
-        };
-    }
+        .collect()
+}
+
+/// Remove the overlays and ROIs of the earlier run's inputs whose rows are not kept, and the
+/// temporary files a killed run leaves.
+fn clear_unkept(
+    dir: &Path,
+    record: &RecordedRun,
+    rows: &[Option<RunRow>],
+) -> Result<(), ResumeError> {
+    let overlay_dir = dir.join(OVERLAY_DIR);
+    let roi_dir = dir.join(ROI_DIR);
     let kept: std::collections::HashSet<&str> =
         rows.iter().flatten().map(|r| r.row.file.as_str()).collect();
     for input in record
@@ -212,10 +265,7 @@ pub fn saved_rows(
     out_folder::remove_temp_files(dir, false)?;
     out_folder::remove_temp_files(&overlay_dir, true)?;
     out_folder::remove_temp_files(&roi_dir, true)?;
-    Ok(Saved {
-        rows,
-        complete: false,
-    })
+    Ok(())
 }
 
 fn unreadable(path: &Path, problem: String) -> ResumeError {
