@@ -33,16 +33,51 @@ pub enum ReportError {
     #[error("{}: not the output folder of an orifice run (no run.json written by orifice)", .0.display())]
     NotARun(PathBuf),
     /// A file of the run is unreadable or malformed.
-    #[error("{}: {message}", path.display())]
+    #[error("{}: {source}", path.display())]
     Input {
         /// The file.
         path: PathBuf,
         /// What is wrong.
-        message: String,
+        #[source]
+        source: RunFileError,
     },
     /// The page could not be written.
     #[error(transparent)]
     Write(#[from] WriteError),
+}
+
+/// What is wrong with a file of the run.
+#[derive(Debug, thiserror::Error)]
+pub enum RunFileError {
+    /// It cannot be read.
+    #[error(transparent)]
+    Unreadable(#[from] std::io::Error),
+    /// run.json is not a run record.
+    #[error(transparent)]
+    NotARunRecord(#[from] serde_json::Error),
+    /// measurements.csv does not read as orifice's rows.
+    #[error("{0}")]
+    Measurements(String),
+}
+
+/// Why a row's thumbnail could not be made again; the page shows the row without one.
+#[derive(Debug, thiserror::Error)]
+pub enum ThumbnailError {
+    /// run.json lists no input of the row's `file`.
+    #[error("not in run.json")]
+    NotInRun,
+    /// The photo can no longer be read.
+    #[error("{0} cannot be read")]
+    Unreadable(String),
+    /// The photo is not the one the run measured.
+    #[error("{0} has changed since the run")]
+    Changed(String),
+    /// The decoder is not available in this build.
+    #[error("{0}")]
+    Backend(String),
+    /// The photo does not decode.
+    #[error(transparent)]
+    Decode(#[from] crate::image_io::ImageIoError),
 }
 
 /// What [`write_report`] wrote.
@@ -73,15 +108,7 @@ pub fn write_report(
     if !holds_orifice_run(dir) {
         return Err(ReportError::NotARun(dir.to_path_buf()));
     }
-    let run_path = dir.join(RUN_RECORD_FILE);
-    let bad = |path: &Path, message: String| ReportError::Input {
-        path: path.to_path_buf(),
-        message,
-    };
-    let run_bytes = std::fs::read(&run_path).map_err(|e| bad(&run_path, e.to_string()))?;
-    let run = RunInfo::from_json(&run_bytes).map_err(|e| bad(&run_path, e.to_string()))?;
-    let csv_path = dir.join(MEASUREMENTS_FILE);
-    let rows = export::read_measurements(&csv_path).map_err(|m| bad(&csv_path, m))?;
+    let (run, rows) = read_run(dir)?;
     let pictured: std::collections::HashSet<&str> = rows
         .iter()
         .filter(|r| r.status != Status::Error)
@@ -89,47 +116,11 @@ pub fn write_report(
         .collect();
     thumbnails.retain(|f, _| pictured.contains(f.as_str()));
     let mut warnings = Vec::new();
-    let missing: Vec<&Measurement> = rows
-        .iter()
-        .filter(|r| r.status != Status::Error && !thumbnails.contains_key(&r.file))
-        .collect();
-    let made: Vec<(String, Result<Thumbnail, String>)> = missing
-        .par_iter()
-        .map(|r| (r.file.clone(), thumbnail_again(&run, &r.file)))
-        .collect();
-    let mut unreadable = Vec::new();
-    for (file, t) in made {
-        match t {
-            Ok(t) => {
-                thumbnails.insert(file, t);
-            }
-            Err(why) => unreadable.push(format!("{file} ({why})")),
-        }
-    }
+    let unreadable = make_missing_thumbnails(&run, &rows, &mut thumbnails);
     if !unreadable.is_empty() {
-        let n = unreadable.len();
-        unreadable.truncate(5);
-        warnings.push(format!(
-            "{n} photo(s) could not be read again for their thumbnail: {}{}",
-            unreadable.join("; "),
-            if n > 5 { "; …" } else { "" }
-        ));
+        warnings.push(unreadable_warning(unreadable));
     }
-    let overlay_dir = dir.join(OVERLAY_DIR);
-    let overlays: HashMap<String, String> = rows
-        .iter()
-        .filter_map(|r| {
-            let p = overlay_path(&overlay_dir, &r.file);
-            let rel = p.strip_prefix(dir).ok()?;
-            p.is_file().then(|| {
-                let parts: Vec<String> = rel
-                    .components()
-                    .map(|c| c.as_os_str().to_string_lossy().into_owned())
-                    .collect();
-                (r.file.clone(), report::url_path(&parts.join("/")))
-            })
-        })
-        .collect();
+    let overlays = overlay_links(dir, &rows);
     let table = crate::stats::table(&rows, TABLE_ALPHA, run.review_rows());
     let page = report::html(&ReportInput {
         rows: &rows,
@@ -149,28 +140,102 @@ pub fn write_report(
     })
 }
 
+/// The run record and the rows of the run in `dir`.
+fn read_run(dir: &Path) -> Result<(RunInfo, Vec<Measurement>), ReportError> {
+    let bad = |path: &Path, source: RunFileError| ReportError::Input {
+        path: path.to_path_buf(),
+        source,
+    };
+    let run_path = dir.join(RUN_RECORD_FILE);
+    let run_bytes = std::fs::read(&run_path).map_err(|e| bad(&run_path, e.into()))?;
+    let run = RunInfo::from_json(&run_bytes).map_err(|e| bad(&run_path, e.into()))?;
+    let csv_path = dir.join(MEASUREMENTS_FILE);
+    let rows = export::read_measurements(&csv_path)
+        .map_err(|m| bad(&csv_path, RunFileError::Measurements(m)))?;
+    Ok((run, rows))
+}
+
+/// Make the thumbnails of the pictured rows that have none, from their photos (in parallel);
+/// the rows whose photo could not be used come back as `file (why)`.
+fn make_missing_thumbnails(
+    run: &RunInfo,
+    rows: &[Measurement],
+    thumbnails: &mut HashMap<String, Thumbnail>,
+) -> Vec<String> {
+    let missing: Vec<&Measurement> = rows
+        .iter()
+        .filter(|r| r.status != Status::Error && !thumbnails.contains_key(&r.file))
+        .collect();
+    let made: Vec<(String, Result<Thumbnail, ThumbnailError>)> = missing
+        .par_iter()
+        .map(|r| (r.file.clone(), thumbnail_again(run, &r.file)))
+        .collect();
+    let mut unreadable = Vec::new();
+    for (file, t) in made {
+        match t {
+            Ok(t) => {
+                thumbnails.insert(file, t);
+            }
+            Err(why) => unreadable.push(format!("{file} ({why})")),
+        }
+    }
+    unreadable
+}
+
+/// The warning that names the photos without a thumbnail (the first five of them).
+fn unreadable_warning(mut unreadable: Vec<String>) -> String {
+    let n = unreadable.len();
+    unreadable.truncate(5);
+    format!(
+        "{n} photo(s) could not be read again for their thumbnail: {}{}",
+        unreadable.join("; "),
+        if n > 5 { "; …" } else { "" }
+    )
+}
+
+/// The overlay of each row that has one, as a URL relative to the page.
+fn overlay_links(dir: &Path, rows: &[Measurement]) -> HashMap<String, String> {
+    let overlay_dir = dir.join(OVERLAY_DIR);
+    rows.iter()
+        .filter_map(|r| {
+            let p = overlay_path(&overlay_dir, &r.file);
+            let rel = p.strip_prefix(dir).ok()?;
+            p.is_file().then(|| {
+                let parts: Vec<String> = rel
+                    .components()
+                    .map(|c| c.as_os_str().to_string_lossy().into_owned())
+                    .collect();
+                (r.file.clone(), report::url_path(&parts.join("/")))
+            })
+        })
+        .collect()
+}
+
 /// A row's thumbnail from its photo, when the photo is still the one the run measured.
-fn thumbnail_again(run: &RunInfo, file: &str) -> Result<Thumbnail, String> {
+fn thumbnail_again(run: &RunInfo, file: &str) -> Result<Thumbnail, ThumbnailError> {
     let input = run
+        .record
         .inputs
         .iter()
         .find(|i| i.file == file)
-        .ok_or("not in run.json")?;
+        .ok_or(ThumbnailError::NotInRun)?;
     let max_pixels = run
         .parameters
         .max_pixels
         .unwrap_or(crate::image_io::MAX_PIXELS);
-    let backend = crate::backend::BackendKind::Rust.backend()?;
+    let backend = crate::backend::BackendKind::Rust
+        .backend()
+        .map_err(ThumbnailError::Backend)?;
     let (sha, img) = crate::image_io::load_with(Path::new(&input.path), |bytes| {
         backend.decode(bytes, max_pixels)
     });
     if input.sha256.is_some() && sha != input.sha256 {
         return Err(if sha.is_none() {
-            format!("{} cannot be read", input.path)
+            ThumbnailError::Unreadable(input.path.clone())
         } else {
-            format!("{} has changed since the run", input.path)
+            ThumbnailError::Changed(input.path.clone())
         });
     }
-    let img = img.map_err(|e| e.to_string())?;
+    let img = img?;
     Ok(report::thumbnail(&img))
 }

@@ -21,6 +21,7 @@
 //! fitted ellipse is drawn over it as SVG in the frame's own pixel coordinates (pixel centres at
 //! integers, (0,0) the centre of the top-left pixel, as [`crate::Ellipse`]).
 
+use crate::batch::RecordedRun;
 use crate::image_io::Grey;
 use crate::measurement::{Measurement, Status};
 use crate::stats::{ReviewRows, TableResult};
@@ -85,39 +86,14 @@ pub fn thumbnail(grey: &Grey) -> Thumbnail {
     }
 }
 
-/// What the page shows of `run.json` (every field optional, so a record from an older orifice
-/// still gives a page).
-#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
-#[serde(default)]
+/// What the page shows of a run: its record (every field optional, so a record from an older
+/// orifice still gives a page), with the settings the page names read into their types.
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct RunInfo {
-    /// orifice's version.
-    pub version: String,
-    /// The git commit of the build.
-    pub git_commit: String,
-    /// The command line.
-    pub command_line: Vec<String>,
-    /// False for an interrupted run.
-    pub complete: bool,
-    /// When the run started (RFC 3339, UTC).
-    pub started_utc: String,
-    /// When it finished.
-    pub finished_utc: Option<String>,
-    /// Wall time (s).
-    pub elapsed_s: f64,
-    /// The settings.
+    /// The run record, as every reader of `run.json` reads it.
+    pub record: RecordedRun,
+    /// The record's `parameters` that the page names.
     pub parameters: RunParameters,
-    /// The manifest, if any.
-    pub manifest: Option<RunFile>,
-    /// The decisions file applied, if any.
-    pub decisions: Option<RunFile>,
-    /// The calibration file, if any.
-    pub calibration: Option<RunFile>,
-    /// Every input the run set out to measure.
-    pub planned: Vec<RunInput>,
-    /// The inputs measured, with their SHA-256.
-    pub inputs: Vec<RunInput>,
-    /// What `measure` warned about while running that the rows do not show.
-    pub warnings: Vec<String>,
 }
 
 /// The settings of a run that the page names.
@@ -140,45 +116,34 @@ pub struct RunParameters {
     pub overlays: bool,
 }
 
-/// A side file of a run (manifest, decisions, calibration).
-#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
-#[serde(default)]
-pub struct RunFile {
-    /// As given on the command line.
-    pub path: String,
-    /// The calibration entry chosen with `--zoom`.
-    pub zoom: Option<String>,
-}
-
-/// One input of a run.
-#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
-#[serde(default)]
-pub struct RunInput {
-    /// The row's `file`.
-    pub file: String,
-    /// Where it was read.
-    pub path: String,
-    /// Its SHA-256, when it was read.
-    pub sha256: Option<String>,
-}
-
 impl RunInfo {
     /// Parse a run record.
     pub fn from_json(bytes: &[u8]) -> Result<Self, serde_json::Error> {
-        serde_json::from_slice(bytes)
+        let record: RecordedRun = serde_json::from_slice(bytes)?;
+        // A record without `parameters` still gives a page, as one without any other field.
+        let parameters = match &record.parameters {
+            serde_json::Value::Null => RunParameters::default(),
+            p => RunParameters::deserialize(p)?,
+        };
+        Ok(RunInfo { record, parameters })
     }
 
     /// The key of the page's saved decisions: the first 16 hex digits of the SHA-256 of the
     /// run's start time and output folder, so a new run (or `--overwrite`) starts undecided
     /// and a rebuilt page keeps what was decided on it.
     pub fn run_id(&self) -> String {
-        let key = format!("{}\n{}", self.started_utc, self.parameters.out_dir);
+        let key = format!("{}\n{}", self.record.started_utc, self.parameters.out_dir);
         crate::image_io::sha256_hex(key.as_bytes())[..16].to_string()
     }
 
     /// Whether Table 3 of the run counted `review` rows (its command had `--include-review`).
     pub fn review_rows(&self) -> ReviewRows {
-        if self.command_line.iter().any(|a| a == "--include-review") {
+        if self
+            .record
+            .command_line
+            .iter()
+            .any(|a| a == "--include-review")
+        {
             ReviewRows::Include
         } else {
             ReviewRows::Exclude
@@ -188,6 +153,7 @@ impl RunInfo {
     /// How the scale was set, in words.
     pub fn scale_source(&self, rows: &[Measurement]) -> String {
         let manifest_scale = self
+            .record
             .manifest
             .as_ref()
             .map(|m| {
@@ -197,7 +163,7 @@ impl RunInfo {
                 )
             })
             .unwrap_or_default();
-        if let Some(c) = &self.calibration {
+        if let Some(c) = &self.record.calibration {
             let entry = c
                 .zoom
                 .clone()
@@ -213,7 +179,7 @@ impl RunInfo {
         if let Some(s) = self.parameters.px_per_mm {
             return format!("--scale {s} px/mm{manifest_scale}");
         }
-        match &self.manifest {
+        match &self.record.manifest {
             Some(m) if rows.iter().any(|r| r.px_per_mm.is_some()) => {
                 format!("the px_per_mm column of manifest {}", m.path)
             }
@@ -350,18 +316,27 @@ fn header(s: &mut String, input: &ReportInput) {
     let mut item = |k: &str, v: String| {
         let _ = writeln!(s, "<dt>{k}</dt><dd>{v}</dd>");
     };
-    let when = match &run.finished_utc {
-        Some(f) => format!("{} – {} ({:.1} s)", run.started_utc, f, run.elapsed_s),
-        None => format!("{} (not finished)", run.started_utc),
+    let when = match &run.record.finished_utc {
+        Some(f) => format!(
+            "{} – {} ({:.1} s)",
+            run.record.started_utc, f, run.record.elapsed_s
+        ),
+        None => format!("{} (not finished)", run.record.started_utc),
     };
     item("date", escape(&when));
     item(
         "orifice",
-        escape(&format!("{} (commit {})", run.version, run.git_commit)),
+        escape(&format!(
+            "{} (commit {})",
+            run.record.version, run.record.git_commit
+        )),
     );
     item(
         "command",
-        format!("<code>{}</code>", escape(&run.command_line.join(" "))),
+        format!(
+            "<code>{}</code>",
+            escape(&run.record.command_line.join(" "))
+        ),
     );
     let inputs = if run.parameters.inputs.is_empty() {
         "(the manifest's files)".to_string()
@@ -369,18 +344,19 @@ fn header(s: &mut String, input: &ReportInput) {
         run.parameters.inputs.join(", ")
     };
     item("inputs", escape(&inputs));
-    if let Some(m) = &run.manifest {
+    if let Some(m) = &run.record.manifest {
         item("manifest", escape(&m.path));
     }
     item("scale", escape(&run.scale_source(rows)));
     if let Some(v) = run.parameters.velocity_mm_s {
         item("velocity", escape(&format!("--velocity {v} mm/s")));
     }
-    if let Some(d) = &run.decisions {
+    if let Some(d) = &run.record.decisions {
         item("decisions applied", escape(&d.path));
     }
-    if !run.warnings.is_empty() {
+    if !run.record.warnings.is_empty() {
         let list: String = run
+            .record
             .warnings
             .iter()
             .map(|w| format!("<li>{}</li>", escape(w)))
@@ -422,12 +398,12 @@ fn page_heading(run: &RunInfo) -> String {
 fn warnings(input: &ReportInput) -> Vec<String> {
     let (rows, run) = (input.rows, input.run);
     let mut w = Vec::new();
-    if !run.complete {
+    if !run.record.complete {
         w.push(format!(
             "This run is not finished (interrupted): {} of {} planned frame(s) are measured. \
              Run the same command with --resume to measure the rest.",
             rows.len(),
-            run.planned.len().max(rows.len())
+            run.record.planned.len().max(rows.len())
         ));
     }
     let measured = |r: &&Measurement| matches!(r.status, Status::Ok | Status::Review);
@@ -564,28 +540,20 @@ fn tick_label(v: f64) -> String {
     }
 }
 
+/// The plot's size and margins (SVG user units, which the page shows as CSS px).
+const PLOT_WIDTH_PX: f64 = 760.0;
+const PLOT_HEIGHT_PX: f64 = 380.0;
+const PLOT_LEFT_PX: f64 = 64.0;
+const PLOT_RIGHT_PX: f64 = 16.0;
+const PLOT_TOP_PX: f64 = 14.0;
+const PLOT_BOTTOM_PX: f64 = 46.0;
+
 fn plot_section(s: &mut String, input: &ReportInput) {
     let rows = input.rows;
     let _ = writeln!(s, "<section id=\"plot\">\n<h2>Area against velocity</h2>");
-    let points: Vec<(usize, f64, f64)> = rows
-        .iter()
-        .enumerate()
-        .filter(|(_, r)| matches!(r.status, Status::Ok | Status::Review))
-        .filter_map(|(i, r)| Some((i, r.velocity_mm_s?, r.area_mm2?)))
-        .collect();
+    let points = plot_points(rows);
     if points.is_empty() {
-        let why = if rows.is_empty() {
-            "No plot: the run has no rows."
-        } else if !rows
-            .iter()
-            .any(|r| matches!(r.status, Status::Ok | Status::Review))
-        {
-            "No plot: no frame has a measured hole."
-        } else if !rows.iter().any(|r| r.velocity_mm_s.is_some()) {
-            "No plot: no frame has a velocity."
-        } else {
-            "No plot: no measured frame has both a velocity and an area in mm² (no scale)."
-        };
+        let why = no_plot_reason(rows);
         let _ = writeln!(s, "<p class=\"empty\">{why}</p>\n</section>");
         return;
     }
@@ -598,89 +566,170 @@ fn plot_section(s: &mut String, input: &ReportInput) {
     let mut velocities: Vec<f64> = points.iter().map(|p| p.1).collect();
     velocities.sort_by(f64::total_cmp);
     velocities.dedup();
-    let bar = |i: usize| rows[i].area_se_mm2.map(|se| 1.96 * se);
-    let (mut ylo, mut yhi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for &(i, _, a) in &points {
-        let b = bar(i).unwrap_or(0.0);
-        ylo = ylo.min(a - b);
-        yhi = yhi.max(a + b);
-    }
-    for g in &groups {
-        ylo = ylo.min(g.ci95_low_mm2.unwrap_or(g.area_mean_mm2));
-        yhi = yhi.max(g.ci95_high_mm2.unwrap_or(g.area_mean_mm2));
-    }
-    let pad = ((yhi - ylo) * 0.08).max(yhi.abs() * 0.02).max(1e-6);
-    let (ylo, yhi) = ((ylo - pad).max(0.0), yhi + pad);
-    let (vlo, vhi) = (velocities[0], velocities[velocities.len() - 1]);
-    let vpad = if vhi > vlo { (vhi - vlo) * 0.08 } else { 1.0 };
-    let (xlo, xhi) = (vlo - vpad, vhi + vpad);
-    const W: f64 = 760.0;
-    const H: f64 = 380.0;
-    const L: f64 = 64.0;
-    const R: f64 = 16.0;
-    const T: f64 = 14.0;
-    const B: f64 = 46.0;
-    let x = |v: f64| L + (v - xlo) / (xhi - xlo) * (W - L - R);
-    let y = |a: f64| T + (yhi - a) / (yhi - ylo) * (H - T - B);
-    // Points of a group spread over a band left of its velocity, the summary to the right.
-    let min_gap = velocities
-        .windows(2)
-        .map(|w| x(w[1]) - x(w[0]))
-        .fold(W, f64::min);
-    let band = (min_gap * 0.3).clamp(4.0, 40.0);
+    let frame = PlotFrame::new(rows, &points, &groups, &velocities);
+    let (w, h) = (PLOT_WIDTH_PX, PLOT_HEIGHT_PX);
     let _ = writeln!(
         s,
-        "<svg id=\"plot-svg\" viewBox=\"0 0 {W} {H}\" width=\"{W}\" height=\"{H}\" role=\"img\" \
+        "<svg id=\"plot-svg\" viewBox=\"0 0 {w} {h}\" width=\"{w}\" height=\"{h}\" role=\"img\" \
          aria-label=\"hole area (mm²) against insertion velocity (mm/s), one point per frame\">"
     );
+    plot_axes(s, &frame, &velocities);
+    plot_groups(s, &frame, &groups);
+    plot_frames(s, &frame, rows, &points);
+    let _ = writeln!(s, "</svg>");
+    let _ = writeln!(
+        s,
+        "<p class=\"legend\">Each point is a frame (hollow: review; orange: flagged), with its \
+         ±1.96 SE bar where the row has one; right of each velocity the group's mean (bar) with \
+         its 95 % CI, A<sub>M</sub> (▼ above) and A<sub>m</sub> (▲ below). Point at a frame to \
+         see its name; click it to go to its card.</p>\n<p id=\"plot-hover\" aria-live=\"polite\"></p>\n</section>"
+    );
+}
+
+/// The plotted frames: (row index, velocity in mm/s, area in mm²) of each measured row that has
+/// both.
+fn plot_points(rows: &[Measurement]) -> Vec<(usize, f64, f64)> {
+    rows.iter()
+        .enumerate()
+        .filter(|(_, r)| matches!(r.status, Status::Ok | Status::Review))
+        .filter_map(|(i, r)| Some((i, r.velocity_mm_s?, r.area_mm2?)))
+        .collect()
+}
+
+/// Why rows give no point to plot, in the words the page shows.
+fn no_plot_reason(rows: &[Measurement]) -> &'static str {
+    if rows.is_empty() {
+        "No plot: the run has no rows."
+    } else if !rows
+        .iter()
+        .any(|r| matches!(r.status, Status::Ok | Status::Review))
+    {
+        "No plot: no frame has a measured hole."
+    } else if !rows.iter().any(|r| r.velocity_mm_s.is_some()) {
+        "No plot: no frame has a velocity."
+    } else {
+        "No plot: no measured frame has both a velocity and an area in mm² (no scale)."
+    }
+}
+
+/// The half-width of a row's 95 % error bar (mm²), when it has a standard error.
+fn error_bar_mm2(r: &Measurement) -> Option<f64> {
+    r.area_se_mm2.map(|se| 1.96 * se)
+}
+
+/// The plot's data ranges and where they fall in the SVG.
+struct PlotFrame {
+    /// Velocity range (mm/s) of the x axis.
+    x_mm_s: (f64, f64),
+    /// Area range (mm²) of the y axis.
+    y_mm2: (f64, f64),
+    /// Width (px) of the band left of a velocity that its group's points spread over.
+    band_px: f64,
+}
+
+impl PlotFrame {
+    /// Ranges that hold every point with its error bar and every group's CI, padded.
+    fn new(
+        rows: &[Measurement],
+        points: &[(usize, f64, f64)],
+        groups: &[&crate::stats::GroupStats],
+        velocities: &[f64],
+    ) -> Self {
+        let (mut ylo, mut yhi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for &(i, _, a) in points {
+            let b = error_bar_mm2(&rows[i]).unwrap_or(0.0);
+            ylo = ylo.min(a - b);
+            yhi = yhi.max(a + b);
+        }
+        for g in groups {
+            ylo = ylo.min(g.ci95_low_mm2.unwrap_or(g.area_mean_mm2));
+            yhi = yhi.max(g.ci95_high_mm2.unwrap_or(g.area_mean_mm2));
+        }
+        let pad = ((yhi - ylo) * 0.08).max(yhi.abs() * 0.02).max(1e-6);
+        let (vlo, vhi) = (velocities[0], velocities[velocities.len() - 1]);
+        let vpad = if vhi > vlo { (vhi - vlo) * 0.08 } else { 1.0 };
+        let mut frame = PlotFrame {
+            x_mm_s: (vlo - vpad, vhi + vpad),
+            y_mm2: ((ylo - pad).max(0.0), yhi + pad),
+            band_px: 0.0,
+        };
+        // Points of a group spread over a band left of its velocity, the summary to the right.
+        let min_gap = velocities
+            .windows(2)
+            .map(|w| frame.x(w[1]) - frame.x(w[0]))
+            .fold(PLOT_WIDTH_PX, f64::min);
+        frame.band_px = (min_gap * 0.3).clamp(4.0, 40.0);
+        frame
+    }
+
+    /// The SVG x of a velocity (mm/s).
+    fn x(&self, v: f64) -> f64 {
+        let (xlo, xhi) = self.x_mm_s;
+        PLOT_LEFT_PX + (v - xlo) / (xhi - xlo) * (PLOT_WIDTH_PX - PLOT_LEFT_PX - PLOT_RIGHT_PX)
+    }
+
+    /// The SVG y of an area (mm²).
+    fn y(&self, a: f64) -> f64 {
+        let (ylo, yhi) = self.y_mm2;
+        PLOT_TOP_PX + (yhi - a) / (yhi - ylo) * (PLOT_HEIGHT_PX - PLOT_TOP_PX - PLOT_BOTTOM_PX)
+    }
+}
+
+/// The grid, the ticks and the axis titles.
+fn plot_axes(s: &mut String, frame: &PlotFrame, velocities: &[f64]) {
+    let (w, h) = (PLOT_WIDTH_PX, PLOT_HEIGHT_PX);
+    let (l, r, t, b) = (PLOT_LEFT_PX, PLOT_RIGHT_PX, PLOT_TOP_PX, PLOT_BOTTOM_PX);
     let _ = writeln!(s, "<g class=\"axes\">");
-    for t in ticks(ylo, yhi, 6) {
+    for tick in ticks(frame.y_mm2.0, frame.y_mm2.1, 6) {
         let _ = writeln!(
             s,
-            "<line class=\"grid\" x1=\"{L}\" x2=\"{:.1}\" y1=\"{:.1}\" y2=\"{:.1}\"/>\
+            "<line class=\"grid\" x1=\"{l}\" x2=\"{:.1}\" y1=\"{:.1}\" y2=\"{:.1}\"/>\
              <text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{}</text>",
-            W - R,
-            y(t),
-            y(t),
-            L - 6.0,
-            y(t) + 4.0,
-            tick_label(t)
+            w - r,
+            frame.y(tick),
+            frame.y(tick),
+            l - 6.0,
+            frame.y(tick) + 4.0,
+            tick_label(tick)
         );
     }
-    for &v in &velocities {
+    for &v in velocities {
         let _ = writeln!(
             s,
             "<line x1=\"{0:.1}\" x2=\"{0:.1}\" y1=\"{1:.1}\" y2=\"{2:.1}\"/>\
              <text x=\"{0:.1}\" y=\"{3:.1}\" text-anchor=\"middle\">{4}</text>",
-            x(v),
-            H - B,
-            H - B + 5.0,
-            H - B + 18.0,
+            frame.x(v),
+            h - b,
+            h - b + 5.0,
+            h - b + 18.0,
             tick_label(v)
         );
     }
     let _ = writeln!(
         s,
-        "<line x1=\"{L}\" x2=\"{L}\" y1=\"{T}\" y2=\"{0:.1}\"/><line x1=\"{L}\" x2=\"{1:.1}\" \
+        "<line x1=\"{l}\" x2=\"{l}\" y1=\"{t}\" y2=\"{0:.1}\"/><line x1=\"{l}\" x2=\"{1:.1}\" \
          y1=\"{0:.1}\" y2=\"{0:.1}\"/>\
          <text x=\"{2:.1}\" y=\"{3:.1}\" text-anchor=\"middle\">velocity (mm/s)</text>\
          <text transform=\"translate(16 {4:.1}) rotate(-90)\" text-anchor=\"middle\">area (mm²)</text>\n</g>",
-        H - B,
-        W - R,
-        (L + W - R) / 2.0,
-        H - 8.0,
-        (T + H - B) / 2.0
+        h - b,
+        w - r,
+        (l + w - r) / 2.0,
+        h - 8.0,
+        (t + h - b) / 2.0
     );
-    // The group summaries: mean with its 95 % CI, A_M and A_m.
+}
+
+/// The group summaries, right of each velocity: mean with its 95 % CI, A_M and A_m.
+fn plot_groups(s: &mut String, frame: &PlotFrame, groups: &[&crate::stats::GroupStats]) {
     let _ = writeln!(s, "<g class=\"groups\">");
-    for g in &groups {
-        let gx = x(g.velocity_mm_s.expect("filtered")) + band * 0.25 + 6.0;
+    for g in groups {
+        let gx = frame.x(g.velocity_mm_s.expect("filtered")) + frame.band_px * 0.25 + 6.0;
         if let (Some(lo), Some(hi)) = (g.ci95_low_mm2, g.ci95_high_mm2) {
             let _ = writeln!(
                 s,
                 "<line class=\"ci\" x1=\"{gx:.1}\" x2=\"{gx:.1}\" y1=\"{:.1}\" y2=\"{:.1}\"/>",
-                y(lo),
-                y(hi)
+                frame.y(lo),
+                frame.y(hi)
             );
         }
         let _ = writeln!(
@@ -690,7 +739,7 @@ fn plot_section(s: &mut String, input: &ReportInput) {
              <path class=\"extreme\" d=\"M{7:.1} {10:.1}l-4 6h8z\"><title>A_m = {11:.3} mm²</title></path>",
             gx - 7.0,
             gx + 7.0,
-            y(g.area_mean_mm2),
+            frame.y(g.area_mean_mm2),
             velocity_text(g.velocity_mm_s),
             g.area_mean_mm2,
             g.n,
@@ -699,17 +748,28 @@ fn plot_section(s: &mut String, input: &ReportInput) {
                 _ => String::new(),
             },
             gx,
-            y(g.area_max_mm2),
+            frame.y(g.area_max_mm2),
             g.area_max_mm2,
-            y(g.area_min_mm2),
+            frame.y(g.area_min_mm2),
             g.area_min_mm2,
         );
     }
-    let _ = writeln!(s, "</g>\n<g class=\"points\">");
+    let _ = writeln!(s, "</g>");
+}
+
+/// A point per frame, with its error bar, spread over its velocity's band in row order.
+fn plot_frames(
+    s: &mut String,
+    frame: &PlotFrame,
+    rows: &[Measurement],
+    points: &[(usize, f64, f64)],
+) {
+    let _ = writeln!(s, "<g class=\"points\">");
     let mut by_velocity: BTreeMap<u64, Vec<(usize, f64)>> = BTreeMap::new();
-    for &(i, v, a) in &points {
+    for &(i, v, a) in points {
         by_velocity.entry(v.to_bits()).or_default().push((i, a));
     }
+    let band = frame.band_px;
     for (vbits, members) in &by_velocity {
         let v = f64::from_bits(*vbits);
         let n = members.len();
@@ -719,7 +779,7 @@ fn plot_section(s: &mut String, input: &ReportInput) {
             } else {
                 -band * 0.5
             };
-            let (px, py) = (x(v) + off, y(a));
+            let (px, py) = (frame.x(v) + off, frame.y(a));
             let r = &rows[i];
             let class = if r.status == Status::Review {
                 "pt review"
@@ -738,25 +798,18 @@ fn plot_section(s: &mut String, input: &ReportInput) {
                     .map(|se| format!(" ± {:.4} (1.96 SE)", 1.96 * se))
                     .unwrap_or_default()
             );
-            if let Some(b) = bar(i) {
+            if let Some(b) = error_bar_mm2(r) {
                 let _ = write!(
                     s,
                     "<line x1=\"{px:.1}\" x2=\"{px:.1}\" y1=\"{:.1}\" y2=\"{:.1}\"/>",
-                    y(a - b),
-                    y(a + b)
+                    frame.y(a - b),
+                    frame.y(a + b)
                 );
             }
             let _ = writeln!(s, "<circle cx=\"{px:.1}\" cy=\"{py:.1}\" r=\"3.5\"/></g>");
         }
     }
-    let _ = writeln!(s, "</g>\n</svg>");
-    let _ = writeln!(
-        s,
-        "<p class=\"legend\">Each point is a frame (hollow: review; orange: flagged), with its \
-         ±1.96 SE bar where the row has one; right of each velocity the group's mean (bar) with \
-         its 95 % CI, A<sub>M</sub> (▼ above) and A<sub>m</sub> (▲ below). Point at a frame to \
-         see its name; click it to go to its card.</p>\n<p id=\"plot-hover\" aria-live=\"polite\"></p>\n</section>"
-    );
+    let _ = writeln!(s, "</g>");
 }
 
 fn cards_section(s: &mut String, input: &ReportInput) {
@@ -834,7 +887,14 @@ fn card(s: &mut String, i: usize, r: &Measurement, input: &ReportInput) {
         r.status,
         escape(&r.flags)
     );
-    let alt = match (r.status, r.ellipse()) {
+    card_thumb(s, r, input.thumbnails.get(&r.file));
+    card_info(s, r, input.overlays.get(&r.file).map(String::as_str));
+    card_decide(s, r);
+}
+
+/// What a card's picture shows, for its `alt` text.
+fn card_alt(r: &Measurement) -> String {
+    match (r.status, r.ellipse()) {
         (_, Some(_)) => format!(
             "{}: the frame with its fitted ellipse ({} mm², status {})",
             r.file,
@@ -842,70 +902,85 @@ fn card(s: &mut String, i: usize, r: &Measurement, input: &ReportInput) {
             r.status
         ),
         (st, None) => format!("{}: the frame, no ellipse ({st})", r.file),
-    };
-    match input.thumbnails.get(&r.file) {
-        Some(t) => {
-            let f = t.factor as f64;
-            let _ = write!(
-                s,
-                "<div class=\"thumb\"><img src=\"data:image/jpeg;base64,{}\" width=\"{}\" \
-                 height=\"{}\" alt=\"{}\" loading=\"lazy\" decoding=\"async\">",
-                super::base64(&t.jpeg),
-                t.width,
-                t.height,
-                escape(&alt)
-            );
-            if let Some(e) = r.ellipse() {
-                // viewBox in frame pixels: pixel (0,0) spans [-0.5, 0.5].
-                let _ = write!(
-                    s,
-                    "<svg viewBox=\"-0.5 -0.5 {} {}\" preserveAspectRatio=\"none\" \
-                     aria-hidden=\"true\"><ellipse cx=\"{:.2}\" cy=\"{:.2}\" rx=\"{:.2}\" \
-                     ry=\"{:.2}\" transform=\"rotate({:.2} {:.2} {:.2})\" \
-                     stroke-width=\"{:.2}\"/>",
-                    t.width as f64 * f,
-                    t.height as f64 * f,
-                    e.center_x_px,
-                    e.center_y_px,
-                    e.r1_px,
-                    e.r2_px,
-                    e.angle_rad.to_degrees(),
-                    e.center_x_px,
-                    e.center_y_px,
-                    1.5 * f
-                );
-                // A cell this run did not write could fail to read: its cracks are then not
-                // drawn, and the row's own columns still say how many there are.
-                for c in r.crack_list().unwrap_or_default() {
-                    let _ = write!(
-                        s,
-                        "<line class=\"crack\" x1=\"{:.2}\" y1=\"{:.2}\" x2=\"{:.2}\" \
-                         y2=\"{:.2}\" stroke-width=\"{:.2}\"/>",
-                        c.start_px.0,
-                        c.start_px.1,
-                        c.tip_px.0,
-                        c.tip_px.1,
-                        1.5 * f
-                    );
-                }
-                let _ = write!(s, "</svg>");
-            }
-            let _ = writeln!(s, "</div>");
-        }
-        None => {
-            let why = if r.status == Status::Error {
-                "no picture: the frame could not be measured"
-            } else {
-                "no picture: the photo could not be read again"
-            };
-            let _ = writeln!(
-                s,
-                "<div class=\"thumb none\" role=\"img\" aria-label=\"{}\">{why}</div>",
-                escape(&alt)
-            );
-        }
     }
-    let _ = writeln!(s, "<div class=\"info\">\n<h3>{file}</h3>\n<dl>");
+}
+
+/// The card's thumbnail with the ellipse and cracks drawn over it, or why there is none.
+fn card_thumb(s: &mut String, r: &Measurement, thumb: Option<&Thumbnail>) {
+    let alt = card_alt(r);
+    let Some(t) = thumb else {
+        let why = if r.status == Status::Error {
+            "no picture: the frame could not be measured"
+        } else {
+            "no picture: the photo could not be read again"
+        };
+        let _ = writeln!(
+            s,
+            "<div class=\"thumb none\" role=\"img\" aria-label=\"{}\">{why}</div>",
+            escape(&alt)
+        );
+        return;
+    };
+    let _ = write!(
+        s,
+        "<div class=\"thumb\"><img src=\"data:image/jpeg;base64,{}\" width=\"{}\" \
+         height=\"{}\" alt=\"{}\" loading=\"lazy\" decoding=\"async\">",
+        super::base64(&t.jpeg),
+        t.width,
+        t.height,
+        escape(&alt)
+    );
+    if let Some(e) = r.ellipse() {
+        thumb_drawing(s, r, &e, t);
+    }
+    let _ = writeln!(s, "</div>");
+}
+
+/// The SVG over a thumbnail: the fitted ellipse and the cracks, in frame pixels.
+fn thumb_drawing(s: &mut String, r: &Measurement, e: &crate::Ellipse, t: &Thumbnail) {
+    let f = t.factor as f64;
+    // viewBox in frame pixels: pixel (0,0) spans [-0.5, 0.5].
+    let _ = write!(
+        s,
+        "<svg viewBox=\"-0.5 -0.5 {} {}\" preserveAspectRatio=\"none\" \
+         aria-hidden=\"true\"><ellipse cx=\"{:.2}\" cy=\"{:.2}\" rx=\"{:.2}\" \
+         ry=\"{:.2}\" transform=\"rotate({:.2} {:.2} {:.2})\" \
+         stroke-width=\"{:.2}\"/>",
+        t.width as f64 * f,
+        t.height as f64 * f,
+        e.center_x_px,
+        e.center_y_px,
+        e.r1_px,
+        e.r2_px,
+        e.angle_rad.to_degrees(),
+        e.center_x_px,
+        e.center_y_px,
+        1.5 * f
+    );
+    // A cell this run did not write could fail to read: its cracks are then not
+    // drawn, and the row's own columns still say how many there are.
+    for c in r.crack_list().unwrap_or_default() {
+        let _ = write!(
+            s,
+            "<line class=\"crack\" x1=\"{:.2}\" y1=\"{:.2}\" x2=\"{:.2}\" \
+             y2=\"{:.2}\" stroke-width=\"{:.2}\"/>",
+            c.start_px.0,
+            c.start_px.1,
+            c.tip_px.0,
+            c.tip_px.1,
+            1.5 * f
+        );
+    }
+    let _ = write!(s, "</svg>");
+}
+
+/// The card's facts (the empty ones left out) and the link to its overlay.
+fn card_info(s: &mut String, r: &Measurement, overlay: Option<&str>) {
+    let _ = writeln!(
+        s,
+        "<div class=\"info\">\n<h3>{}</h3>\n<dl>",
+        escape(&r.file)
+    );
     let mut item = |k: &str, v: String| {
         if !v.is_empty() {
             let _ = writeln!(s, "<dt>{k}</dt><dd>{v}</dd>");
@@ -946,25 +1021,30 @@ fn card(s: &mut String, i: usize, r: &Measurement, input: &ReportInput) {
     item("flags", escape(&r.flags.replace(';', ", ")));
     item("message", escape(&r.message));
     let _ = writeln!(s, "</dl>");
-    if let Some(href) = input.overlays.get(&r.file) {
+    if let Some(href) = overlay {
         let _ = writeln!(
             s,
             "<p><a class=\"overlay\" href=\"{}\" target=\"_blank\">full overlay</a></p>",
             escape(href)
         );
     }
+}
+
+/// The Accept/Reject buttons and the note, which close the card.
+fn card_decide(s: &mut String, r: &Measurement) {
     let can_accept = matches!(r.status, Status::Ok | Status::Review);
     let _ = writeln!(
         s,
         "<div class=\"decide\"><button type=\"button\" class=\"accept\"{}>Accept</button>\
          <button type=\"button\" class=\"reject\">Reject</button>\
-         <input type=\"text\" class=\"note\" placeholder=\"note\" aria-label=\"note on {file}\">\
+         <input type=\"text\" class=\"note\" placeholder=\"note\" aria-label=\"note on {}\">\
          <span class=\"decision\"></span></div>\n</div>\n</article>",
         if can_accept {
             ""
         } else {
             " disabled title=\"only a measured hole (ok or review) can be accepted\""
-        }
+        },
+        escape(&r.file)
     );
 }
 
@@ -975,20 +1055,22 @@ mod tests {
 
     fn run_info() -> RunInfo {
         RunInfo {
-            version: "0.1.0".into(),
-            git_commit: "abc123".into(),
-            command_line: vec!["orifice".into(), "measure".into(), "in".into()],
-            complete: true,
-            started_utc: "2026-12-16T10:00:00.000Z".into(),
-            finished_utc: Some("2026-12-16T10:00:02.500Z".into()),
-            elapsed_s: 2.5,
+            record: RecordedRun {
+                version: "0.1.0".into(),
+                git_commit: "abc123".into(),
+                command_line: vec!["orifice".into(), "measure".into(), "in".into()],
+                complete: true,
+                started_utc: "2026-12-16T10:00:00.000Z".into(),
+                finished_utc: Some("2026-12-16T10:00:02.500Z".into()),
+                elapsed_s: 2.5,
+                ..Default::default()
+            },
             parameters: RunParameters {
                 inputs: vec!["in".into()],
                 out_dir: "out".into(),
                 px_per_mm: Some(100.0),
                 ..Default::default()
             },
-            ..Default::default()
         }
     }
 
