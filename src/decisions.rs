@@ -197,65 +197,18 @@ impl Decisions {
 
     /// Parse the bytes of a decisions file read from `path` (named in errors).
     pub fn parse(bytes: &[u8], path: &Path) -> Result<Self, DecisionsError> {
-        // The csv crate counts neither blank lines nor them in a record's position, which
-        // starts where the blank lines before it do: skip those and count the line ends before
-        // the record, for the line an editor shows. `\n`, `\r\n` and a lone `\r` (old Mac
-        // files) each end a line, as each ends a record for the csv crate.
-        let line_at = |p: &csv::Position| {
-            let mut start = (p.byte() as usize).min(bytes.len());
-            while start < bytes.len() && matches!(bytes[start], b'\r' | b'\n') {
-                start += 1;
-            }
-            let ends_line = |i: usize| {
-                bytes[i] == b'\n' || (bytes[i] == b'\r' && bytes.get(i + 1) != Some(&b'\n'))
-            };
-            1 + (0..start).filter(|&i| ends_line(i)).count()
-        };
-        let malformed = |e: csv::Error| DecisionsError::Malformed {
-            path: path.to_path_buf(),
-            line: e.position().map_or(1, line_at),
-            message: match e.kind() {
-                csv::ErrorKind::UnequalLengths {
-                    expected_len, len, ..
-                } => format!("{len} cell(s) where the header has {expected_len}"),
-                _ => e.to_string(),
-            },
-        };
+        let malformed = |e: csv::Error| malformed(bytes, path, e);
         let mut reader = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
             .flexible(false)
             .from_reader(bytes);
         let headers = reader.headers().map_err(malformed)?.clone();
-        let mut col = [None; COLUMNS.len()];
-        let mut unexpected = None;
-        for (i, h) in headers.iter().enumerate() {
-            match COLUMNS.iter().position(|c| c.eq_ignore_ascii_case(h)) {
-                Some(k) if col[k].is_none() => col[k] = Some(i),
-                _ => {
-                    unexpected.get_or_insert(h);
-                }
-            }
-        }
-        // A missing column first: a file without its header line has two "unexpected" ones.
-        let required = |k: usize| {
-            col[k].ok_or_else(|| DecisionsError::MissingColumn {
-                path: path.to_path_buf(),
-                column: COLUMNS[k],
-                found: headers.iter().collect::<Vec<_>>().join(", "),
-            })
-        };
-        let (file_c, decision_c, note_c) = (required(0)?, required(1)?, col[2]);
-        if let Some(h) = unexpected {
-            return Err(DecisionsError::UnexpectedColumn {
-                path: path.to_path_buf(),
-                column: h.to_string(),
-            });
-        }
+        let (file_c, decision_c, note_c) = columns(&headers, path)?;
         let mut first_line: HashMap<String, usize> = HashMap::new();
         let mut decisions = Vec::new();
         for rec in reader.records() {
             let rec = rec.map_err(malformed)?;
-            let line = rec.position().map_or(0, line_at);
+            let line = rec.position().map_or(0, |p| line_at(bytes, p));
             let cell = |c: usize| rec.get(c).unwrap_or("");
             let file = cell(file_c).to_string();
             if file.is_empty() {
@@ -264,18 +217,7 @@ impl Decisions {
                     line,
                 });
             }
-            let value = cell(decision_c);
-            let verdict = if value.eq_ignore_ascii_case("accept") {
-                Verdict::Accept
-            } else if value.eq_ignore_ascii_case("reject") {
-                Verdict::Reject
-            } else {
-                return Err(DecisionsError::BadDecision {
-                    path: path.to_path_buf(),
-                    line,
-                    value: value.to_string(),
-                });
-            };
+            let verdict = verdict(cell(decision_c), path, line)?;
             if let Some(&first) = first_line.get(&file) {
                 return Err(DecisionsError::Duplicate {
                     path: path.to_path_buf(),
@@ -374,6 +316,85 @@ impl Decisions {
             };
         }
         Ok(applied)
+    }
+}
+
+/// The line (from 1) an editor shows for a record at `p` in `bytes`.
+///
+/// The csv crate counts neither blank lines nor them in a record's position, which starts where
+/// the blank lines before it do: skip those and count the line ends before the record. `\n`,
+/// `\r\n` and a lone `\r` (old Mac files) each end a line, as each ends a record for the csv
+/// crate.
+fn line_at(bytes: &[u8], p: &csv::Position) -> usize {
+    let mut start = (p.byte() as usize).min(bytes.len());
+    while start < bytes.len() && matches!(bytes[start], b'\r' | b'\n') {
+        start += 1;
+    }
+    let ends_line =
+        |i: usize| bytes[i] == b'\n' || (bytes[i] == b'\r' && bytes.get(i + 1) != Some(&b'\n'));
+    1 + (0..start).filter(|&i| ends_line(i)).count()
+}
+
+/// A CSV error of the decisions file, at its line.
+fn malformed(bytes: &[u8], path: &Path, e: csv::Error) -> DecisionsError {
+    DecisionsError::Malformed {
+        path: path.to_path_buf(),
+        line: e.position().map_or(1, |p| line_at(bytes, p)),
+        message: match e.kind() {
+            csv::ErrorKind::UnequalLengths {
+                expected_len, len, ..
+            } => format!("{len} cell(s) where the header has {expected_len}"),
+            _ => e.to_string(),
+        },
+    }
+}
+
+/// The positions of the `file`, `decision` and (optional) `note` columns, in any case and
+/// order; any other column, or one given twice, is an error.
+fn columns(
+    headers: &csv::StringRecord,
+    path: &Path,
+) -> Result<(usize, usize, Option<usize>), DecisionsError> {
+    let mut col = [None; COLUMNS.len()];
+    let mut unexpected = None;
+    for (i, h) in headers.iter().enumerate() {
+        match COLUMNS.iter().position(|c| c.eq_ignore_ascii_case(h)) {
+            Some(k) if col[k].is_none() => col[k] = Some(i),
+            _ => {
+                unexpected.get_or_insert(h);
+            }
+        }
+    }
+    // A missing column first: a file without its header line has two "unexpected" ones.
+    let required = |k: usize| {
+        col[k].ok_or_else(|| DecisionsError::MissingColumn {
+            path: path.to_path_buf(),
+            column: COLUMNS[k],
+            found: headers.iter().collect::<Vec<_>>().join(", "),
+        })
+    };
+    let found = (required(0)?, required(1)?, col[2]);
+    if let Some(h) = unexpected {
+        return Err(DecisionsError::UnexpectedColumn {
+            path: path.to_path_buf(),
+            column: h.to_string(),
+        });
+    }
+    Ok(found)
+}
+
+/// A `decision` cell: `accept` or `reject`, in any case.
+fn verdict(value: &str, path: &Path, line: usize) -> Result<Verdict, DecisionsError> {
+    if value.eq_ignore_ascii_case("accept") {
+        Ok(Verdict::Accept)
+    } else if value.eq_ignore_ascii_case("reject") {
+        Ok(Verdict::Reject)
+    } else {
+        Err(DecisionsError::BadDecision {
+            path: path.to_path_buf(),
+            line,
+            value: value.to_string(),
+        })
     }
 }
 

@@ -307,103 +307,23 @@ pub fn decode(bytes: &[u8]) -> Result<ImagejRoi, RoiError> {
     if &bytes[..4] != MAGIC {
         return Err(RoiError::NotAnRoi);
     }
-    let version = b.u16(4)?;
-    let roi_type = bytes[TYPE];
-    let subtype = b.u16(SUBTYPE)?;
-    let options = b.u16(OPTIONS)?;
-    let top = b.short(TOP)?;
-    let left = b.short(LEFT)?;
-    let bottom = b.short(BOTTOM)?;
-    let right = b.short(RIGHT)?;
-    let n = usize::from(b.u16(N_COORDINATES)?);
-    let sub_pixel = options & SUB_PIXEL_RESOLUTION != 0 && version >= VERSION_SUB_PIXEL;
-    if b.i32(SHAPE_ROI_SIZE)? > 0 {
-        return Err(RoiError::Unsupported {
-            kind: "composite (shape)".into(),
-        });
-    }
-    let unsupported_subtype = match subtype {
-        SUBTYPE_TEXT => Some("text"),
-        SUBTYPE_ARROW => Some("arrow"),
-        SUBTYPE_IMAGE => Some("image"),
-        SUBTYPE_ROTATED_RECT if roi_type == 7 => Some("rotated rectangle"),
-        _ => None,
-    };
-    if let Some(kind) = unsupported_subtype {
-        return Err(RoiError::Unsupported { kind: kind.into() });
-    }
-    if matches!(roi_type, 0 | 7 | 8) {
+    let h = Header::read(&b)?;
+    h.check_supported(&b)?;
+    if matches!(h.roi_type, 0 | 7 | 8) {
         // Also for an ellipse, which ImageJ rebuilds from the header: a file cut short is
         // corrupt, whatever part of it a reader needs.
-        b.need(HEADER_SIZE + if sub_pixel { 12 } else { 4 } * n)?;
+        b.need(HEADER_SIZE + if h.sub_pixel { 12 } else { 4 } * h.n)?;
     }
-    let (kind, shape) = match roi_type {
-        2 => {
-            let (x, y, w, h) = if sub_pixel && version >= VERSION_SUB_PIXEL_RECT {
-                (b.f32(X1)?, b.f32(Y1)?, b.f32(X2)?, b.f32(Y2)?)
-            } else {
-                (
-                    f64::from(left),
-                    f64::from(top),
-                    f64::from(right - left),
-                    f64::from(bottom - top),
-                )
-            };
-            let finite = x.is_finite() && y.is_finite() && (w * h).is_finite();
-            if !finite || w <= 0.0 || h <= 0.0 {
-                return Err(RoiError::Degenerate("an oval without width or height"));
-            }
-            let (cx, cy) = from_imagej_px((x + 0.5 * w, y + 0.5 * h));
-            (
-                RoiKind::Oval,
-                RoiShape::Ellipse(Ellipse::new(cx, cy, 0.5 * w, 0.5 * h, 0.0)),
-            )
-        }
-        7 if subtype == SUBTYPE_ELLIPSE => {
-            let (x1, y1, x2, y2) = (b.f32(X1)?, b.f32(Y1)?, b.f32(X2)?, b.f32(Y2)?);
-            // EllipseRoi's constructor clamps the ratio so.
-            let aspect = b.f32(ELLIPSE_ASPECT_RATIO)?.clamp(0.0, 1.0);
-            let (dx, dy) = (x2 - x1, y2 - y1);
-            let r1 = 0.5 * dx.hypot(dy);
-            let r2 = r1 * aspect;
-            if !(r1.is_finite() && x1.is_finite() && y1.is_finite()) || r2.is_nan() {
-                return Err(RoiError::Degenerate("non-finite ellipse parameters"));
-            }
-            if r2 <= 0.0 {
-                return Err(RoiError::Degenerate("an ellipse without width"));
-            }
-            let (cx, cy) = from_imagej_px((0.5 * (x1 + x2), 0.5 * (y1 + y2)));
-            (
-                RoiKind::Ellipse,
-                RoiShape::Ellipse(Ellipse::new(cx, cy, r1, r2, dy.atan2(dx))),
-            )
-        }
+    let (kind, shape) = match h.roi_type {
+        2 => (RoiKind::Oval, decode_oval(&b, &h)?),
+        7 if h.subtype == SUBTYPE_ELLIPSE => (RoiKind::Ellipse, decode_ellipse(&b)?),
         0 | 7 | 8 => {
-            let kind = match roi_type {
+            let kind = match h.roi_type {
                 0 => RoiKind::Polygon,
                 7 => RoiKind::Freehand,
                 _ => RoiKind::Traced,
             };
-            let points = if sub_pixel {
-                let base = HEADER_SIZE + 4 * n;
-                (0..n)
-                    .map(|i| Ok((b.f32(base + 4 * i)?, b.f32(base + 4 * (n + i))?)))
-                    .collect::<Result<Vec<_>, RoiError>>()?
-            } else {
-                // ImageJ reads a negative relative coordinate as 0.
-                (0..n)
-                    .map(|i| {
-                        let x = b.short(HEADER_SIZE + 2 * i)?.max(0) + left;
-                        let y = b.short(HEADER_SIZE + 2 * (n + i))?.max(0) + top;
-                        Ok((f64::from(x), f64::from(y)))
-                    })
-                    .collect::<Result<Vec<_>, RoiError>>()?
-            };
-            if points.iter().any(|(x, y)| !x.is_finite() || !y.is_finite()) {
-                return Err(RoiError::Degenerate("non-finite coordinates"));
-            }
-            let points = points.into_iter().map(from_imagej_px).collect();
-            (kind, RoiShape::Outline(points))
+            (kind, decode_outline(&b, &h)?)
         }
         t => return Err(RoiError::Unsupported { kind: type_name(t) }),
     };
@@ -412,6 +332,138 @@ pub fn decode(bytes: &[u8]) -> Result<ImagejRoi, RoiError> {
         kind,
         shape,
     })
+}
+
+/// The fields of an ROI's fixed header that say what it holds.
+struct Header {
+    version: u16,
+    roi_type: u8,
+    subtype: u16,
+    top: i32,
+    left: i32,
+    bottom: i32,
+    right: i32,
+    /// The number of coordinates of an outline.
+    n: usize,
+    /// Whether the coordinates are stored as floats too (and read from them).
+    sub_pixel: bool,
+}
+
+impl Header {
+    fn read(b: &Bytes) -> Result<Self, RoiError> {
+        let version = b.u16(4)?;
+        let options = b.u16(OPTIONS)?;
+        Ok(Header {
+            version,
+            roi_type: b.0[TYPE],
+            subtype: b.u16(SUBTYPE)?,
+            top: b.short(TOP)?,
+            left: b.short(LEFT)?,
+            bottom: b.short(BOTTOM)?,
+            right: b.short(RIGHT)?,
+            n: usize::from(b.u16(N_COORDINATES)?),
+            sub_pixel: options & SUB_PIXEL_RESOLUTION != 0 && version >= VERSION_SUB_PIXEL,
+        })
+    }
+
+    /// An error for the kinds of ROI that outline no hole: composite shapes, text, arrows,
+    /// images, rotated rectangles.
+    fn check_supported(&self, b: &Bytes) -> Result<(), RoiError> {
+        if b.i32(SHAPE_ROI_SIZE)? > 0 {
+            return Err(RoiError::Unsupported {
+                kind: "composite (shape)".into(),
+            });
+        }
+        let unsupported_subtype = match self.subtype {
+            SUBTYPE_TEXT => Some("text"),
+            SUBTYPE_ARROW => Some("arrow"),
+            SUBTYPE_IMAGE => Some("image"),
+            SUBTYPE_ROTATED_RECT if self.roi_type == 7 => Some("rotated rectangle"),
+            _ => None,
+        };
+        match unsupported_subtype {
+            Some(kind) => Err(RoiError::Unsupported { kind: kind.into() }),
+            None => Ok(()),
+        }
+    }
+}
+
+/// An oval ROI (type 2): the ellipse in its bounding box, axis-aligned.
+fn decode_oval(b: &Bytes, h: &Header) -> Result<RoiShape, RoiError> {
+    let (x, y, w, ht) = if h.sub_pixel && h.version >= VERSION_SUB_PIXEL_RECT {
+        (b.f32(X1)?, b.f32(Y1)?, b.f32(X2)?, b.f32(Y2)?)
+    } else {
+        (
+            f64::from(h.left),
+            f64::from(h.top),
+            f64::from(h.right - h.left),
+            f64::from(h.bottom - h.top),
+        )
+    };
+    let finite = x.is_finite() && y.is_finite() && (w * ht).is_finite();
+    if !finite || w <= 0.0 || ht <= 0.0 {
+        return Err(RoiError::Degenerate("an oval without width or height"));
+    }
+    let (cx, cy) = from_imagej_px((x + 0.5 * w, y + 0.5 * ht));
+    Ok(RoiShape::Ellipse(Ellipse::new(
+        cx,
+        cy,
+        0.5 * w,
+        0.5 * ht,
+        0.0,
+    )))
+}
+
+/// An `EllipseRoi` (freehand with the ellipse subtype): the major axis's ends and the aspect
+/// ratio.
+fn decode_ellipse(b: &Bytes) -> Result<RoiShape, RoiError> {
+    let (x1, y1, x2, y2) = (b.f32(X1)?, b.f32(Y1)?, b.f32(X2)?, b.f32(Y2)?);
+    // EllipseRoi's constructor clamps the ratio so.
+    let aspect = b.f32(ELLIPSE_ASPECT_RATIO)?.clamp(0.0, 1.0);
+    let (dx, dy) = (x2 - x1, y2 - y1);
+    let r1 = 0.5 * dx.hypot(dy);
+    let r2 = r1 * aspect;
+    if !(r1.is_finite() && x1.is_finite() && y1.is_finite()) || r2.is_nan() {
+        return Err(RoiError::Degenerate("non-finite ellipse parameters"));
+    }
+    if r2 <= 0.0 {
+        return Err(RoiError::Degenerate("an ellipse without width"));
+    }
+    let (cx, cy) = from_imagej_px((0.5 * (x1 + x2), 0.5 * (y1 + y2)));
+    Ok(RoiShape::Ellipse(Ellipse::new(
+        cx,
+        cy,
+        r1,
+        r2,
+        dy.atan2(dx),
+    )))
+}
+
+/// A polygon, freehand or traced outline: its points, from the floats when stored, else from
+/// the integer offsets to the bounding box.
+fn decode_outline(b: &Bytes, h: &Header) -> Result<RoiShape, RoiError> {
+    let n = h.n;
+    let points = if h.sub_pixel {
+        let base = HEADER_SIZE + 4 * n;
+        (0..n)
+            .map(|i| Ok((b.f32(base + 4 * i)?, b.f32(base + 4 * (n + i))?)))
+            .collect::<Result<Vec<_>, RoiError>>()?
+    } else {
+        // ImageJ reads a negative relative coordinate as 0.
+        (0..n)
+            .map(|i| {
+                let x = b.short(HEADER_SIZE + 2 * i)?.max(0) + h.left;
+                let y = b.short(HEADER_SIZE + 2 * (n + i))?.max(0) + h.top;
+                Ok((f64::from(x), f64::from(y)))
+            })
+            .collect::<Result<Vec<_>, RoiError>>()?
+    };
+    if points.iter().any(|(x, y)| !x.is_finite() || !y.is_finite()) {
+        return Err(RoiError::Degenerate("non-finite coordinates"));
+    }
+    Ok(RoiShape::Outline(
+        points.into_iter().map(from_imagej_px).collect(),
+    ))
 }
 
 /// The name in header 2, when there is one; ImageJ ignores one that would run past the end.
