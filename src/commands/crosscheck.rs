@@ -139,89 +139,24 @@ pub fn crosscheck(
     model: &Model,
     depth_mm: f64,
 ) -> Result<Crosscheck, simulate::SimError> {
-    let mut out = Vec::new();
-    for g in groups {
-        let v = g.velocity_mm_s.expect("groups have velocities");
-        let s = simulate::simulate(model, v, depth_mm)?.summary();
-        out.push(CrossGroup {
-            velocity_mm_s: v,
-            n: g.n,
-            area_mean_mm2: g.area_mean_mm2,
-            ci95_low_mm2: g.ci95_low_mm2,
-            ci95_high_mm2: g.ci95_high_mm2,
-            rupture_depth_mm: s.rupture_depth_mm,
-            rupture_force_n: s.rupture_force_n,
-            work_to_rupture_mj: s.work_to_rupture_mj,
-        });
-    }
-    out.sort_by(|a, b| a.velocity_mm_s.total_cmp(&b.velocity_mm_s));
+    let out = predicted_groups(groups, model, depth_mm)?;
     let area: Vec<f64> = out.iter().map(|g| g.area_mean_mm2).collect();
     let vel: Vec<f64> = out.iter().map(|g| g.velocity_mm_s).collect();
-    let change = |v: &[f64]| 100.0 * (v[v.len() - 1] - v[0]) / v[0];
-    let measured_change_pct = change(&area);
+    let measured_change_pct = change_pct(&area);
     let velocity_area_tau = kendall_tau_b(&vel, &area);
-    let mut agreement = Vec::new();
     let mut reasons = Vec::new();
-    let series: [(&'static str, Vec<Option<f64>>); 3] = [
-        (
-            "rupture_depth_mm",
-            out.iter().map(|g| g.rupture_depth_mm).collect(),
-        ),
-        (
-            "rupture_force_n",
-            out.iter().map(|g| g.rupture_force_n).collect(),
-        ),
-        (
-            "work_to_rupture_mj",
-            out.iter().map(|g| g.work_to_rupture_mj).collect(),
-        ),
-    ];
-    for (name, values) in &series {
-        let Some(values): Option<Vec<f64>> = values.iter().copied().collect() else {
-            reasons.push(format!(
-                "no rupture before {depth_mm} mm at some velocity: {name} is not compared"
-            ));
-            continue;
-        };
-        agreement.push(Agreement {
-            prediction: name,
-            kendall_tau: kendall_tau_b(&area, &values),
-            predicted_change_pct: change(&values),
-        });
-    }
-    let work: Option<Vec<f64>> = out.iter().map(|g| g.work_to_rupture_mj).collect();
-    let (kappa_mm2_per_mj, kappa_r2) = match work {
-        Some(w) if w.iter().any(|&x| x != 0.0) => {
-            let kappa = w.iter().zip(&area).map(|(w, a)| w * a).sum::<f64>()
-                / w.iter().map(|w| w * w).sum::<f64>();
-            let mean = area.iter().sum::<f64>() / area.len() as f64;
-            let ss_tot: f64 = area.iter().map(|a| (a - mean).powi(2)).sum();
-            let ss_res: f64 = area
-                .iter()
-                .zip(&w)
-                .map(|(a, w)| (a - kappa * w).powi(2))
-                .sum();
-            (Some(kappa), (ss_tot > 0.0).then(|| 1.0 - ss_res / ss_tot))
-        }
-        _ => (None, None),
-    };
+    let agreement = agreements(&out, &area, depth_mm, &mut reasons);
+    let (kappa_mm2_per_mj, kappa_r2) = kappa_fit(&out, &area);
     // MIPC (ii) as a cross-check: the measured areas must fall with velocity, and must rank
     // with the predicted tissue deformation (the rupture depth), the quantity the model ties
     // most directly to the size of the hole.
     let areas_fall = velocity_area_tau < 0.0 && measured_change_pct < 0.0;
-    reasons.push(if areas_fall {
-        format!(
-            "measured A_a falls with velocity (Kendall τ {velocity_area_tau:+.2}, {measured_change_pct:+.1} % from {} to {} mm/s)",
-            vel[0],
-            vel[vel.len() - 1]
-        )
-    } else {
-        format!(
-            "measured A_a does not fall with velocity (Kendall τ {velocity_area_tau:+.2}, {measured_change_pct:+.1} % from {} to {} mm/s)",
-            vel[0],
-            vel[vel.len() - 1]
-        )
-    });
+    reasons.push(format!(
+        "measured A_a {} with velocity (Kendall τ {velocity_area_tau:+.2}, {measured_change_pct:+.1} % from {} to {} mm/s)",
+        if areas_fall { "falls" } else { "does not fall" },
+        vel[0],
+        vel[vel.len() - 1]
+    ));
     let depth_agrees = agreement
         .iter()
         .find(|a| a.prediction == "rupture_depth_mm")
@@ -260,6 +195,96 @@ pub fn crosscheck(
         measured_change_pct,
         velocity_area_tau,
     })
+}
+
+/// Relative change from the first to the last value (%).
+fn change_pct(v: &[f64]) -> f64 {
+    100.0 * (v[v.len() - 1] - v[0]) / v[0]
+}
+
+/// Each measured group beside the model's prediction at its velocity, slowest first.
+fn predicted_groups(
+    groups: &[GroupStats],
+    model: &Model,
+    depth_mm: f64,
+) -> Result<Vec<CrossGroup>, simulate::SimError> {
+    let mut out = Vec::new();
+    for g in groups {
+        let v = g.velocity_mm_s.expect("groups have velocities");
+        let s = simulate::simulate(model, v, depth_mm)?.summary();
+        out.push(CrossGroup {
+            velocity_mm_s: v,
+            n: g.n,
+            area_mean_mm2: g.area_mean_mm2,
+            ci95_low_mm2: g.ci95_low_mm2,
+            ci95_high_mm2: g.ci95_high_mm2,
+            rupture_depth_mm: s.rupture_depth_mm,
+            rupture_force_n: s.rupture_force_n,
+            work_to_rupture_mj: s.work_to_rupture_mj,
+        });
+    }
+    out.sort_by(|a, b| a.velocity_mm_s.total_cmp(&b.velocity_mm_s));
+    Ok(out)
+}
+
+/// How each prediction ranks with the measured areas `area`; a prediction missing at some
+/// velocity (no rupture before `depth_mm`) is left out, with a reason.
+fn agreements(
+    out: &[CrossGroup],
+    area: &[f64],
+    depth_mm: f64,
+    reasons: &mut Vec<String>,
+) -> Vec<Agreement> {
+    let series: [(&'static str, Vec<Option<f64>>); 3] = [
+        (
+            "rupture_depth_mm",
+            out.iter().map(|g| g.rupture_depth_mm).collect(),
+        ),
+        (
+            "rupture_force_n",
+            out.iter().map(|g| g.rupture_force_n).collect(),
+        ),
+        (
+            "work_to_rupture_mj",
+            out.iter().map(|g| g.work_to_rupture_mj).collect(),
+        ),
+    ];
+    let mut agreement = Vec::new();
+    for (name, values) in &series {
+        let Some(values): Option<Vec<f64>> = values.iter().copied().collect() else {
+            reasons.push(format!(
+                "no rupture before {depth_mm} mm at some velocity: {name} is not compared"
+            ));
+            continue;
+        };
+        agreement.push(Agreement {
+            prediction: name,
+            kendall_tau: kendall_tau_b(area, &values),
+            predicted_change_pct: change_pct(&values),
+        });
+    }
+    agreement
+}
+
+/// κ (mm² per mJ) of A ≈ κ·W through the origin, by least squares, and its R²; none without a
+/// work to rupture at every velocity.
+fn kappa_fit(out: &[CrossGroup], area: &[f64]) -> (Option<f64>, Option<f64>) {
+    let work: Option<Vec<f64>> = out.iter().map(|g| g.work_to_rupture_mj).collect();
+    match work {
+        Some(w) if w.iter().any(|&x| x != 0.0) => {
+            let kappa = w.iter().zip(area).map(|(w, a)| w * a).sum::<f64>()
+                / w.iter().map(|w| w * w).sum::<f64>();
+            let mean = area.iter().sum::<f64>() / area.len() as f64;
+            let ss_tot: f64 = area.iter().map(|a| (a - mean).powi(2)).sum();
+            let ss_res: f64 = area
+                .iter()
+                .zip(&w)
+                .map(|(a, w)| (a - kappa * w).powi(2))
+                .sum();
+            (Some(kappa), (ss_tot > 0.0).then(|| 1.0 - ss_res / ss_tot))
+        }
+        _ => (None, None),
+    }
 }
 
 impl Crosscheck {

@@ -96,92 +96,163 @@ pub fn read_for_table(path: &Path) -> Result<Vec<Measurement>, TableError> {
 pub fn read_for_table_with_header(
     path: &Path,
 ) -> Result<(Vec<Measurement>, csv::StringRecord), TableError> {
-    let bad = |message: String| TableError::Input {
-        path: path.display().to_string(),
-        message,
-    };
+    let bad = |message: String| input_error(path, message);
     let (mut r, headers) = export::open_csv(path).map_err(bad)?;
-    let col = |n: &str| export::csv_column(&headers, n, false).map_err(bad);
-    let mut missing = Vec::new();
-    for c in REQUIRED_COLUMNS {
-        if col(c)?.is_none() {
-            missing.push(c);
-        }
-    }
-    if !missing.is_empty() {
-        return Err(bad(format!(
-            "not a measurements file: no column {} (found: {}; the table needs {})",
-            missing.join(", "),
-            headers.iter().collect::<Vec<_>>().join(", "),
-            REQUIRED_COLUMNS.join(", ")
-        )));
-    }
-    let (file_c, status_c, area_c) = (col("file")?, col("status")?, col("area_mm2")?);
-    let (vel_c, r1_c, r2_c) = (col("velocity_mm_s")?, col("r1_mm")?, col("r2_mm")?);
-    let area_se_c = col("area_se_mm2")?;
-    let (crack_count_c, crack_length_c) = (col("crack_count")?, col("crack_length_mm")?);
-    let crack_span_c = col("crack_span_mm")?;
+    let cols = TableColumns::find(&headers, path)?;
     let mut rows = Vec::new();
     for (i, rec) in r.records().enumerate() {
         let line = i + 2;
         let rec = rec.map_err(|e| bad(format!("line {line}: {e}")))?;
-        let cell = |c: Option<usize>| c.and_then(|c| rec.get(c)).unwrap_or("");
-        let number = |c: Option<usize>, name: &str| -> Result<Option<f64>, TableError> {
-            let s = cell(c);
-            if s.is_empty() {
-                return Ok(None);
-            }
-            s.parse::<f64>()
-                .map(Some)
-                .map_err(|_| bad(format!("line {line}: {name} is not a number: `{s}`")))
+        let cells = Cells {
+            rec: &rec,
+            line,
+            file_c: cols.file,
+            path,
         };
-        // Sizes and speeds: a finite number, zero or more.
-        let magnitude = |c: Option<usize>, name: &str| -> Result<Option<f64>, TableError> {
-            match number(c, name)? {
-                Some(v) if !(v.is_finite() && v >= 0.0) => Err(bad(format!(
-                    "line {line} ({}): {name} must be a finite number ≥ 0, got `{}`",
-                    cell(file_c),
-                    cell(c)
-                ))),
-                v => Ok(v),
+        rows.push(cells.row(&cols)?);
+    }
+    Ok((rows, headers))
+}
+
+fn input_error(path: &Path, message: String) -> TableError {
+    TableError::Input {
+        path: path.display().to_string(),
+        message,
+    }
+}
+
+/// Where the columns the table reads are (`None`: an optional column the file lacks).
+struct TableColumns {
+    file: Option<usize>,
+    status: Option<usize>,
+    area: Option<usize>,
+    velocity: Option<usize>,
+    r1: Option<usize>,
+    r2: Option<usize>,
+    area_se: Option<usize>,
+    crack_count: Option<usize>,
+    crack_length: Option<usize>,
+    crack_span: Option<usize>,
+}
+
+impl TableColumns {
+    /// The columns in `headers`; an error names the [`REQUIRED_COLUMNS`] missing.
+    fn find(headers: &csv::StringRecord, path: &Path) -> Result<Self, TableError> {
+        let col = |n: &str| export::csv_column(headers, n, false).map_err(|m| input_error(path, m));
+        let mut missing = Vec::new();
+        for c in REQUIRED_COLUMNS {
+            if col(c)?.is_none() {
+                missing.push(c);
             }
-        };
-        // A standard error: ∞ is an undetermined fit's; a negative or NaN one would enter the
-        // mean frame SE.
-        let standard_error = |c: Option<usize>, name: &str| -> Result<Option<f64>, TableError> {
-            match number(c, name)? {
-                Some(v) if v.is_nan() || v < 0.0 => Err(bad(format!(
-                    "line {line} ({}): {name} must be a number ≥ 0 or inf, got `{}`",
-                    cell(file_c),
-                    cell(c)
-                ))),
-                v => Ok(v),
-            }
-        };
+        }
+        if !missing.is_empty() {
+            return Err(input_error(
+                path,
+                format!(
+                    "not a measurements file: no column {} (found: {}; the table needs {})",
+                    missing.join(", "),
+                    headers.iter().collect::<Vec<_>>().join(", "),
+                    REQUIRED_COLUMNS.join(", ")
+                ),
+            ));
+        }
+        Ok(TableColumns {
+            file: col("file")?,
+            status: col("status")?,
+            area: col("area_mm2")?,
+            velocity: col("velocity_mm_s")?,
+            r1: col("r1_mm")?,
+            r2: col("r2_mm")?,
+            area_se: col("area_se_mm2")?,
+            crack_count: col("crack_count")?,
+            crack_length: col("crack_length_mm")?,
+            crack_span: col("crack_span_mm")?,
+        })
+    }
+}
+
+/// The cells of one record, read with errors that name the line (and the row's `file`).
+struct Cells<'a> {
+    rec: &'a csv::StringRecord,
+    /// The line in the file (the header is line 1).
+    line: usize,
+    file_c: Option<usize>,
+    path: &'a Path,
+}
+
+impl Cells<'_> {
+    fn cell(&self, c: Option<usize>) -> &str {
+        c.and_then(|c| self.rec.get(c)).unwrap_or("")
+    }
+
+    fn bad(&self, message: String) -> TableError {
+        input_error(self.path, message)
+    }
+
+    /// The row, from the cells of `cols`.
+    fn row(&self, cols: &TableColumns) -> Result<Measurement, TableError> {
+        let line = self.line;
         // The status names are serde's, as measurements.csv writes them.
         let status = Status::deserialize(serde::de::value::StrDeserializer::<
             serde::de::value::Error,
-        >::new(cell(status_c)))
-        .map_err(|e| bad(format!("line {line}: status: {e}")))?;
-        let mut m = Measurement::empty(cell(file_c), magnitude(vel_c, "velocity_mm_s")?, status);
-        m.area_mm2 = magnitude(area_c, "area_mm2")?;
-        m.r1_mm = magnitude(r1_c, "r1_mm")?;
-        m.r2_mm = magnitude(r2_c, "r2_mm")?;
-        m.area_se_mm2 = standard_error(area_se_c, "area_se_mm2")?;
-        m.crack_count = match cell(crack_count_c) {
+        >::new(self.cell(cols.status)))
+        .map_err(|e| self.bad(format!("line {line}: status: {e}")))?;
+        let velocity = self.magnitude(cols.velocity, "velocity_mm_s")?;
+        let mut m = Measurement::empty(self.cell(cols.file), velocity, status);
+        m.area_mm2 = self.magnitude(cols.area, "area_mm2")?;
+        m.r1_mm = self.magnitude(cols.r1, "r1_mm")?;
+        m.r2_mm = self.magnitude(cols.r2, "r2_mm")?;
+        m.area_se_mm2 = self.standard_error(cols.area_se, "area_se_mm2")?;
+        m.crack_count = match self.cell(cols.crack_count) {
             "" => None,
             s => Some(s.parse::<u32>().map_err(|_| {
-                bad(format!(
+                self.bad(format!(
                     "line {line} ({}): crack_count must be a whole number ≥ 0, got `{s}`",
-                    cell(file_c)
+                    self.cell(self.file_c)
                 ))
             })?),
         };
-        m.crack_length_mm = magnitude(crack_length_c, "crack_length_mm")?;
-        m.crack_span_mm = magnitude(crack_span_c, "crack_span_mm")?;
-        rows.push(m);
+        m.crack_length_mm = self.magnitude(cols.crack_length, "crack_length_mm")?;
+        m.crack_span_mm = self.magnitude(cols.crack_span, "crack_span_mm")?;
+        Ok(m)
     }
-    Ok((rows, headers))
+
+    fn number(&self, c: Option<usize>, name: &str) -> Result<Option<f64>, TableError> {
+        let s = self.cell(c);
+        if s.is_empty() {
+            return Ok(None);
+        }
+        s.parse::<f64>()
+            .map(Some)
+            .map_err(|_| self.bad(format!("line {}: {name} is not a number: `{s}`", self.line)))
+    }
+
+    /// Sizes and speeds: a finite number, zero or more.
+    fn magnitude(&self, c: Option<usize>, name: &str) -> Result<Option<f64>, TableError> {
+        match self.number(c, name)? {
+            Some(v) if !(v.is_finite() && v >= 0.0) => Err(self.bad(format!(
+                "line {} ({}): {name} must be a finite number ≥ 0, got `{}`",
+                self.line,
+                self.cell(self.file_c),
+                self.cell(c)
+            ))),
+            v => Ok(v),
+        }
+    }
+
+    /// A standard error: ∞ is an undetermined fit's; a negative or NaN one would enter the
+    /// mean frame SE.
+    fn standard_error(&self, c: Option<usize>, name: &str) -> Result<Option<f64>, TableError> {
+        match self.number(c, name)? {
+            Some(v) if v.is_nan() || v < 0.0 => Err(self.bad(format!(
+                "line {} ({}): {name} must be a number ≥ 0 or inf, got `{}`",
+                self.line,
+                self.cell(self.file_c),
+                self.cell(c)
+            ))),
+            v => Ok(v),
+        }
+    }
 }
 
 /// Read every measurements file, each with its photos' hashes from the `run.json` beside it
