@@ -418,6 +418,13 @@ fn trim_number(v: f64, step: f64) -> String {
     }
 }
 
+/// The chart of [`draw`]: velocity (mm/s) across, area (mm²) up.
+type Chart<'a, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     l: &Layout,
@@ -457,8 +464,13 @@ fn draw<DB: DrawingBackend>(
         .y_label_formatter(&yfmt)
         .draw()
         .map_err(draw_err)?;
+    draw_holes(&mut chart, l)?;
+    draw_means(&mut chart, l)?;
+    draw_legend(root)
+}
 
-    // Every hole: one circle each.
+/// Every hole: one circle each, jittered about its velocity.
+fn draw_holes<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, l: &Layout) -> Result<(), PlotError> {
     let points = l.groups.iter().flat_map(|g| {
         g.areas
             .iter()
@@ -468,8 +480,11 @@ fn draw<DB: DrawingBackend>(
     chart
         .draw_series(points.map(|p| Circle::new(p, 4, POINT.mix(0.6).filled())))
         .map_err(draw_err)?;
+    Ok(())
+}
 
-    // Mean ± 95 % CI beside each cloud: a vertical bar with caps and a square at the mean.
+/// Mean ± 95 % CI beside each cloud: a vertical bar with caps and a square at the mean.
+fn draw_means<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, l: &Layout) -> Result<(), PlotError> {
     let bar = Color::stroke_width(&MEAN, 2);
     for g in &l.groups {
         let x = g.v + l.bar_dx;
@@ -494,9 +509,13 @@ fn draw<DB: DrawingBackend>(
             ))
             .map_err(draw_err)?;
     }
+    Ok(())
+}
 
-    // Legend, bottom right beside the axis description, drawn as text (the hole marker is a
-    // glyph, not a circle, so the SVG has exactly one <circle> per hole).
+/// The legend, bottom right beside the axis description, drawn as text (the hole marker is a
+/// glyph, not a circle, so the SVG has exactly one <circle> per hole).
+fn draw_legend<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>) -> Result<(), PlotError> {
+    let font = |size: f64| (FONT_FAMILY, size).into_font().color(&INK);
     let (w, h) = root.dim_in_pixel();
     let style = font(14.0);
     let size = |s: &str| root.estimate_text_size(s, &style).map_err(draw_err);
