@@ -875,7 +875,7 @@ proptest! {
                     prop_assert!(c.depth_mm.windows(2).all(|w| w[0] < w[1]));
                     prop_assert!(c.force_n.iter().all(|f| f.is_finite()));
                 }
-                Err(e) => clear(e.clone())?,
+                Err(e) => clear(e.to_string())?,
             }
         }
         if let (Ok(a), Ok(b)) = (&a, &b) {
@@ -884,7 +884,7 @@ proptest! {
                     [w.fracture_work_mj, w.first_work_mj, w.second_work_mj].iter().all(|v| v.is_finite()),
                     "{w:?}"
                 ),
-                Err(e) => clear(e)?,
+                Err(e) => clear(e.to_string())?,
             }
         }
     }
@@ -934,7 +934,7 @@ proptest! {
         let (a, b) = (curve("first.csv", first), curve("second.csv", second));
         for c in [&a, &b] {
             if let Err(e) = c {
-                clear(e.clone())?;
+                clear(e.to_string())?;
             }
         }
         if let (Ok(a), Ok(b)) = (&a, &b) {
@@ -943,7 +943,7 @@ proptest! {
                     [w.fracture_work_mj, w.first_work_mj, w.second_work_mj].iter().all(|v| v.is_finite()),
                     "{w:?}"
                 ),
-                Err(e) => clear(e)?,
+                Err(e) => clear(e.to_string())?,
             }
         }
     }
@@ -1073,7 +1073,7 @@ fn a_column_named_twice_is_refused_by_every_reader() {
     let points = write_case("twice.csv", b"x,y,X\n1,2,3\n");
     says_twice(fit::read_points(&points).unwrap_err().to_string());
     let curve = write_case("twice.csv", b"depth_mm,force_n,force_n\n0,1,2\n1,2,3\n");
-    says_twice(fracture_work::read_curve(&curve).unwrap_err());
+    says_twice(fracture_work::read_curve(&curve).unwrap_err().to_string());
 }
 
 // ---------------------------------------------------------------------------

@@ -4,8 +4,129 @@
 //! holds deformation, rupture, cutting and friction; a second insertion along the same track
 //! meets only friction, P′. The work that went into fracture is ∫(P − P′) dx over the depth.
 
+use crate::export::plot::PlotError;
+use crate::export::WriteError;
 use serde::Serialize;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Why a force curve could not be read; each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum CurveError {
+    /// The file cannot be read as CSV, or a column is named twice.
+    #[error("{}: {message}", path.display())]
+    Csv {
+        /// The curve file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A record is not CSV.
+    #[error("{}: line {line}: {source}", path.display())]
+    Record {
+        /// The curve file.
+        path: PathBuf,
+        /// The line.
+        line: usize,
+        /// Why.
+        #[source]
+        source: csv::Error,
+    },
+    /// The depth or force column is missing.
+    #[error("{}: needs columns `depth_mm` and `force_n`", path.display())]
+    MissingColumns {
+        /// The curve file.
+        path: PathBuf,
+    },
+    /// A cell is not a finite number.
+    #[error("{}: line {line}: {column} is not a number: `{value}`", path.display())]
+    NotANumber {
+        /// The curve file.
+        path: PathBuf,
+        /// The line.
+        line: usize,
+        /// `depth_mm` or `force_n`.
+        column: &'static str,
+        /// The cell.
+        value: String,
+    },
+    /// A depth is not above the one before it.
+    #[error("{}: line {line}: depth_mm must increase ({depth_mm} after {previous_mm})", path.display())]
+    DepthNotIncreasing {
+        /// The curve file.
+        path: PathBuf,
+        /// The line.
+        line: usize,
+        /// Its depth (mm).
+        depth_mm: f64,
+        /// The depth of the line before (mm).
+        previous_mm: f64,
+    },
+    /// Fewer than two points.
+    #[error("{}: needs at least two points", path.display())]
+    TooFewPoints {
+        /// The curve file.
+        path: PathBuf,
+    },
+}
+
+/// Why two curves give no fracture work.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WorkError {
+    /// The depth ranges do not overlap.
+    #[error(
+        "the two curves share no depth range (first {}–{} mm, second {}–{} mm)",
+        first_mm.0, first_mm.1, second_mm.0, second_mm.1
+    )]
+    NoCommonRange {
+        /// The first curve's depths (mm).
+        first_mm: (f64, f64),
+        /// The second curve's depths (mm).
+        second_mm: (f64, f64),
+    },
+    /// The integrals overflow.
+    #[error(
+        "the work over {from_mm}–{to_mm} mm is too large for a number ({first_mj} mJ and \
+         {second_mj} mJ): are the depths in mm and the forces in N?"
+    )]
+    TooLarge {
+        /// Start of the common range (mm).
+        from_mm: f64,
+        /// End of the common range (mm).
+        to_mm: f64,
+        /// ∫P dx (mJ).
+        first_mj: f64,
+        /// ∫P′ dx (mJ).
+        second_mj: f64,
+    },
+}
+
+/// Why the curves' plot could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum CurvePlotError {
+    /// The plot file's extension is not .svg or .png.
+    #[error("{}: {message}", path.display())]
+    Format {
+        /// The plot file.
+        path: PathBuf,
+        /// Which extensions work.
+        message: String,
+    },
+    /// The curves give no fracture work to plot.
+    #[error(transparent)]
+    Work(#[from] WorkError),
+    /// The plot could not be drawn.
+    #[error("{}: {source}", path.display())]
+    Plot {
+        /// The plot file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: PlotError,
+    },
+    /// The plot could not be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+}
 
 /// A force–depth curve (depth ascending).
 #[derive(Debug, Clone, PartialEq)]
@@ -37,12 +158,16 @@ pub struct FractureWork {
 }
 
 /// Read a curve with columns `depth_mm, force_n` (other columns ignored).
-pub fn read_curve(path: &Path) -> Result<ForceCurve, String> {
-    let bad = |m: String| format!("{}: {m}", path.display());
+pub fn read_curve(path: &Path) -> Result<ForceCurve, CurveError> {
+    let path_buf = || path.to_path_buf();
+    let bad = |message: String| CurveError::Csv {
+        path: path_buf(),
+        message,
+    };
     let (mut r, h) = crate::export::open_csv(path).map_err(bad)?;
     let col = |n: &str| crate::export::csv_column(&h, n, false).map_err(bad);
     let (Some(dc), Some(fc)) = (col("depth_mm")?, col("force_n")?) else {
-        return Err(bad("needs columns `depth_mm` and `force_n`".into()));
+        return Err(CurveError::MissingColumns { path: path_buf() });
     };
     let mut curve = ForceCurve {
         depth_mm: vec![],
@@ -50,26 +175,37 @@ pub fn read_curve(path: &Path) -> Result<ForceCurve, String> {
     };
     for (i, rec) in r.records().enumerate() {
         let line = i + 2;
-        let rec = rec.map_err(|e| bad(format!("line {line}: {e}")))?;
-        let num = |c: usize, name: &str| {
+        let rec = rec.map_err(|source| CurveError::Record {
+            path: path_buf(),
+            line,
+            source,
+        })?;
+        let num = |c: usize, column: &'static str| {
             let s = rec.get(c).unwrap_or("");
             s.parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())
-                .ok_or_else(|| bad(format!("line {line}: {name} is not a number: `{s}`")))
+                .ok_or_else(|| CurveError::NotANumber {
+                    path: path_buf(),
+                    line,
+                    column,
+                    value: s.to_string(),
+                })
         };
         let d = num(dc, "depth_mm")?;
-        if curve.depth_mm.last().is_some_and(|&p| d <= p) {
-            return Err(bad(format!(
-                "line {line}: depth_mm must increase ({d} after {})",
-                curve.depth_mm.last().unwrap()
-            )));
+        if let Some(&previous_mm) = curve.depth_mm.last().filter(|&&p| d <= p) {
+            return Err(CurveError::DepthNotIncreasing {
+                path: path_buf(),
+                line,
+                depth_mm: d,
+                previous_mm,
+            });
         }
         curve.depth_mm.push(d);
         curve.force_n.push(num(fc, "force_n")?);
     }
     if curve.depth_mm.len() < 2 {
-        return Err(bad("needs at least two points".into()));
+        return Err(CurveError::TooFewPoints { path: path_buf() });
     }
     Ok(curve)
 }
@@ -86,7 +222,7 @@ fn interpolate(c: &ForceCurve, x: f64) -> f64 {
 
 /// Resample both curves on a common uniform depth grid (as many points as the denser curve has
 /// over the overlap) and integrate by the trapezoid rule.
-pub fn fracture_work(first: &ForceCurve, second: &ForceCurve) -> Result<FractureWork, String> {
+pub fn fracture_work(first: &ForceCurve, second: &ForceCurve) -> Result<FractureWork, WorkError> {
     let lo = first.depth_mm[0].max(second.depth_mm[0]);
     let hi = first
         .depth_mm
@@ -94,13 +230,10 @@ pub fn fracture_work(first: &ForceCurve, second: &ForceCurve) -> Result<Fracture
         .unwrap()
         .min(*second.depth_mm.last().unwrap());
     if hi <= lo {
-        return Err(format!(
-            "the two curves share no depth range (first {}–{} mm, second {}–{} mm)",
-            first.depth_mm[0],
-            first.depth_mm.last().unwrap(),
-            second.depth_mm[0],
-            second.depth_mm.last().unwrap()
-        ));
+        return Err(WorkError::NoCommonRange {
+            first_mm: (first.depth_mm[0], *first.depth_mm.last().unwrap()),
+            second_mm: (second.depth_mm[0], *second.depth_mm.last().unwrap()),
+        });
     }
     let density = |c: &ForceCurve| c.depth_mm.iter().filter(|&&d| d >= lo && d <= hi).count();
     let n = density(first).max(density(second)).max(2);
@@ -114,10 +247,12 @@ pub fn fracture_work(first: &ForceCurve, second: &ForceCurve) -> Result<Fracture
     // Each value is finite as read, but near the limits of f64 the products of the trapezoid
     // rule are not; ∞ or NaN is no result.
     if !(w1 - w2).is_finite() {
-        return Err(format!(
-            "the work over {lo}–{hi} mm is too large for a number ({w1} mJ and {w2} mJ): are \
-             the depths in mm and the forces in N?"
-        ));
+        return Err(WorkError::TooLarge {
+            from_mm: lo,
+            to_mm: hi,
+            first_mj: w1,
+            second_mj: w2,
+        });
     }
     let mut warnings = Vec::new();
     if w1 - w2 < 0.0 {
@@ -140,9 +275,12 @@ pub fn fracture_work(first: &ForceCurve, second: &ForceCurve) -> Result<Fracture
 }
 
 /// Plot both curves and their difference on the common grid (SVG or PNG by the extension).
-pub fn plot(first: &ForceCurve, second: &ForceCurve, path: &Path) -> Result<(), String> {
+pub fn plot(first: &ForceCurve, second: &ForceCurve, path: &Path) -> Result<(), CurvePlotError> {
     use crate::export::plot::{line_panels, LinePanel, PlotFormat, PlotOptions, Series};
-    let format = PlotFormat::for_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let format = PlotFormat::for_path(path).map_err(|message| CurvePlotError::Format {
+        path: path.to_path_buf(),
+        message,
+    })?;
     let w = fracture_work(first, second)?;
     let n = w.grid_points;
     let step = (w.depth_to_mm - w.depth_from_mm) / (n - 1) as f64;
@@ -183,8 +321,13 @@ pub fn plot(first: &ForceCurve, second: &ForceCurve, path: &Path) -> Result<(), 
             ..Default::default()
         },
     )
-    .map_err(|e| format!("{}: {e}", path.display()))?;
-    crate::export::write_atomic(path, |out| out.write_all(&bytes)).map_err(|e| e.to_string())
+    .map_err(|source| CurvePlotError::Plot {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok(crate::export::write_atomic(path, |out| {
+        out.write_all(&bytes)
+    })?)
 }
 
 #[cfg(test)]
@@ -209,7 +352,8 @@ mod tests {
             force_n: vec![0.0, 0.0],
         };
         let err = fracture_work(&first, &second).unwrap_err();
-        assert!(err.contains("too large for a number"), "{err}");
+        assert!(matches!(err, WorkError::TooLarge { .. }), "{err:?}");
+        assert!(err.to_string().contains("too large for a number"), "{err}");
     }
 
     #[test]
@@ -232,8 +376,14 @@ mod tests {
             depth_mm: vec![2.0, 3.0],
             force_n: vec![0.0, 0.0],
         };
-        assert!(fracture_work(&disjoint, &later)
-            .unwrap_err()
-            .contains("no depth range"));
+        let err = fracture_work(&disjoint, &later).unwrap_err();
+        assert_eq!(
+            err,
+            WorkError::NoCommonRange {
+                first_mm: (0.0, 1.0),
+                second_mm: (2.0, 3.0)
+            }
+        );
+        assert!(err.to_string().contains("no depth range"), "{err}");
     }
 }

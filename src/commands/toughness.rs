@@ -346,8 +346,10 @@ pub fn pair_work(list: &Path, pair: &CurvePair) -> Result<FractureWork, Toughnes
         line: pair.line,
         message,
     };
-    let first = fracture_work::read_curve(&base.join(&pair.first)).map_err(curve_error)?;
-    let second = fracture_work::read_curve(&base.join(&pair.second)).map_err(curve_error)?;
+    let read = |file: &str| {
+        fracture_work::read_curve(&base.join(file)).map_err(|e| curve_error(e.to_string()))
+    };
+    let (first, second) = (read(&pair.first)?, read(&pair.second)?);
     let work = fracture_work::fracture_work(&first, &second)
         .map_err(|m| curve_error(format!("{} and {}: {m}", pair.first, pair.second)))?;
     if work.fracture_work_mj < 0.0 {
