@@ -237,7 +237,9 @@ pub struct CalibrateArgs {
 
 impl CalibrateArgs {
     /// Validate into the library's options.
-    pub fn into_options(self) -> Result<orifice::commands::calibrate::CalibrateOptions, String> {
+    pub fn into_options(
+        self,
+    ) -> Result<orifice::commands::calibrate::CalibrateOptions, UsageError> {
         use orifice::commands::calibrate::{CalibrateMode, CalibrateOptions, Expectation};
         positive(self.division_um, "--division-um")?;
         positive(self.scale_bar_um, "--scale-bar-um")?;
@@ -662,11 +664,45 @@ pub struct EvaluateArgs {
     pub json: bool,
 }
 
+/// A flag of `measure` or `calibrate` that does not make sense; the message names it.
+#[derive(Debug, thiserror::Error)]
+pub enum UsageError {
+    /// A flag that must be a positive finite number is not.
+    #[error("{flag} must be a positive number, got {value}")]
+    NotPositive {
+        /// The flag.
+        flag: &'static str,
+        /// What it was given.
+        value: f64,
+    },
+    /// `--scale` is outside the range a microscope gives.
+    #[error("--scale: {0}")]
+    Scale(String),
+    /// `--crack-min-depth-pct` is not a percentage below 100.
+    #[error("--crack-min-depth-pct must be at least 0 and below 100, not {0}")]
+    CrackDepth(f64),
+    /// Nothing to measure was named.
+    #[error("give at least one image file or folder, or --manifest")]
+    NoInputs,
+    /// The backend asked for is not in this build.
+    #[error("{0}")]
+    Backend(String),
+    /// `--jobs 0`.
+    #[error("--jobs must be at least 1")]
+    NoJobs,
+    /// The calibration file cannot be used.
+    #[error("{0}")]
+    Calibration(String),
+    /// `--checkpoint-interval-s` is not a duration.
+    #[error("--checkpoint-interval-s must be a number of seconds, 0 or more")]
+    CheckpointInterval,
+}
+
 /// A flag that, when given, must be a positive finite number.
-fn positive(v: Option<f64>, flag: &str) -> Result<(), String> {
+fn positive(v: Option<f64>, flag: &'static str) -> Result<(), UsageError> {
     match v {
-        Some(x) if !(x.is_finite() && x > 0.0) => {
-            Err(format!("{flag} must be a positive number, got {x}"))
+        Some(value) if !(value.is_finite() && value > 0.0) => {
+            Err(UsageError::NotPositive { flag, value })
         }
         _ => Ok(()),
     }
@@ -690,83 +726,30 @@ fn parse_roi(s: &str) -> Result<Roi, String> {
 
 impl MeasureArgs {
     /// Validate the flags into the library's options.
-    pub fn into_options(self, command_line: Vec<String>) -> Result<MeasureOptions, String> {
-        positive(self.scale, "--scale")?;
-        if let Some(s) = self.scale {
-            orifice::calibrate::check_px_per_mm(s).map_err(|m| format!("--scale: {m}"))?;
-        }
-        positive(self.velocity, "--velocity")?;
-        positive(Some(self.needle_diameter_mm), "--needle-diameter-mm")?;
-        positive(Some(self.max_area_se_pct), "--max-area-se-pct")?;
-        if !(0.0..100.0).contains(&self.crack_min_depth_pct) {
-            return Err(format!(
-                "--crack-min-depth-pct must be at least 0 and below 100, not {}",
-                self.crack_min_depth_pct
-            ));
-        }
+    pub fn into_options(self, command_line: Vec<String>) -> Result<MeasureOptions, UsageError> {
+        self.check_numbers()?;
         if self.inputs.is_empty() && self.manifest.is_none() {
-            return Err("give at least one image file or folder, or --manifest".into());
+            return Err(UsageError::NoInputs);
         }
         let backend = match self.backend {
             BackendArg::Rust => orifice::backend::BackendKind::Rust,
             BackendArg::Opencv => orifice::backend::BackendKind::Opencv,
         };
         // A backend missing from this build is a usage error, before any file is touched.
-        backend.backend()?;
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let jobs = match self.jobs {
-            Some(0) => return Err("--jobs must be at least 1".into()),
-            Some(n) if n > orifice::batch::max_jobs(cores) => {
-                let cap = orifice::batch::max_jobs(cores);
-                eprintln!(
-                    "orifice: warning: --jobs {n} is more than {} per core; using {cap} ({cores} \
-                     core(s))",
-                    orifice::batch::MAX_JOBS_PER_CORE
-                );
-                cap
-            }
-            Some(n) => n,
-            None => cores,
-        };
+        backend.backend().map_err(UsageError::Backend)?;
+        let jobs = jobs(self.jobs)?;
+        let config = self.config(backend)?;
+        let checkpoint_interval =
+            std::time::Duration::try_from_secs_f64(self.checkpoint_interval_s)
+                .map_err(|_| UsageError::CheckpointInterval)?;
         Ok(MeasureOptions {
+            config,
             inputs: self.inputs,
             manifest: self.manifest,
             out_dir: self.out,
             jobs,
-            config: MeasureConfig {
-                px_per_mm: self.scale,
-                velocity_mm_s: self.velocity,
-                needle_diameter_mm: self.needle_diameter_mm,
-                segment: SegmentOptions {
-                    polarity: match self.polarity {
-                        PolarityArg::Auto => Polarity::Auto,
-                        PolarityArg::Dark => Polarity::Dark,
-                        PolarityArg::Bright => Polarity::Bright,
-                    },
-                    roi: self.roi,
-                    expected_radius_px: None,
-                },
-                max_pixels: self.max_pixels,
-                overlays: self.overlays,
-                calibration: self
-                    .calibration
-                    .as_deref()
-                    .map(orifice::calibrate::file::load)
-                    .transpose()
-                    .map_err(|e| e.to_string())?,
-                zoom: self.zoom,
-                backend,
-                max_area_se_pct: self.max_area_se_pct,
-                cracks: !self.no_cracks,
-                crack_options: orifice::segment::CrackOptions {
-                    min_depth_fraction: self.crack_min_depth_pct / 100.0,
-                },
-                report: !self.no_report,
-                manual: Default::default(),
-            },
             command_line,
-            checkpoint_interval: std::time::Duration::try_from_secs_f64(self.checkpoint_interval_s)
-                .map_err(|_| "--checkpoint-interval-s must be a number of seconds, 0 or more")?,
+            checkpoint_interval,
             review: review_rows(self.include_review),
             decisions: self.decisions,
             overwrite: self.overwrite,
@@ -778,6 +761,78 @@ impl MeasureArgs {
             }),
             manual_rois: self.rois,
         })
+    }
+
+    /// The numeric flags: positive where a size or speed, a percentage where one.
+    fn check_numbers(&self) -> Result<(), UsageError> {
+        positive(self.scale, "--scale")?;
+        if let Some(s) = self.scale {
+            orifice::calibrate::check_px_per_mm(s).map_err(UsageError::Scale)?;
+        }
+        positive(self.velocity, "--velocity")?;
+        positive(Some(self.needle_diameter_mm), "--needle-diameter-mm")?;
+        positive(Some(self.max_area_se_pct), "--max-area-se-pct")?;
+        if !(0.0..100.0).contains(&self.crack_min_depth_pct) {
+            return Err(UsageError::CrackDepth(self.crack_min_depth_pct));
+        }
+        Ok(())
+    }
+
+    /// The per-image configuration; a calibration file that cannot be used is a usage error,
+    /// before any file is measured.
+    fn config(&self, backend: orifice::backend::BackendKind) -> Result<MeasureConfig, UsageError> {
+        let calibration = self
+            .calibration
+            .as_deref()
+            .map(orifice::calibrate::file::load)
+            .transpose()
+            .map_err(|e| UsageError::Calibration(e.to_string()))?;
+        Ok(MeasureConfig {
+            px_per_mm: self.scale,
+            velocity_mm_s: self.velocity,
+            needle_diameter_mm: self.needle_diameter_mm,
+            segment: SegmentOptions {
+                polarity: match self.polarity {
+                    PolarityArg::Auto => Polarity::Auto,
+                    PolarityArg::Dark => Polarity::Dark,
+                    PolarityArg::Bright => Polarity::Bright,
+                },
+                roi: self.roi,
+                expected_radius_px: None,
+            },
+            max_pixels: self.max_pixels,
+            overlays: self.overlays,
+            calibration,
+            zoom: self.zoom.clone(),
+            backend,
+            max_area_se_pct: self.max_area_se_pct,
+            cracks: !self.no_cracks,
+            crack_options: orifice::segment::CrackOptions {
+                min_depth_fraction: self.crack_min_depth_pct / 100.0,
+            },
+            report: !self.no_report,
+            manual: Default::default(),
+        })
+    }
+}
+
+/// The worker threads for `--jobs` (the cores when not given), capped at
+/// [`orifice::batch::max_jobs`] with a warning.
+fn jobs(asked: Option<usize>) -> Result<usize, UsageError> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    match asked {
+        Some(0) => Err(UsageError::NoJobs),
+        Some(n) if n > orifice::batch::max_jobs(cores) => {
+            let cap = orifice::batch::max_jobs(cores);
+            eprintln!(
+                "orifice: warning: --jobs {n} is more than {} per core; using {cap} ({cores} \
+                 core(s))",
+                orifice::batch::MAX_JOBS_PER_CORE
+            );
+            Ok(cap)
+        }
+        Some(n) => Ok(n),
+        None => Ok(cores),
     }
 }
 
