@@ -449,6 +449,15 @@ fn overlays_mirror_the_inputs_and_show_the_fitted_ellipse() {
 // ---------------------------------------------------------------------------------------------
 // 4. Bad input.
 
+/// The files of [`bad_folder`] that are measured (all but notes.docx), in sorted order.
+const BAD_FOLDER_ROWS: [&str; 5] = [
+    "big.png",
+    "empty.jpg",
+    "good.jpg",
+    "text.png",
+    "truncated.png",
+];
+
 /// A folder with one good frame and every kind of bad file.
 fn bad_folder(tmp: &Path) -> PathBuf {
     let (frame, _) = synth_frame(tmp);
@@ -482,14 +491,7 @@ fn bad_files_become_error_rows_and_the_batch_goes_on() {
     let rows = rows_of(&out);
     let files: Vec<&str> = rows.iter().map(|r| r["file"].as_str()).collect();
     assert_eq!(
-        files,
-        [
-            "big.png",
-            "empty.jpg",
-            "good.jpg",
-            "text.png",
-            "truncated.png"
-        ],
+        files, BAD_FOLDER_ROWS,
         "notes.docx is skipped, the rest in sorted order"
     );
     assert_eq!(find(&rows, "good.jpg")["status"], "ok");
@@ -617,16 +619,7 @@ fn run_json_hashes_every_input_that_could_be_read() {
     let files: Vec<&str> = inputs.iter().map(|r| r["file"].as_str().unwrap()).collect();
     // Every row's file, the unreadable ones too (their bytes are still hashed); not the
     // skipped notes.docx.
-    assert_eq!(
-        files,
-        [
-            "big.png",
-            "empty.jpg",
-            "good.jpg",
-            "text.png",
-            "truncated.png"
-        ]
-    );
+    assert_eq!(files, BAD_FOLDER_ROWS);
     for (rec, file) in inputs.iter().zip(files) {
         let bytes = std::fs::read(dir.join(file)).unwrap();
         assert_eq!(rec["sha256"], sha256_hex(&bytes), "{file}");
