@@ -685,8 +685,8 @@ pub enum UsageError {
     #[error("give at least one image file or folder, or --manifest")]
     NoInputs,
     /// The backend asked for is not in this build.
-    #[error("{0}")]
-    Backend(String),
+    #[error(transparent)]
+    Backend(#[from] orifice::backend::BackendError),
     /// `--jobs 0`.
     #[error("--jobs must be at least 1")]
     NoJobs,

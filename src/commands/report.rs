@@ -73,8 +73,8 @@ pub enum ThumbnailError {
     #[error("{0} has changed since the run")]
     Changed(String),
     /// The decoder is not available in this build.
-    #[error("{0}")]
-    Backend(String),
+    #[error(transparent)]
+    Backend(#[from] crate::backend::BackendError),
     /// The photo does not decode.
     #[error(transparent)]
     Decode(#[from] crate::image_io::ImageIoError),
