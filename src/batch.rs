@@ -744,7 +744,7 @@ fn scale_of(
                 .and_then(|e| e.zoom.clone())
                 .or_else(|| cfg.zoom.clone())
                 .unwrap_or_else(|| crate::calibrate::DEFAULT_ZOOM.to_string());
-            let c = cal.entry(&zoom)?;
+            let c = cal.entry(&zoom).map_err(|unknown| unknown.to_string())?;
             let scale = Scale {
                 px_per_mm: c.px_per_mm,
                 px_per_mm_se: c.px_per_mm_se,

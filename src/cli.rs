@@ -677,7 +677,7 @@ pub enum UsageError {
     },
     /// `--scale` is outside the range a microscope gives.
     #[error("--scale: {0}")]
-    Scale(String),
+    Scale(orifice::calibrate::ScaleOutOfRange),
     /// `--crack-min-depth-pct` is not a percentage below 100.
     #[error("--crack-min-depth-pct must be at least 0 and below 100, not {0}")]
     CrackDepth(f64),
