@@ -29,8 +29,8 @@ use crate::ellipse::{check_finite, rms_distance, Ellipse, FitError};
 use crate::image_io::{self, Grey, GreyImage, ImageIoError};
 use crate::segment::rim::{arc_length_parameters, RimPoint};
 use crate::segment::{
-    ClassifiedRimPoint, Detection, Flag, HoleFit, NoHoleReason, Polarity, Roi, SegmentOptions,
-    HIGH_RESIDUAL_PX, PARTIAL_RIM_COVERAGE,
+    flags_of, ClassifiedRimPoint, Detection, FlagEvidence, HoleFit, NoHoleReason, Polarity, Roi,
+    SegmentOptions,
 };
 use opencv::core::{self, Mat, Point, Point2f, RotatedRect, Size, Vector};
 use opencv::prelude::*;
@@ -524,7 +524,7 @@ fn contrast(e: &Ellipse, pixels: &[u8], roi: Roi) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::segment::SearchAreaError;
+    use crate::segment::{Flag, SearchAreaError};
 
     fn disc_frame(e: &Ellipse, w: u32, h: u32, dark: bool) -> Grey {
         let (hole, tissue) = if dark { (50u8, 200u8) } else { (200, 50) };
