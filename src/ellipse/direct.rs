@@ -6,7 +6,6 @@
 //! OpenCV's `fitEllipseDirect` and scikit-image's `EllipseModel`.
 
 use super::{check_finite, Ellipse, FitError};
-use nalgebra::{Matrix3, Matrix6, Vector3};
 
 /// Ratio of the smaller to the larger eigenvalue of the point covariance below which the points
 /// are treated as collinear. The fit itself would still return *something* down to ~1e-16,
@@ -115,42 +114,47 @@ pub(crate) fn hf_conic(points: impl IntoIterator<Item = (f64, f64)>) -> Result<[
 /// coefficients a1 = (A, B, C); the linear ones follow as a2 = T a1.
 struct Reduced {
     /// Reduced scatter M = S1 + S2 T (symmetric, positive semi-definite), divided by n.
-    m: Matrix3<f64>,
+    m: [[f64; 3]; 3],
     /// T = −S3⁻¹ S2ᵀ.
-    t: Matrix3<f64>,
+    t: [[f64; 3]; 3],
 }
 
 impl Reduced {
+    // Index loops mirror the textbook elimination; iterator forms would need split borrows.
+    #[allow(clippy::needless_range_loop)]
     fn of(points: impl IntoIterator<Item = (f64, f64)>) -> Result<Reduced, FitError> {
-        // Scatter matrix of the design rows [x², xy, y², x, y, 1], accumulated in one pass
-        // over the upper triangle (this runs once per consensus trial).
-        let mut s = Matrix6::<f64>::zeros();
+        // Scatter matrix of the design rows [x², xy, y², x, y, 1], accumulated in one pass.
+        let mut s = [[0.0f64; 6]; 6];
         let mut count = 0usize;
         for (x, y) in points {
             count += 1;
             let row = [x * x, x * y, y * y, x, y, 1.0];
             for i in 0..6 {
                 for j in i..6 {
-                    s[(i, j)] += row[i] * row[j];
+                    s[i][j] += row[i] * row[j];
                 }
             }
         }
-        s.fill_lower_triangle_with_upper_triangle();
+        for i in 0..6 {
+            for j in 0..i {
+                s[i][j] = s[j][i];
+            }
+        }
         if count < 5 {
             return Err(FitError::TooFewPoints { n: count });
         }
-        let s = s / count as f64;
-        let s1: Matrix3<f64> = s.fixed_view::<3, 3>(0, 0).into_owned();
-        let s2: Matrix3<f64> = s.fixed_view::<3, 3>(0, 3).into_owned();
-        let s3: Matrix3<f64> = s.fixed_view::<3, 3>(3, 3).into_owned();
-        let s3_inv = inverse_if_regular(&s3).ok_or(FitError::Degenerate)?;
-        let t = -(s3_inv * s2.transpose());
-        let m = s1 + s2 * t;
+        let inv_n = 1.0 / count as f64;
+        let s1 = block(&s, 0, 0).map(|r| r.map(|v| v * inv_n));
+        let s2 = block(&s, 0, 3).map(|r| r.map(|v| v * inv_n));
+        let s3 = block(&s, 3, 3).map(|r| r.map(|v| v * inv_n));
+        let s3_inv = inv3(&s3).ok_or(FitError::Degenerate)?;
+        let t = mul3(&s3_inv, &transpose3(&s2)).map(|r| r.map(|v| -v));
+        let m = add3(&s1, &mul3(&s2, &t));
         Ok(Reduced { m, t })
     }
 
-    fn full_conic(&self, a1: &Vector3<f64>) -> [f64; 6] {
-        let a2 = self.t * a1;
+    fn full_conic(&self, a1: &[f64; 3]) -> [f64; 6] {
+        let a2 = mul3v(&self.t, a1);
         [a1[0], a1[1], a1[2], a2[0], a2[1], a2[2]]
     }
 
@@ -158,8 +162,12 @@ impl Reduced {
     /// (`C1 = [[0,0,2],[0,−1,0],[2,0,0]]` encodes the constraint 4AC − B² = 1).
     fn ellipse_conic(&self) -> Result<[f64; 6], FitError> {
         let m = &self.m;
-        let m = Matrix3::from_rows(&[0.5 * m.row(2), -m.row(1), 0.5 * m.row(0)]);
-        let mut best: Option<(Vector3<f64>, f64)> = None;
+        let m = [
+            m[2].map(|v| 0.5 * v),
+            m[1].map(|v| -v),
+            m[0].map(|v| 0.5 * v),
+        ];
+        let mut best: Option<([f64; 3], f64)> = None;
         for lambda in real_eigenvalues3(&m) {
             let Some(v) = eigenvector3(&m, lambda) else {
                 continue;
@@ -177,11 +185,12 @@ impl Reduced {
     /// normalisation A² + B²/2 + C² = 1 (F. L. Bookstein, "Fitting conic sections to scattered
     /// data", CGIP 9, 1979): smallest eigenvector of D M D with D = diag(1, √2, 1).
     fn free_conic(&self) -> Option<[f64; 6]> {
-        let d = Matrix3::from_diagonal(&Vector3::new(1.0, std::f64::consts::SQRT_2, 1.0));
-        let k = d * self.m * d;
+        let d = [1.0, std::f64::consts::SQRT_2, 1.0];
+        let k: [[f64; 3]; 3] =
+            std::array::from_fn(|i| std::array::from_fn(|j| d[i] * self.m[i][j] * d[j]));
         let lambda = real_eigenvalues3(&k).into_iter().min_by(f64::total_cmp)?;
         let b = eigenvector3(&k, lambda)?;
-        Some(self.full_conic(&(d * b)))
+        Some(self.full_conic(&[b[0] * d[0], b[1] * d[1], b[2] * d[2]]))
     }
 }
 
@@ -221,30 +230,63 @@ fn sampson_rms(k: &[f64; 6], points: impl Iterator<Item = (f64, f64)>) -> f64 {
     (sum / n.max(1) as f64).sqrt()
 }
 
-/// The inverse, or `None` when the matrix is singular relative to its largest entry (a
-/// stricter test than nalgebra's exact-zero pivot: a nearly collinear point set must fail here
-/// rather than give a conic of rounding noise).
-fn inverse_if_regular(a: &Matrix3<f64>) -> Option<Matrix3<f64>> {
-    let d = a.determinant();
-    let norm = a.amax();
+fn block(s: &[[f64; 6]; 6], r: usize, c: usize) -> [[f64; 3]; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|j| s[r + i][c + j]))
+}
+
+fn transpose3(a: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|j| a[j][i]))
+}
+
+fn mul3(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
+}
+
+fn mul3v(a: &[[f64; 3]; 3], v: &[f64; 3]) -> [f64; 3] {
+    std::array::from_fn(|i| (0..3).map(|k| a[i][k] * v[k]).sum())
+}
+
+fn add3(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|j| a[i][j] + b[i][j]))
+}
+
+fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn det3(a: &[[f64; 3]; 3]) -> f64 {
+    a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+        - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+        + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
+}
+
+/// Inverse by the adjugate; `None` if (relatively) singular.
+fn inv3(a: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    let d = det3(a);
+    let norm = a.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
     if d.is_nan() || d.abs() <= 1e-14 * norm.powi(3) {
         return None;
     }
-    a.try_inverse()
+    // Columns of the adjugate are cross products of the rows.
+    let c0 = cross(&a[1], &a[2]);
+    let c1 = cross(&a[2], &a[0]);
+    let c2 = cross(&a[0], &a[1]);
+    Some(std::array::from_fn(|i| [c0[i] / d, c1[i] / d, c2[i] / d]))
 }
 
 /// Real eigenvalues of a 3×3 matrix from its characteristic cubic. For the Fitzgibbon matrix
 /// C⁻¹M all eigenvalues are real (it is similar to a symmetric matrix when M ≻ 0), so rounding
-/// that makes a discriminant slightly negative is treated as a double root. nalgebra's general
-/// eigen-solver knows nothing of this and may return the pair as complex, so the closed form
-/// stays.
-fn real_eigenvalues3(m: &Matrix3<f64>) -> Vec<f64> {
-    let tr = m.trace();
-    let minors = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)] + m[(0, 0)] * m[(2, 2)]
-        - m[(0, 2)] * m[(2, 0)]
-        + m[(1, 1)] * m[(2, 2)]
-        - m[(1, 2)] * m[(2, 1)];
-    let det = m.determinant();
+/// that makes a discriminant slightly negative is treated as a double root.
+fn real_eigenvalues3(m: &[[f64; 3]; 3]) -> Vec<f64> {
+    let tr = m[0][0] + m[1][1] + m[2][2];
+    let minors = m[0][0] * m[1][1] - m[0][1] * m[1][0] + m[0][0] * m[2][2] - m[0][2] * m[2][0]
+        + m[1][1] * m[2][2]
+        - m[1][2] * m[2][1];
+    let det = det3(m);
     // λ³ + c2 λ² + c1 λ + c0
     let (c2, c1, c0) = (-tr, minors, -det);
     let p = c1 - c2 * c2 / 3.0;
@@ -284,35 +326,60 @@ fn real_eigenvalues3(m: &Matrix3<f64>) -> Vec<f64> {
 /// Eigenvector for a (simple) eigenvalue: the largest cross product of two rows of M − λI is
 /// orthogonal to all rows, hence in the null space; one step of inverse iteration then removes
 /// most of the rounding error the cross product inherits from λ.
-fn eigenvector3(m: &Matrix3<f64>, lambda: f64) -> Option<Vector3<f64>> {
-    let a = m - Matrix3::from_diagonal_element(lambda);
-    let rows = [
-        a.row(0).transpose(),
-        a.row(1).transpose(),
-        a.row(2).transpose(),
+fn eigenvector3(m: &[[f64; 3]; 3], lambda: f64) -> Option<[f64; 3]> {
+    let mut a = *m;
+    for (i, row) in a.iter_mut().enumerate() {
+        row[i] -= lambda;
+    }
+    let cands = [
+        cross(&a[0], &a[1]),
+        cross(&a[0], &a[2]),
+        cross(&a[1], &a[2]),
     ];
-    let v = [
-        rows[0].cross(&rows[1]),
-        rows[0].cross(&rows[2]),
-        rows[1].cross(&rows[2]),
-    ]
-    .into_iter()
-    .max_by(|x, y| x.norm_squared().total_cmp(&y.norm_squared()))?;
-    let n = v.norm();
+    let norm2 = |v: &[f64; 3]| v.iter().map(|x| x * x).sum::<f64>();
+    let v = cands
+        .into_iter()
+        .max_by(|x, y| norm2(x).total_cmp(&norm2(y)))?;
+    let n = norm2(&v).sqrt();
     if n.is_nan() || n <= 0.0 || n.is_infinite() {
         return None;
     }
-    let v = v / n;
+    let v = v.map(|x| x / n);
     Some(inverse_iteration_step(&a, &v).unwrap_or(v))
 }
 
-/// Solves (M − λI) w = v and normalises w. M − λI is singular up to rounding by construction,
-/// which is what makes the step work: w is v amplified along the null space. A zero pivot
-/// (exact singularity) leaves v as it is.
-fn inverse_iteration_step(a: &Matrix3<f64>, v: &Vector3<f64>) -> Option<Vector3<f64>> {
-    let w = a.lu().solve(v)?;
-    let n = w.norm();
-    (n.is_finite() && n > 0.0).then(|| w / n)
+/// Solves (M − λI) w = v by Gaussian elimination with partial pivoting (a zero pivot is
+/// replaced by a tiny one, as usual for inverse iteration) and normalises w.
+// Index loops mirror the textbook elimination; iterator forms would need split borrows.
+#[allow(clippy::needless_range_loop)]
+fn inverse_iteration_step(a: &[[f64; 3]; 3], v: &[f64; 3]) -> Option<[f64; 3]> {
+    let scale = a.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
+    let tiny = f64::EPSILON * scale.max(f64::MIN_POSITIVE);
+    let mut aug: [[f64; 4]; 3] = std::array::from_fn(|i| [a[i][0], a[i][1], a[i][2], v[i]]);
+    for col in 0..3 {
+        let piv = (col..3).max_by(|&i, &j| aug[i][col].abs().total_cmp(&aug[j][col].abs()))?;
+        aug.swap(col, piv);
+        if aug[col][col].abs() < tiny {
+            aug[col][col] = tiny.copysign(aug[col][col]);
+        }
+        for r in col + 1..3 {
+            let f = aug[r][col] / aug[col][col];
+            for c in col..4 {
+                aug[r][c] -= f * aug[col][c];
+            }
+        }
+    }
+    let mut w = [0.0; 3];
+    for r in (0..3).rev() {
+        let s: f64 = (r + 1..3).map(|c| aug[r][c] * w[c]).sum();
+        w[r] = (aug[r][3] - s) / aug[r][r];
+    }
+    let n = w.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if n.is_finite() && n > 0.0 {
+        Some(w.map(|x| x / n))
+    } else {
+        None
+    }
 }
 
 #[cfg(test)]
