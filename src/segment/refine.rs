@@ -298,18 +298,19 @@ impl NarrowPass {
         let spacing_px = self.guide.perimeter_px() / self.n as f64;
         let mut offsets: Vec<Option<f64>> = vec![None; self.n];
         let mut rim_evidence = 0.0;
-        for ((i, p), _) in self.kept() {
+        for (i, p) in self.kept() {
             offsets[*i] = Some(ellipse.signed_distance(p.x, p.y));
             rim_evidence += f64::from(p.strength) * spacing_px;
         }
         (offsets, rim_evidence)
     }
 
-    fn kept(&self) -> impl Iterator<Item = (&(usize, rim::RimPoint), bool)> {
+    /// The points the model kept as rim, with their normal's index.
+    fn kept(&self) -> impl Iterator<Item = &(usize, rim::RimPoint)> {
         self.points
             .iter()
-            .zip(self.model.accepted.iter().copied())
-            .filter(|(_, ok)| *ok)
+            .zip(&self.model.accepted)
+            .filter_map(|(p, &ok)| ok.then_some(p))
     }
 
     /// The area enclosed by the rim itself: the rim's own parameters on the final ellipse,
@@ -331,15 +332,14 @@ impl NarrowPass {
 
     fn uncertainty(&self) -> Uncertainty {
         let ellipse = &self.model.ellipse;
-        let rim_points: Vec<(usize, f64, f64)> =
-            self.kept().map(|((i, p), _)| (*i, p.x, p.y)).collect();
+        let rim_points: Vec<(usize, f64, f64)> = self.kept().map(|(i, p)| (*i, p.x, p.y)).collect();
         uncertainty::uncertainty(&uncertainty::RimEvidence {
             ellipse,
             lobes: &self.model.lobes,
             points: &rim_points,
             normal_params: &rim::arc_length_parameters(ellipse, self.n),
             edge_position_se_px: uncertainty::edge_position_se_px(blur_px(
-                self.kept().map(|((_, p), _)| p),
+                self.kept().map(|(_, p)| p),
             )),
         })
     }
