@@ -14,6 +14,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use orifice::ellipse::{fit_robust, RobustOptions};
 use orifice::image_io::{decode_grey, Grey, MAX_PIXELS};
+use orifice::rect::Rect;
 use orifice::segment::{self, background, candidates, rim, Polarity, SegmentOptions};
 use orifice::synth::{render_jpeg, SynthOptions};
 use std::hint::black_box;
@@ -38,9 +39,9 @@ fn kernels(c: &mut Criterion) {
         let (w, h) = gray.dimensions();
         let factor = background::reduction_factor(w, h, segment::REDUCED_SIZE);
         g.bench_function("reduce", |b| {
-            b.iter(|| background::reduce(black_box(&gray), 0, 0, w, h, factor))
+            b.iter(|| background::reduce(black_box(&gray), Rect::frame(w, h), factor))
         });
-        let reduced = background::reduce(&gray, 0, 0, w, h, factor);
+        let reduced = background::reduce(&gray, Rect::frame(w, h), factor);
         g.bench_function("illumination", |b| {
             b.iter(|| {
                 let illumination = background::Illumination::of(black_box(&reduced));
@@ -49,7 +50,7 @@ fn kernels(c: &mut Criterion) {
         });
         g.bench_function("find", |b| {
             b.iter(|| {
-                let reduced = background::reduce(black_box(&gray), 0, 0, w, h, factor);
+                let reduced = background::reduce(black_box(&gray), Rect::frame(w, h), factor);
                 let illumination = background::Illumination::of(&reduced);
                 let opts = candidates::CandidateOptions {
                     expected_radius: None,
@@ -62,7 +63,7 @@ fn kernels(c: &mut Criterion) {
         let search = rim::RimSearch {
             half_width_px: 4.0,
             outward_sign: 1.0,
-            bounds: (0.0, 0.0, w as f64, h as f64),
+            bounds: Rect::frame(w, h),
             coarse: false,
         };
         let n = (truth.ellipse.perimeter_px() / segment::RIM_SPACING_PX).round() as usize;

@@ -4,7 +4,8 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use orifice::batch::MeasureConfig;
 use orifice::commands::fit::FitMethod;
 use orifice::commands::measure::{MeasureOptions, RoiOutput};
-use orifice::segment::{Polarity, Roi, SegmentOptions};
+use orifice::rect::Rect;
+use orifice::segment::{Polarity, SegmentOptions};
 use std::path::PathBuf;
 
 const EXIT_STATUS: &str = "\
@@ -471,7 +472,7 @@ pub struct MeasureArgs {
     pub needle_diameter_mm: f64,
     /// Search only this rectangle: left,top,width,height in pixels.
     #[arg(long, value_name = "X,Y,W,H", value_parser = parse_roi)]
-    pub roi: Option<Roi>,
+    pub roi: Option<Rect>,
     /// Is the hole darker or brighter than the tissue?
     #[arg(long, value_enum, default_value = "auto")]
     pub polarity: PolarityArg,
@@ -708,16 +709,11 @@ fn positive(v: Option<f64>, flag: &'static str) -> Result<(), UsageError> {
     }
 }
 
-fn parse_roi(s: &str) -> Result<Roi, String> {
+fn parse_roi(s: &str) -> Result<Rect, String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     let nums: Result<Vec<u32>, _> = parts.iter().map(|p| p.parse::<u32>()).collect();
     match nums {
-        Ok(v) if v.len() == 4 && v[2] > 0 && v[3] > 0 => Ok(Roi {
-            x: v[0],
-            y: v[1],
-            w: v[2],
-            h: v[3],
-        }),
+        Ok(v) if v.len() == 4 && v[2] > 0 && v[3] > 0 => Ok(Rect::new(v[0], v[1], v[2], v[3])),
         _ => Err(format!(
             "expected x,y,w,h as four non-negative integers with w, h > 0, got `{s}`"
         )),
@@ -866,12 +862,7 @@ mod tests {
     fn roi_parsing() {
         assert_eq!(
             parse_roi("10, 20,300,400").unwrap(),
-            Roi {
-                x: 10,
-                y: 20,
-                w: 300,
-                h: 400
-            }
+            Rect::new(10, 20, 300, 400)
         );
         assert!(parse_roi("1,2,3").is_err());
         assert!(parse_roi("1,2,0,4").is_err());

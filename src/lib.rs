@@ -43,6 +43,7 @@ pub(crate) mod imageops;
 pub mod measurement;
 #[cfg(feature = "opencv")]
 pub mod opencv_backend;
+pub mod rect;
 pub mod segment;
 pub mod simulate;
 pub mod stats;

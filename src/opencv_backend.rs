@@ -27,9 +27,10 @@
 use crate::backend::{Backend, BackendError};
 use crate::ellipse::{check_finite, rms_distance, Ellipse, FitError};
 use crate::image_io::{self, Grey, GreyImage, ImageIoError};
+use crate::rect::Rect;
 use crate::segment::rim::{arc_length_parameters, RimPoint};
 use crate::segment::{
-    flags_of, ClassifiedRimPoint, Detection, FlagEvidence, HoleFit, NoHoleReason, Polarity, Roi,
+    flags_of, ClassifiedRimPoint, Detection, FlagEvidence, HoleFit, NoHoleReason, Polarity,
     SegmentOptions,
 };
 use opencv::core::{self, Mat, Point, Point2f, RotatedRect, Size, Vector};
@@ -214,7 +215,7 @@ const MIN_CONTRAST: f64 = 0.9;
 /// `multiple_candidates` (the Rust backend's ratio).
 const RIVAL_FRACTION: f64 = 0.6;
 
-fn find_hole(grey: &Grey, roi: Roi, opts: &SegmentOptions) -> opencv::Result<Detection> {
+fn find_hole(grey: &Grey, roi: Rect, opts: &SegmentOptions) -> opencv::Result<Detection> {
     let fw = grey.dimensions().0;
     let frame = grey.to_u8();
     let mut data = Vec::with_capacity(roi.w as usize * roi.h as usize);
@@ -268,7 +269,7 @@ fn candidates(
     kernel: &Mat,
     polarity: Polarity,
     roi_pixels: &[u8],
-    roi: Roi,
+    roi: Rect,
     opts: &SegmentOptions,
 ) -> opencv::Result<Vec<Candidate>> {
     let typ = match polarity {
@@ -358,7 +359,7 @@ fn candidates(
 }
 
 /// The winner's row: residual, coverage, flags.
-fn measure(best: &Candidate, cands: &[Candidate], roi: Roi, opts: &SegmentOptions) -> Detection {
+fn measure(best: &Candidate, cands: &[Candidate], roi: Rect, opts: &SegmentOptions) -> Detection {
     let e = best.ellipse;
     // Unlike the Rust backend's, this coverage says how well a non-robust fit follows its
     // contour, not how much rim is visible: a contour that passed the shape check is reported
@@ -489,7 +490,7 @@ pub fn rim_coverage(e: &Ellipse, points: &[(f64, f64)]) -> f64 {
 /// Mean grey inside the hole (normalised radius below 0.8) over the mean in a ring of tissue
 /// around it (1.2 to 1.6), from the ROI's 8-bit pixels; `None` when either has no pixel or the
 /// tissue is black.
-fn contrast(e: &Ellipse, pixels: &[u8], roi: Roi) -> Option<f64> {
+fn contrast(e: &Ellipse, pixels: &[u8], roi: Rect) -> Option<f64> {
     let (hx, hy) = e.half_extents();
     let reach = 1.6;
     let clampx = |v: f64| v.clamp(roi.x as f64, (roi.x + roi.w - 1) as f64) as u32;
@@ -578,12 +579,7 @@ mod tests {
         ));
         // An ROI that cuts the hole: found, flagged, in full-frame coordinates.
         let cut = SegmentOptions {
-            roi: Some(Roi {
-                x: 250,
-                y: 0,
-                w: 390,
-                h: 480,
-            }),
+            roi: Some(Rect::new(250, 0, 390, 480)),
             ..Default::default()
         };
         match OpencvBackend.find_hole(&frame, &cut) {
@@ -594,12 +590,7 @@ mod tests {
             other => panic!("{other:?}"),
         }
         let tiny = SegmentOptions {
-            roi: Some(Roi {
-                x: 630,
-                y: 0,
-                w: 100,
-                h: 100,
-            }),
+            roi: Some(Rect::new(630, 0, 100, 100)),
             ..Default::default()
         };
         assert!(matches!(

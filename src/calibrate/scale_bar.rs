@@ -11,6 +11,7 @@
 
 use super::{norm_angle_180, CalibrationError, GrayF32, Polarity};
 use crate::imageops::bilinear;
+use crate::rect::Rect;
 use crate::stats::median;
 
 /// Result of [`measure_scale_bar`].
@@ -198,8 +199,8 @@ struct Moments {
     sxx: f64,
     syy: f64,
     sxy: f64,
-    /// Inclusive pixel bounds (x0, y0, x1, y1).
-    bbox: (usize, usize, usize, usize),
+    /// The pixels' bounding box.
+    bbox: Rect,
 }
 
 fn moments(members: &[usize], w: usize) -> Moments {
@@ -230,7 +231,7 @@ fn moments(members: &[usize], w: usize) -> Moments {
         sxx,
         syy,
         sxy,
-        bbox: (x0, y0, x1, y1),
+        bbox: Rect::from_inclusive(x0 as u32, y0 as u32, x1 as u32, y1 as u32),
     }
 }
 
@@ -312,12 +313,12 @@ fn ring_background(
 ) -> f64 {
     let (w, h) = img.dimensions();
     let (w, h) = (w as usize, h as usize);
-    let (x0, y0, x1, y1) = m.bbox;
+    let b = m.bbox;
     let grow = thick.max(3.0) + 2.0;
-    let xa = (x0 as f64 - grow).max(0.0) as usize;
-    let xb = ((x1 as f64 + grow) as usize).min(w - 1);
-    let ya = (y0 as f64 - grow).max(0.0) as usize;
-    let yb = ((y1 as f64 + grow) as usize).min(h - 1);
+    let xa = (f64::from(b.x) - grow).max(0.0) as usize;
+    let xb = ((f64::from(b.right() - 1) + grow) as usize).min(w - 1);
+    let ya = (f64::from(b.y) - grow).max(0.0) as usize;
+    let yb = ((f64::from(b.bottom() - 1) + grow) as usize).min(h - 1);
     let data = img.as_raw();
     let mut ring = Vec::new();
     for y in ya..=yb {
@@ -373,8 +374,8 @@ fn describe_component(
     }
     let nf = n as f64;
     let m = moments(members, w);
-    let (x0, y0, x1, y1) = m.bbox;
-    if x0 == 0 || y0 == 0 || x1 + 1 >= w || y1 + 1 >= h {
+    let b = m.bbox;
+    if b.x == 0 || b.y == 0 || b.right() as usize >= w || b.bottom() as usize >= h {
         return None; // touches the border: its ends cannot be measured
     }
     let theta = 0.5 * (2.0 * m.sxy).atan2(m.sxx - m.syy);
@@ -661,7 +662,7 @@ mod tests {
             .collect();
         let m = moments(&members, w);
         assert_eq!(m.mean, (39.5, 21.5));
-        assert_eq!(m.bbox, (10, 20, 69, 23));
+        assert_eq!(m.bbox, Rect::from_inclusive(10, 20, 69, 23));
         let theta = 0.5 * (2.0 * m.sxy).atan2(m.sxx - m.syy);
         assert_eq!(theta, 0.0);
         let obox = OrientedBox::new(&members, w, m.mean, (1.0, 0.0));

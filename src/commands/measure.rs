@@ -281,7 +281,7 @@ pub(crate) struct Parameters {
     needle_diameter_mm: f64,
     expected_hole_radius_fraction_of_needle: f64,
     polarity: String,
-    roi: Option<crate::segment::Roi>,
+    roi: Option<crate::rect::Rect>,
     /// The calibration entry given with --zoom.
     zoom: Option<String>,
     max_pixels: u64,

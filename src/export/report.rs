@@ -24,6 +24,7 @@
 use crate::batch::RecordedRun;
 use crate::image_io::Grey;
 use crate::measurement::{Measurement, Status};
+use crate::rect::Rect;
 use crate::stats::{ReviewRows, TableResult};
 use serde::Deserialize;
 use std::collections::{BTreeMap, BTreeSet, HashMap};
@@ -63,9 +64,9 @@ pub fn thumbnail(grey: &Grey) -> Thumbnail {
     let factor = w.max(h).div_ceil(THUMBNAIL_SIZE).max(1);
     let k = factor as usize;
     let reduced = match grey {
-        Grey::U8(g) => reduce(g, 0, 0, w, h, k),
-        Grey::U16(g) => reduce(g, 0, 0, w, h, k),
-        Grey::F32(g) => reduce(g, 0, 0, w, h, k),
+        Grey::U8(g) => reduce(g, Rect::frame(w, h), k),
+        Grey::U16(g) => reduce(g, Rect::frame(w, h), k),
+        Grey::F32(g) => reduce(g, Rect::frame(w, h), k),
     };
     let pixels: Vec<u8> = reduced
         .data

@@ -6,6 +6,7 @@
 
 use super::Polarity;
 use crate::image_io::{GreyImage, GreyPixel};
+use crate::rect::Rect;
 use nalgebra::{DMatrix, DVector};
 
 /// A grey image stored row-major, with its block factor relative to the full-resolution frame.
@@ -46,14 +47,8 @@ pub fn reduction_factor(width: u32, height: u32, target: u32) -> usize {
 }
 
 /// Block-average a rectangle of the frame by `factor` (partial blocks at the edge are dropped).
-pub fn reduce<P: GreyPixel>(
-    gray: &GreyImage<P>,
-    x0: u32,
-    y0: u32,
-    w: u32,
-    h: u32,
-    factor: usize,
-) -> Reduced {
+pub fn reduce<P: GreyPixel>(gray: &GreyImage<P>, area: Rect, factor: usize) -> Reduced {
+    let Rect { x: x0, y: y0, w, h } = area;
     let rw = (w as usize / factor).max(1);
     let rh = (h as usize / factor).max(1);
     let stride = gray.width() as usize;
@@ -389,7 +384,7 @@ mod tests {
     #[test]
     fn reduction_maps_pixel_centres() {
         let g = crate::image_io::GrayF32::from_fn(12, 6, |x, _| image::Luma([x as f32]));
-        let r = reduce(&g, 0, 0, 12, 6, 3);
+        let r = reduce(&g, Rect::frame(12, 6), 3);
         assert_eq!((r.width, r.height), (4, 2));
         // Block 1 covers x = 3, 4, 5: mean 4, which is where to_full puts its centre.
         assert!((r.at(1, 0) - 4.0).abs() < 1e-6);
@@ -402,7 +397,7 @@ mod tests {
             image::Luma([((x * 37 + y * 11) % 256) as u8])
         });
         for (x0, y0, w, h, k) in [(0, 0, 50, 37, 4), (3, 5, 40, 30, 3), (7, 2, 43, 35, 8)] {
-            let r = reduce(&g, x0, y0, w, h, k);
+            let r = reduce(&g, Rect::new(x0, y0, w, h), k);
             assert_eq!((r.width, r.height), (w as usize / k, h as usize / k));
             for ry in 0..r.height {
                 for rx in 0..r.width {

@@ -28,23 +28,11 @@ use crate::ellipse::{Ellipse, FitError};
 #[cfg(test)]
 use crate::image_io::GrayF32;
 use crate::image_io::{Grey, GreyImage, GreyPixel};
+use crate::rect::Rect;
 use std::fmt;
 
 /// Which way the hole differs from the tissue around it (`Auto` in options only).
 pub use crate::imageops::Polarity;
-
-/// A rectangle of the frame in pixels: left, top, width, height.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct Roi {
-    /// Left column.
-    pub x: u32,
-    /// Top row.
-    pub y: u32,
-    /// Width.
-    pub w: u32,
-    /// Height.
-    pub h: u32,
-}
 
 /// How to look for the hole.
 #[derive(Debug, Clone, Default)]
@@ -52,7 +40,7 @@ pub struct SegmentOptions {
     /// Hole polarity.
     pub polarity: Polarity,
     /// Restrict the search to this rectangle.
-    pub roi: Option<Roi>,
+    pub roi: Option<Rect>,
     /// Expected equivalent radius √(r1·r2) of a hole (px): the size prior, known only when the
     /// scale is.
     pub expected_radius_px: Option<f64>,
@@ -135,7 +123,7 @@ pub(crate) struct FlagEvidence {
 pub const LOW_CONTRAST_RATIO: (f64, f64) = (0.5, 2.0);
 
 /// The flags of a measured hole in the searched area `roi`, sorted.
-pub(crate) fn flags_of(ev: &FlagEvidence, roi: Roi) -> Vec<Flag> {
+pub(crate) fn flags_of(ev: &FlagEvidence, roi: Rect) -> Vec<Flag> {
     let e = &ev.ellipse;
     let low_contrast = match ev.polarity {
         Polarity::Bright => ev.hole_to_tissue < LOW_CONTRAST_RATIO.1,
@@ -420,7 +408,7 @@ pub enum SearchAreaError {
     )]
     RoiTooSmall {
         /// The ROI asked for.
-        roi: Roi,
+        roi: Rect,
         /// The frame's width (px).
         width: u32,
         /// The frame's height (px).
@@ -472,32 +460,20 @@ pub const MAX_REDUCED_PIXELS: u64 = 4 * REDUCED_SIZE as u64 * REDUCED_SIZE as u6
 /// The rectangle a search covers: the ROI clamped to the frame, or the whole frame; an error
 /// when less than 16×16 px would remain, or when it is so elongated that its reduced image
 /// would exceed [`MAX_REDUCED_PIXELS`]. Every backend searches the same area.
-pub fn searched_area(roi: Option<Roi>, fw: u32, fh: u32) -> Result<Roi, SearchAreaError> {
+pub fn searched_area(roi: Option<Rect>, fw: u32, fh: u32) -> Result<Rect, SearchAreaError> {
     const MIN: u32 = MIN_SEARCH_SIDE_PX;
     let roi = match roi {
-        Some(r) => {
-            let x1 = (r.x as u64 + r.w as u64).min(fw as u64) as u32;
-            let y1 = (r.y as u64 + r.h as u64).min(fh as u64) as u32;
-            if r.x >= fw || r.y >= fh || x1 <= r.x + MIN || y1 <= r.y + MIN {
+        Some(r) => match r.clamped_to(fw, fh) {
+            Some(c) if c.w > MIN && c.h > MIN => c,
+            _ => {
                 return Err(SearchAreaError::RoiTooSmall {
                     roi: r,
                     width: fw,
                     height: fh,
-                });
+                })
             }
-            Roi {
-                x: r.x,
-                y: r.y,
-                w: x1 - r.x,
-                h: y1 - r.y,
-            }
-        }
-        None => Roi {
-            x: 0,
-            y: 0,
-            w: fw,
-            h: fh,
         },
+        None => Rect::frame(fw, fh),
     };
     if roi.w < MIN || roi.h < MIN {
         return Err(SearchAreaError::ImageTooSmall {
@@ -559,7 +535,7 @@ pub fn find_hole<P: GreyPixel>(
     let (fw, fh) = gray.dimensions();
     let roi = searched_area(opts.roi, fw, fh)?;
     let factor = background::reduction_factor(roi.w, roi.h, REDUCED_SIZE);
-    let reduced = background::reduce(gray, roi.x, roi.y, roi.w, roi.h, factor);
+    let reduced = background::reduce(gray, roi, factor);
     let cands = all_candidates(&reduced, factor, opts);
     let frame = Frame {
         gray,
@@ -731,12 +707,10 @@ const ENCLOSING_AREA_RATIO: f64 = 1.3;
 
 /// Is the ellipse wholly inside the searched area (its axis-aligned bounding box test)? If not,
 /// it is flagged `touches_border`.
-pub fn inside(e: &Ellipse, roi: Roi) -> bool {
+pub fn inside(e: &Ellipse, roi: Rect) -> bool {
     let (hx, hy) = e.half_extents();
-    e.center_x_px - hx >= roi.x as f64
-        && e.center_y_px - hy >= roi.y as f64
-        && e.center_x_px + hx <= (roi.x + roi.w) as f64 - 1.0
-        && e.center_y_px + hy <= (roi.y + roi.h) as f64 - 1.0
+    roi.contains_point(e.center_x_px - hx, e.center_y_px - hy)
+        && roi.contains_point(e.center_x_px + hx, e.center_y_px + hy)
 }
 
 #[cfg(test)]
@@ -787,7 +761,7 @@ mod tests {
             let img = image_from(w, h, seed, kind);
             let opts = SegmentOptions {
                 polarity: [Polarity::Auto, Polarity::Dark, Polarity::Bright][polarity as usize],
-                roi: roi.map(|(x, y, w, h)| Roi { x, y, w, h }),
+                roi: roi.map(|(x, y, w, h)| Rect::new(x, y, w, h)),
                 expected_radius_px: if seed % 2 == 0 { Some(20.0) } else { None },
             };
             if let Ok(Detection::Found(fit)) = find_hole(&img, &opts) {

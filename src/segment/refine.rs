@@ -7,7 +7,7 @@
 
 use super::{
     background, candidates, flags_of, rim, rim_model, uncertainty, ClassifiedRimPoint, Flag,
-    FlagEvidence, HoleFit, NoHoleReason, Polarity, Roi, SegmentOptions, Uncertainty,
+    FlagEvidence, HoleFit, NoHoleReason, Polarity, Rect, SegmentOptions, Uncertainty,
     MIN_RIM_COVERAGE, RIVAL_SCORE_RATIO,
 };
 use crate::ellipse::{fit_robust, Ellipse, RobustOptions};
@@ -21,7 +21,7 @@ pub(super) struct Frame<'a, P: GreyPixel> {
     pub(super) gray: &'a GreyImage<P>,
     pub(super) reduced: &'a background::Reduced,
     pub(super) factor: usize,
-    pub(super) roi: Roi,
+    pub(super) roi: Rect,
     pub(super) opts: &'a SegmentOptions,
 }
 
@@ -35,16 +35,6 @@ impl<P: GreyPixel> Frame<'_, P> {
             e.r1_px * k,
             e.r2_px * k,
             e.angle_rad,
-        )
-    }
-
-    fn bounds(&self) -> (f64, f64, f64, f64) {
-        let r = self.roi;
-        (
-            r.x as f64,
-            r.y as f64,
-            (r.x + r.w) as f64,
-            (r.y + r.h) as f64,
         )
     }
 
@@ -67,7 +57,7 @@ impl<P: GreyPixel> Frame<'_, P> {
             &rim::RimSearch {
                 half_width_px,
                 outward_sign,
-                bounds: self.bounds(),
+                bounds: self.roi,
                 coarse,
             },
         );

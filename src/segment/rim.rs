@@ -12,6 +12,7 @@ use crate::ellipse::Ellipse;
 use crate::image_io::GrayF32;
 use crate::image_io::{GreyImage, GreyPixel};
 use crate::imageops::{bilinear, gaussian_taps, normalised, MEASURE_RADIUS_SIGMAS};
+use crate::rect::Rect;
 
 /// Where and how to look for the rim.
 #[derive(Debug, Clone, Copy)]
@@ -20,8 +21,8 @@ pub struct RimSearch {
     pub half_width_px: f64,
     /// +1 when the image gets brighter going outwards (a dark hole), −1 for a bright hole.
     pub outward_sign: f32,
-    /// Rectangle [x0, x1) × [y0, y1) (px) that the samples must stay inside.
-    pub bounds: (f64, f64, f64, f64),
+    /// The pixels the samples must stay inside (their bilinear reads included).
+    pub bounds: Rect,
     /// A quick search to guide a later one: 1 px steps and a single profile per normal, a
     /// quarter of the samples, locating the edge to about a tenth of a pixel instead of a
     /// hundredth.
@@ -216,7 +217,7 @@ impl Stencil {
 
     /// The samples of a normal fill a rectangle: if its corners are in bounds, so is every
     /// sample, and the sampling loop needs no test.
-    fn fits(&self, (px, py): (f64, f64), (nx, ny): (f64, f64), bounds: Bounds) -> bool {
+    fn fits(&self, (px, py): (f64, f64), (nx, ny): (f64, f64), bounds: Rect) -> bool {
         let reach = self.samples as f64 * self.step_px;
         let side = self.tangential.iter().fold(0f64, |m, o| m.max(o.abs()));
         let (tx, ty) = (-ny, nx);
@@ -227,7 +228,7 @@ impl Stencil {
             (reach, side),
         ]
         .iter()
-        .all(|&(s, o)| in_bounds(px + s * nx + o * tx, py + s * ny + o * ty, bounds))
+        .all(|&(s, o)| bounds.contains_point(px + s * nx + o * tx, py + s * ny + o * ty))
     }
 
     /// The grey levels along the normal, each the mean of the tangential offsets' samples.
@@ -295,25 +296,16 @@ fn side_level<P: GreyPixel>(
     (x, y): (f64, f64),
     (nx, ny): (f64, f64),
     side: f64,
-    (bx0, by0, bx1, by1): Bounds,
+    bounds: Rect,
 ) -> f32 {
     LEVEL_OFFSETS_PX
         .iter()
         .map(|&d| {
-            let sx = (x + side * d * nx).clamp(bx0, bx1 - 1.0);
-            let sy = (y + side * d * ny).clamp(by0, by1 - 1.0);
+            let (sx, sy) = bounds.clamp_point(x + side * d * nx, y + side * d * ny);
             bilinear(gray, sx, sy)
         })
         .sum::<f32>()
         / LEVEL_OFFSETS_PX.len() as f32
-}
-
-/// A rectangle [x0, x1) × [y0, y1) (px).
-type Bounds = (f64, f64, f64, f64);
-
-#[inline]
-fn in_bounds(x: f64, y: f64, (bx0, by0, bx1, by1): (f64, f64, f64, f64)) -> bool {
-    x >= bx0 && y >= by0 && x <= bx1 - 1.0 && y <= by1 - 1.0
 }
 
 #[cfg(test)]
@@ -351,7 +343,7 @@ mod tests {
             &RimSearch {
                 half_width_px: 6.0,
                 outward_sign: 1.0,
-                bounds: (0.0, 0.0, 170.0, 150.0),
+                bounds: Rect::frame(170, 150),
                 coarse: false,
             },
         );
@@ -377,7 +369,7 @@ mod tests {
         let opts = RimSearch {
             half_width_px: 4.0,
             outward_sign: -1.0,
-            bounds: (0.0, 0.0, 120.0, 120.0),
+            bounds: Rect::frame(120, 120),
             coarse: false,
         };
         let pts: Vec<_> = search(&img, &truth, 64, None, &opts)
@@ -403,7 +395,7 @@ mod tests {
         let opts = RimSearch {
             half_width_px: 3.0,
             outward_sign: 1.0,
-            bounds: (0.0, 0.0, 100.0, 100.0),
+            bounds: Rect::frame(100, 100),
             coarse: false,
         };
         let pts = search(&img, &e, 40, None, &opts);
