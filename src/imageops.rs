@@ -64,6 +64,10 @@ pub trait KernelFloat:
     fn exp(self) -> Self;
     /// ⌈self⌉ as a tap count.
     fn ceil_int(self) -> i32;
+    /// A sample, widened to `Self` (exact).
+    fn from_sample(v: f32) -> Self;
+    /// Back to a sample (rounded to nearest).
+    fn to_sample(self) -> f32;
 }
 
 impl KernelFloat for f32 {
@@ -79,6 +83,12 @@ impl KernelFloat for f32 {
     fn ceil_int(self) -> i32 {
         self.ceil() as i32
     }
+    fn from_sample(v: f32) -> Self {
+        v
+    }
+    fn to_sample(self) -> f32 {
+        self
+    }
 }
 
 impl KernelFloat for f64 {
@@ -93,6 +103,12 @@ impl KernelFloat for f64 {
     }
     fn ceil_int(self) -> i32 {
         self.ceil() as i32
+    }
+    fn from_sample(v: f32) -> Self {
+        f64::from(v)
+    }
+    fn to_sample(self) -> f32 {
+        self as f32
     }
 }
 
@@ -152,30 +168,70 @@ pub fn gaussian_blur(
         return src.to_vec();
     }
     let k: Vec<f64> = gaussian_kernel(sigma_px, radius_sigmas);
-    let tmp = blur_pass(src, w, h, &k, true);
-    blur_pass(&tmp, w, h, &k, false)
+    let mut out = src.to_vec();
+    let mut tmp = vec![0f32; w * h];
+    blur_separable(&mut out, &mut tmp, w, h, &k);
+    out
 }
 
-/// One pass of the separable blur, along x (`along_x`) or along y, borders clamped; each
-/// output sums its taps in order, in f64.
-fn blur_pass(src: &[f32], w: usize, h: usize, k: &[f64], along_x: bool) -> Vec<f32> {
-    let r = (k.len() / 2) as i64;
-    let mut out = vec![0f32; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                let i = if along_x {
-                    y * w + (x as i64 + j as i64 - r).clamp(0, w as i64 - 1) as usize
-                } else {
-                    (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize * w + x
-                };
-                acc += kv * src[i] as f64;
-            }
-            out[y * w + x] = acc as f32;
+/// Blur `plane` (`w`×`h`, row-major) in place with the separable kernel `k` (odd length,
+/// centred), rows first, borders clamped; `tmp` (as large as `plane`) holds the rows' result.
+/// Each output sums its taps in order, in `F`: f64 for measuring, f32 where the renderer's
+/// frames have always been made so.
+///
+/// # Panics
+/// If `plane` or `tmp` is not `w * h` long.
+pub fn blur_separable<F: KernelFloat + std::ops::AddAssign>(
+    plane: &mut [f32],
+    tmp: &mut [f32],
+    w: usize,
+    h: usize,
+    k: &[F],
+) {
+    assert!(
+        plane.len() == w * h && tmp.len() == w * h,
+        "plane size does not match {w}x{h}"
+    );
+    if w == 0 || h == 0 {
+        return;
+    }
+    let r = k.len() / 2;
+    let mut acc: Vec<F> = vec![F::from_int(0); w];
+    // Along x: each row with its ends repeated r times, so every tap reads a slice.
+    let mut padded = vec![0f32; w + 2 * r];
+    for (src, dst) in plane.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
+        padded[r..r + w].copy_from_slice(src);
+        padded[..r].fill(src[0]);
+        padded[r + w..].fill(src[w - 1]);
+        accumulate_taps(&mut acc, k, |j| &padded[j..j + w]);
+        dst.iter_mut()
+            .zip(&acc)
+            .for_each(|(d, a)| *d = a.to_sample());
+    }
+    // Along y: the rows r above and below, clamped at the top and bottom.
+    for (y, dst) in plane.chunks_exact_mut(w).enumerate() {
+        accumulate_taps(&mut acc, k, |j| {
+            let sy = (y as i64 + j as i64 - r as i64).clamp(0, h as i64 - 1) as usize;
+            &tmp[sy * w..(sy + 1) * w]
+        });
+        dst.iter_mut()
+            .zip(&acc)
+            .for_each(|(d, a)| *d = a.to_sample());
+    }
+}
+
+/// `acc[x] = Σ_j k[j]·row(j)[x]`, summed in tap order from zero.
+fn accumulate_taps<'a, F: KernelFloat + std::ops::AddAssign>(
+    acc: &mut [F],
+    k: &[F],
+    row: impl Fn(usize) -> &'a [f32],
+) {
+    acc.fill(F::from_int(0));
+    for (j, &kj) in k.iter().enumerate() {
+        for (a, &s) in acc.iter_mut().zip(row(j)) {
+            *a += kj * F::from_sample(s);
         }
     }
-    out
 }
 
 /// Bilinear sample of `gray` at (x, y), scaled to [0, 1] by the pixel type's unit; pixel
@@ -327,6 +383,46 @@ mod tests {
             for v in b {
                 prop_assert!(v >= lo - 1e-5 && v <= hi + 1e-5);
             }
+        }
+
+        /// The row-at-a-time blur gives, bit for bit, each output's clamped taps summed in
+        /// order, rows first: the sums the renderer (f32) and the measuring (f64) always made.
+        #[test]
+        fn separable_blur_is_the_ordered_clamped_sum(
+            vals in proptest::collection::vec(0.0f32..1.0, 35), sigma in 0.3f32..2.5
+        ) {
+            let (w, h) = (7usize, 5usize);
+            let k32: Vec<f32> = gaussian_kernel(sigma, RENDER_RADIUS_SIGMAS);
+            let k64: Vec<f64> = gaussian_kernel(f64::from(sigma), MEASURE_RADIUS_SIGMAS);
+            fn naive<F: KernelFloat + std::ops::AddAssign>(v: &[f32], w: usize, h: usize, k: &[F]) -> Vec<f32> {
+                let r = (k.len() / 2) as i64;
+                let pass = |src: &[f32], along_x: bool| -> Vec<f32> {
+                    (0..w * h)
+                        .map(|i| {
+                            let (x, y) = ((i % w) as i64, (i / w) as i64);
+                            let mut acc = F::from_int(0);
+                            for (j, &kj) in k.iter().enumerate() {
+                                let o = j as i64 - r;
+                                let at = if along_x {
+                                    (y * w as i64 + (x + o).clamp(0, w as i64 - 1)) as usize
+                                } else {
+                                    ((y + o).clamp(0, h as i64 - 1) * w as i64 + x) as usize
+                                };
+                                acc += kj * F::from_sample(src[at]);
+                            }
+                            acc.to_sample()
+                        })
+                        .collect()
+                };
+                pass(&pass(v, true), false)
+            }
+            let mut tmp = vec![0f32; w * h];
+            let mut got = vals.clone();
+            blur_separable(&mut got, &mut tmp, w, h, &k32);
+            prop_assert_eq!(got, naive(&vals, w, h, &k32));
+            let mut got = vals.clone();
+            blur_separable(&mut got, &mut tmp, w, h, &k64);
+            prop_assert_eq!(got, naive(&vals, w, h, &k64));
         }
     }
 }

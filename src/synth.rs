@@ -24,7 +24,7 @@ mod reframe;
 mod rim;
 
 use crate::ellipse::Ellipse;
-use crate::imageops::{gaussian_kernel, RENDER_RADIUS_SIGMAS};
+use crate::imageops::{blur_separable, gaussian_kernel, RENDER_RADIUS_SIGMAS};
 use crate::measurement::{Measurement, Status};
 use crate::segment::cracks::Crack;
 use near_rim::{compressed_ring, rim_wrinkles, Ring};
@@ -1282,7 +1282,7 @@ fn render_core(seed: u64, index: u32, opts: &SynthOptions, kn: Knobs) -> Rendere
         let kernel = gaussian_kernel(sigma, RENDER_RADIUS_SIGMAS);
         let mut tmp = vec![0f32; w * h];
         for plane in ch.iter_mut() {
-            blur_plane(plane, &mut tmp, w, h, &kernel);
+            blur_separable(plane, &mut tmp, w, h, &kernel);
         }
     }
     let noise = NoiseParams {
@@ -2341,39 +2341,6 @@ fn illuminate(
         for plane in ch.iter_mut() {
             for (p, r) in plane[y * w..(y + 1) * w].iter_mut().zip(&row) {
                 *p *= r;
-            }
-        }
-    }
-}
-
-/// Separable blur with clamped borders.
-fn blur_plane(p: &mut [f32], tmp: &mut [f32], w: usize, h: usize, k: &[f32]) {
-    let r = k.len() / 2;
-    let mut pad = vec![0f32; w + 2 * r];
-    // horizontal: p -> tmp
-    for y in 0..h {
-        let src = &p[y * w..(y + 1) * w];
-        pad[r..r + w].copy_from_slice(src);
-        for i in 0..r {
-            pad[i] = src[0];
-            pad[r + w + i] = src[w - 1];
-        }
-        let dst = &mut tmp[y * w..(y + 1) * w];
-        dst.iter_mut().for_each(|v| *v = 0.0);
-        for (j, &kj) in k.iter().enumerate() {
-            for (d, s) in dst.iter_mut().zip(&pad[j..j + w]) {
-                *d += kj * s;
-            }
-        }
-    }
-    // vertical: tmp -> p
-    for y in 0..h {
-        let dst = &mut p[y * w..(y + 1) * w];
-        dst.iter_mut().for_each(|v| *v = 0.0);
-        for (j, &kj) in k.iter().enumerate() {
-            let sy = (y as i64 + j as i64 - r as i64).clamp(0, h as i64 - 1) as usize;
-            for (d, s) in dst.iter_mut().zip(&tmp[sy * w..(sy + 1) * w]) {
-                *d += kj * s;
             }
         }
     }
