@@ -204,6 +204,9 @@ fn region_stats(labelled: &super::labelling::Labelling, contrast: &[f32]) -> Vec
     regions
 }
 
+/// A region as a hole candidate: its outline's robust ellipse scored by shape, contrast, size
+/// and distance from the border, or `None` when it is no plausible hole (too few outline
+/// pixels, no consensus ellipse, too small or too large, flatter than [`MIN_ASPECT`]).
 fn score_region(
     region: &Region,
     labels: &image::ImageBuffer<Luma<u32>, Vec<u32>>,
@@ -211,9 +214,57 @@ fn score_region(
     opts: &CandidateOptions,
     min_side: f64,
 ) -> Option<Candidate> {
+    let outline = outline(region, labels);
+    if outline.len() < MIN_OUTLINE_PX {
+        return None;
+    }
+    let (ellipse, inlier_fraction) = outline_ellipse(&outline)?;
+    if !(ellipse.r2_px > MIN_CANDIDATE_R2_PX && ellipse.r1_px < MAX_R1_SIDES * min_side) {
+        return None;
+    }
+    let aspect = ellipse.r2_px / ellipse.r1_px;
+    if aspect < MIN_ASPECT {
+        return None;
+    }
+    let overlap = iou(region, labels, &region.moment_ellipse());
+    let contrast = region.contrast_sum / region.n as f64;
+    let contrast_score = (contrast / FULL_CONTRAST).min(1.0);
+    let size_score = size_score((ellipse.r1_px * ellipse.r2_px).sqrt(), opts, min_side);
+    let shape_score = overlap * inlier_fraction * (aspect / FULL_SCORE_ASPECT).min(1.0);
+    let border_score = if region.touches_border {
+        BORDER_SCORE
+    } else {
+        1.0
+    };
+    Some(Candidate {
+        polarity,
+        ellipse,
+        score: shape_score * contrast_score * size_score * border_score,
+        contrast,
+        touches_border: region.touches_border,
+    })
+}
+
+/// Fewer outline pixels than this give no ellipse worth scoring.
+const MIN_OUTLINE_PX: usize = 12;
+/// A candidate's minor semi-axis must exceed this (reduced px)…
+const MIN_CANDIDATE_R2_PX: f64 = 2.0;
+/// … and its major semi-axis stay under this many shorter sides of the searched area.
+const MAX_R1_SIDES: f64 = 2.0;
+/// A mean contrast of this much scores fully.
+const FULL_CONTRAST: f64 = 0.3;
+/// An aspect ratio r2/r1 of this much or rounder scores fully.
+const FULL_SCORE_ASPECT: f64 = 0.35;
+/// The score of a region that touches the border of the searched area, as a share.
+const BORDER_SCORE: f64 = 0.25;
+/// With a size prior, the score falls as a log-normal of this standard deviation (in ln
+/// radius) about the expected radius.
+const SIZE_PRIOR_LN_SD: f64 = 0.45;
+
+/// The region's outline pixels: its pixels with a 4-neighbour outside it, except those on the
+/// frame edge, which is where the search area cuts the region, not where the region ends.
+fn outline(region: &Region, labels: &image::ImageBuffer<Luma<u32>, Vec<u32>>) -> Vec<(f64, f64)> {
     let (w, h) = labels.dimensions();
-    // The outline, without pixels on the frame edge: those are where the search area cuts the
-    // region, not where the region ends.
     let mut outline = Vec::new();
     for y in region.y0..=region.y1 {
         for x in region.x0..=region.x1 {
@@ -234,23 +285,25 @@ fn score_region(
             }
         }
     }
-    if outline.len() < 12 {
-        return None;
-    }
+    outline
+}
+
+/// The consensus ellipse of an outline, grown by the half pixel its pixel centres lie inside
+/// the region's edge, and the share of the outline on it.
+fn outline_ellipse(outline: &[(f64, f64)]) -> Option<(Ellipse, f64)> {
     let robust = fit_robust(
-        &outline,
+        outline,
         &RobustOptions {
-            inlier_threshold_px: 1.5,
-            max_trials: 300,
-            seed: 0x5eed,
-            min_inlier_fraction: 0.4,
+            inlier_threshold_px: OUTLINE_INLIER_PX,
+            max_trials: OUTLINE_TRIALS,
+            seed: OUTLINE_SEED,
+            min_inlier_fraction: OUTLINE_MIN_INLIER_FRACTION,
             geometric: false,
         },
     )
     .ok()?;
     let inlier_fraction =
         robust.inliers.iter().filter(|&&i| i).count() as f64 / outline.len() as f64;
-    // Outline pixel centres lie half a pixel inside the region's edge.
     let fitted = robust.fit.ellipse;
     let ellipse = Ellipse::new(
         fitted.center_x_px,
@@ -259,35 +312,31 @@ fn score_region(
         fitted.r2_px + 0.5,
         fitted.angle_rad,
     );
-    if !(ellipse.r2_px > 2.0 && ellipse.r1_px < 2.0 * min_side) {
-        return None;
-    }
-    let overlap = iou(region, labels, &region.moment_ellipse());
-    let contrast = region.contrast_sum / region.n as f64;
-    let contrast_score = (contrast / 0.3).min(1.0);
-    let radius = (ellipse.r1_px * ellipse.r2_px).sqrt();
-    let size_score = match opts.expected_radius {
+    Some((ellipse, inlier_fraction))
+}
+
+/// The outline's consensus keeps pixels within this distance (reduced px) of one ellipse: a
+/// pixel grid's own staircase, plus the blur of the reduced image.
+const OUTLINE_INLIER_PX: f64 = 1.5;
+/// Consensus trials, the fixed seed (a frame always gives the same candidates), and the share
+/// of the outline the ellipse must hold.
+const OUTLINE_TRIALS: usize = 300;
+const OUTLINE_SEED: u64 = 0x5eed;
+const OUTLINE_MIN_INLIER_FRACTION: f64 = 0.4;
+
+/// How plausible a hole of equivalent radius `radius` (reduced px) is: a log-normal about the
+/// expected radius with a size prior, and without one a score growing as the square of the
+/// radius up to [`NO_PRIOR_FULL_SIZE_FRACTION`] of the shorter side.
+fn size_score(radius: f64, opts: &CandidateOptions, min_side: f64) -> f64 {
+    match opts.expected_radius {
         Some(r0) => {
-            let z = (radius / r0).ln() / 0.45;
+            let z = (radius / r0).ln() / SIZE_PRIOR_LN_SD;
             (-0.5 * z * z).exp()
         }
         None => (radius / (NO_PRIOR_FULL_SIZE_FRACTION * min_side))
             .min(1.0)
             .powi(2),
-    };
-    let aspect = ellipse.r2_px / ellipse.r1_px;
-    if aspect < MIN_ASPECT {
-        return None;
     }
-    let shape_score = overlap * inlier_fraction * (aspect / 0.35).min(1.0);
-    let border_score = if region.touches_border { 0.25 } else { 1.0 };
-    Some(Candidate {
-        polarity,
-        ellipse,
-        score: shape_score * contrast_score * size_score * border_score,
-        contrast,
-        touches_border: region.touches_border,
-    })
 }
 
 /// Intersection over union of a region and an ellipse.
