@@ -574,79 +574,128 @@ fn follow<P: GreyPixel>(
     seed: &Seed,
     max_len: f64,
 ) -> Option<Trace> {
-    let normal = seed.sample.normal;
-    let max_turn_cos = MAX_TURN_DEG.to_radians().cos();
-    let mut farthest = f64::NEG_INFINITY;
-    let mut dir = seed.sample.normal;
-    let mut at = seed.sample.xy;
-    // The ring sits this far from the rim: the trace's arc length counts from the rim.
-    let mut s = (at.0 - seed.sample.rim_xy.0).hypot(at.1 - seed.sample.rim_xy.1);
-    let first = profile_valley(view, at, dir)?;
-    let rim_depth = first.depth;
-    let mut steps = vec![Step {
-        s,
-        xy: first.xy,
-        depth: first.depth,
-        dark_area: first.dark_area,
-    }];
-    at = first.xy;
-    let track_floor = (TRACK_FRACTION * rim_depth).max(NOISE_SIGMAS * stats.noise / 3f64.sqrt());
-    let mut gap = 0;
-    let mut pending: Vec<Step> = Vec::new();
+    let mut tracer = Tracer::start(view, stats, seed)?;
     loop {
-        let next = (at.0 + STEP_PX * dir.0, at.1 + STEP_PX * dir.1);
-        s += STEP_PX;
-        if s > max_len {
+        if let Some(end) = tracer.step(view, hole, max_len) {
             return Some(Trace {
-                steps,
-                end: End::RanOn,
+                steps: tracer.steps,
+                end,
             });
         }
-        let Some(v) = profile_valley(view, next, dir) else {
-            return Some(Trace {
-                steps,
-                end: End::Frame,
-            });
-        };
-        let moved = (v.xy.0 - at.0, v.xy.1 - at.1);
-        let step = Step {
+    }
+}
+
+/// A trace in progress: where it is, which way it heads, and the steps so far.
+struct Tracer {
+    /// The rim's outward normal at the seed.
+    normal: (f64, f64),
+    /// The direction of the next step.
+    dir: (f64, f64),
+    /// The last accepted valley bottom (or, after a failed step, where the step went).
+    at: (f64, f64),
+    /// Arc length from the rim (px).
+    s: f64,
+    /// The largest distance outside the hole reached so far (px).
+    farthest: f64,
+    /// A step belongs to the crack while its valley is at least this deep.
+    floor: f64,
+    /// Consecutive failed steps.
+    gap: usize,
+    /// Failed steps, kept in case the valley deepens again.
+    pending: Vec<Step>,
+    steps: Vec<Step>,
+}
+
+impl Tracer {
+    /// The trace's first step, on the seed ring; `None` when its profile leaves the frame.
+    fn start<P: GreyPixel>(view: &View<P>, stats: &RingStats, seed: &Seed) -> Option<Tracer> {
+        let at = seed.sample.xy;
+        // The ring sits this far from the rim: the trace's arc length counts from the rim.
+        let s = (at.0 - seed.sample.rim_xy.0).hypot(at.1 - seed.sample.rim_xy.1);
+        let first = profile_valley(view, at, seed.sample.normal)?;
+        let floor = (TRACK_FRACTION * first.depth).max(NOISE_SIGMAS * stats.noise / 3f64.sqrt());
+        Some(Tracer {
+            normal: seed.sample.normal,
+            dir: seed.sample.normal,
+            at: first.xy,
             s,
+            farthest: f64::NEG_INFINITY,
+            floor,
+            gap: 0,
+            pending: Vec::new(),
+            steps: vec![Step {
+                s,
+                xy: first.xy,
+                depth: first.depth,
+                dark_area: first.dark_area,
+            }],
+        })
+    }
+
+    /// One step outwards; `Some` with how the trace ends when it ends here.
+    fn step<P: GreyPixel>(&mut self, view: &View<P>, hole: &Ellipse, max_len: f64) -> Option<End> {
+        let next = (
+            self.at.0 + STEP_PX * self.dir.0,
+            self.at.1 + STEP_PX * self.dir.1,
+        );
+        self.s += STEP_PX;
+        if self.s > max_len {
+            return Some(End::RanOn);
+        }
+        let Some(v) = profile_valley(view, next, self.dir) else {
+            return Some(End::Frame);
+        };
+        if self.left_the_crack(hole, &v) {
+            return Some(End::Faded);
+        }
+        self.farthest = self.farthest.max(hole.signed_distance(v.xy.0, v.xy.1));
+        let step = Step {
+            s: self.s,
             xy: v.xy,
             depth: v.depth,
             dark_area: v.dark_area,
         };
-        // A crack runs away from the hole and curves gently; a trace that turns back or
-        // sideways has left it for a hair or a wrinkle.
-        let away = hole.signed_distance(v.xy.0, v.xy.1);
-        let turned = dir.0 * normal.0 + dir.1 * normal.1 < max_turn_cos;
-        if turned || away < farthest - 2.0 * STEP_PX {
-            return Some(Trace {
-                steps,
-                end: End::Faded,
-            });
-        }
-        farthest = farthest.max(away);
-        if v.depth >= track_floor {
-            steps.append(&mut pending);
-            steps.push(step);
-            gap = 0;
-            let len = moved.0.hypot(moved.1).max(1e-9);
-            dir = unit((
-                (1.0 - DIRECTION_GAIN) * dir.0 + DIRECTION_GAIN * moved.0 / len,
-                (1.0 - DIRECTION_GAIN) * dir.1 + DIRECTION_GAIN * moved.1 / len,
-            ));
-            at = v.xy;
+        if v.depth >= self.floor {
+            self.accept(step);
+            None
         } else {
-            gap += 1;
-            if gap >= MAX_GAP_STEPS {
-                return Some(Trace {
-                    steps,
-                    end: End::Faded,
-                });
-            }
-            pending.push(step);
-            at = next;
+            self.miss(step, next)
         }
+    }
+
+    /// A crack runs away from the hole and curves gently; a trace that turns back or sideways
+    /// has left it for a hair or a wrinkle.
+    fn left_the_crack(&self, hole: &Ellipse, v: &Valley) -> bool {
+        let away = hole.signed_distance(v.xy.0, v.xy.1);
+        let turned = self.dir.0 * self.normal.0 + self.dir.1 * self.normal.1
+            < MAX_TURN_DEG.to_radians().cos();
+        turned || away < self.farthest - 2.0 * STEP_PX
+    }
+
+    /// A deep enough step: the failed ones before it were gaps in the crack, and the direction
+    /// follows where the valley moved.
+    fn accept(&mut self, step: Step) {
+        let moved = (step.xy.0 - self.at.0, step.xy.1 - self.at.1);
+        self.steps.append(&mut self.pending);
+        self.steps.push(step);
+        self.gap = 0;
+        let len = moved.0.hypot(moved.1).max(1e-9);
+        self.dir = unit((
+            (1.0 - DIRECTION_GAIN) * self.dir.0 + DIRECTION_GAIN * moved.0 / len,
+            (1.0 - DIRECTION_GAIN) * self.dir.1 + DIRECTION_GAIN * moved.1 / len,
+        ));
+        self.at = step.xy;
+    }
+
+    /// A step too shallow: [`MAX_GAP_STEPS`] of them in a row end the trace.
+    fn miss(&mut self, step: Step, next: (f64, f64)) -> Option<End> {
+        self.gap += 1;
+        if self.gap >= MAX_GAP_STEPS {
+            return Some(End::Faded);
+        }
+        self.pending.push(step);
+        self.at = next;
+        None
     }
 }
 
