@@ -468,6 +468,8 @@ enum End {
 struct Trace {
     steps: Vec<Step>,
     end: End,
+    /// The depth its steps were followed down to.
+    floor: f64,
 }
 
 /// What a seed turned out to be.
@@ -515,7 +517,7 @@ fn trace<P: GreyPixel>(
         End::Faded => {}
     }
     let start = start_on_rim(&fit.ellipse, rim, &path.steps[0]);
-    let Some(crack) = crack_of(start, &path.steps, stats, view.blur_px) else {
+    let Some(crack) = crack_of(start, &path, stats, view.blur_px) else {
         return Traced::NotACrack;
     };
     let min_len = (MIN_LENGTH_BLURS * view.blur_px).max(MIN_LENGTH_PX);
@@ -580,6 +582,7 @@ fn follow<P: GreyPixel>(
             return Some(Trace {
                 steps: tracer.steps,
                 end,
+                floor: tracer.floor,
             });
         }
     }
@@ -786,12 +789,14 @@ fn rim_depth_of(steps: &[Step]) -> f64 {
     crate::stats::median(&head.iter().map(|s| s.depth).collect::<Vec<_>>())
 }
 
-fn crack_of(start: (f64, f64), steps: &[Step], stats: &RingStats, blur_px: f64) -> Option<Crack> {
+fn crack_of(start: (f64, f64), path: &Trace, stats: &RingStats, blur_px: f64) -> Option<Crack> {
+    let steps = &path.steps;
     let rim_depth = rim_depth_of(steps);
     if rim_depth < stats.min_crack_depth() {
         return None;
     }
-    let tip_s = tip_arc_length(steps, rim_depth, blur_px);
+    let tapering = tip_arc_length(steps, rim_depth, blur_px);
+    let tip_s = abrupt_tip(steps, path.floor, blur_px).map_or(tapering, |t| t.min(tapering));
     let tip = point_at_arc(start, steps, tip_s);
     let length_px = path_length(start, steps, tip_s);
     // Dark area per unit length, integrated, over the crack's full depth: the width of a crack
@@ -840,6 +845,42 @@ fn tip_arc_length(steps: &[Step], rim_depth: f64, blur_px: f64) -> f64 {
         Some(z) if z >= half => z.min(end + 0.5 * span + 2.0 * blur_px),
         _ => half,
     }
+}
+
+/// A trace still this many times as deep as the depth it is followed down to, one end window
+/// before it ended, ended abruptly: a blunt end, or the steep last stretch of a wedge, that only
+/// the blur rounds off. A crack that fades gradually into the noise (a long thin wedge) is still
+/// near that depth there, and its tip is where its taper runs out ([`tip_arc_length`]).
+const ABRUPT_END_FLOORS: f64 = 2.5;
+/// The end window: the last stretch of a trace over which its final fall is read, in blur σ
+/// (a blurred step falls over about ±1.5 σ), and never under 5 px.
+const END_WINDOW_BLURS: f64 = 3.0;
+const END_WINDOW_PX: f64 = 5.0;
+/// How far beyond the last deep step the zero of an abrupt fall may lie, in blur σ.
+const END_REACH_BLURS: f64 = 4.0;
+
+/// The tip of a trace that ended abruptly: the zero of the line through its depth over the end
+/// window, at most [`END_REACH_BLURS`] beyond the last step. `None` when the trace faded
+/// gradually. The line through a long, slowly tapering tail (the rule of [`tip_arc_length`])
+/// would put an abrupt end's tip far beyond it: the ragged depth of a real crack's middle makes
+/// that line shallow.
+fn abrupt_tip(steps: &[Step], floor: f64, blur_px: f64) -> Option<f64> {
+    let end = steps.last()?.s;
+    let window = (END_WINDOW_BLURS * blur_px).max(END_WINDOW_PX);
+    let before: Vec<f64> = steps
+        .iter()
+        .filter(|s| s.s >= end - 2.0 * window && s.s < end - window)
+        .map(|s| s.depth)
+        .collect();
+    if before.is_empty() || crate::stats::median(&before) < ABRUPT_END_FLOORS * floor {
+        return None;
+    }
+    let last: Vec<&Step> = steps.iter().filter(|s| s.s >= end - window).collect();
+    if last.len() < 3 {
+        return Some(end);
+    }
+    let zero = line_zero(&last).unwrap_or(end);
+    Some(zero.min(end + END_REACH_BLURS * blur_px))
 }
 
 /// The arc length where the depth first falls below `level` after the start of `steps`.
@@ -1128,6 +1169,25 @@ mod tests {
         let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
         assert_eq!(cracks.len(), 1, "{cracks:?}");
         assert!((cracks[0].length_px - 40.0).abs() < 2.5, "{:?}", cracks[0]);
+    }
+
+    #[test]
+    fn a_blunt_crack_that_narrows_on_the_way_ends_at_its_cap() {
+        // Its width falls by half over 80 px, then it ends bluntly: its depth falls slowly,
+        // then abruptly. The line through the whole slow fall put the tip 13 px beyond; the
+        // line through the abrupt fall alone still puts it about 4 blur σ beyond the cap (the
+        // end window also holds the last of the slow fall), so 10 % is what this asks.
+        let e = hole();
+        let line = Line {
+            pts: radial(&e, 2.2, 80.0),
+            width: |f| 5.0 * (1.0 - 0.55 * f),
+            darkness: 0.6,
+            over_hole: false,
+            inside: HOLE,
+        };
+        let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
+        assert_eq!(cracks.len(), 1, "{cracks:?}");
+        assert!((cracks[0].length_px - 80.0).abs() < 8.0, "{:?}", cracks[0]);
     }
 
     #[test]
