@@ -516,7 +516,7 @@ fn trace<P: GreyPixel>(
         }
         End::Faded => {}
     }
-    let start = start_on_rim(&fit.ellipse, rim, &path.steps[0]);
+    let start = start_on_rim(&fit.ellipse, rim, &path.steps);
     let Some(crack) = crack_of(start, &path, stats, view.blur_px) else {
         return Traced::NotACrack;
     };
@@ -767,9 +767,39 @@ fn parabola_vertex(v: &[f64], i: usize) -> f64 {
     }
 }
 
-/// Where the crack's path, traced back from its first step, meets the rim.
-fn start_on_rim(e: &Ellipse, rim: &RimOffsets, first: &Step) -> (f64, f64) {
-    let t = e.parameter_of(first.xy.0, first.xy.1);
+/// Steps of the path whose direction is carried back to the rim (px): a crack may leave the
+/// rim obliquely, and between the rim and the seed ring it keeps its first direction.
+const START_DIRECTION_STEPS: usize = 4;
+
+/// Where the crack's path, traced back from its first step along its first direction, meets
+/// the located rim; straight in along the rim's normal when that direction never gets there
+/// (a path about tangent to the rim).
+fn start_on_rim(e: &Ellipse, rim: &RimOffsets, steps: &[Step]) -> (f64, f64) {
+    let first = steps[0].xy;
+    let outside = |p: (f64, f64)| {
+        let t = e.parameter_of(p.0, p.1);
+        e.signed_distance(p.0, p.1) - rim.at(t)
+    };
+    let along = steps
+        .get(START_DIRECTION_STEPS.min(steps.len() - 1))
+        .map(|s| unit((s.xy.0 - first.0, s.xy.1 - first.1)));
+    let back = |r: f64, u: (f64, f64)| (first.0 - r * u.0, first.1 - r * u.1);
+    // The seed ring lies a few px out: three times as far back is plenty for a path that is
+    // not about tangent.
+    let reach = 3.0 * outside(first).max(1.0);
+    if let Some(u) = along.filter(|u| u.0.is_finite() && outside(back(reach, *u)) < 0.0) {
+        let (mut lo, mut hi) = (0.0, reach);
+        for _ in 0..30 {
+            let mid = 0.5 * (lo + hi);
+            if outside(back(mid, u)) > 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        return back(0.5 * (lo + hi), u);
+    }
+    let t = e.parameter_of(first.0, first.1);
     let (px, py) = e.point_at(t);
     let (nx, ny) = e.outward_normal_at(t);
     let r = rim.at(t);
@@ -1188,6 +1218,61 @@ mod tests {
         let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
         assert_eq!(cracks.len(), 1, "{cracks:?}");
         assert!((cracks[0].length_px - 80.0).abs() < 8.0, "{:?}", cracks[0]);
+    }
+
+    /// A path from the rim at parameter `t` that leaves it `angle` (radians) off its normal,
+    /// `length` px long (begun 3 px inside the hole so that it joins the rim).
+    fn oblique(e: &Ellipse, t: f64, angle: f64, length: f64) -> Vec<(f64, f64)> {
+        let (x, y) = e.point_at(t);
+        let (nx, ny) = e.outward_normal_at(t);
+        let (c, s) = (angle.cos(), angle.sin());
+        let (dx, dy) = (c * nx - s * ny, s * nx + c * ny);
+        vec![
+            (x - 3.0 * dx, y - 3.0 * dy),
+            (x + length * dx, y + length * dy),
+        ]
+    }
+
+    #[test]
+    fn a_crack_that_leaves_the_rim_obliquely_is_found() {
+        // 40° off the normal: between the rim and the seed ring it moves 5 px sideways, so
+        // its start lies back along its own direction, not straight in along the normal.
+        let e = hole();
+        let line = Line {
+            pts: oblique(&e, 5.0, 40f64.to_radians(), 50.0),
+            width: |f| 4.0 * (1.0 - f),
+            darkness: 0.8,
+            over_hole: false,
+            inside: HOLE,
+        };
+        let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
+        assert_eq!(cracks.len(), 1, "{cracks:?}");
+        let c = cracks[0];
+        let (x, y) = e.point_at(5.0);
+        assert!((c.start_px.0 - x).hypot(c.start_px.1 - y) < 2.0, "{c:?}");
+        assert!((c.length_px - 50.0).abs() < 3.0, "{c:?}");
+    }
+
+    #[test]
+    fn an_oblique_wrinkle_that_stops_short_of_the_rim_is_not_a_crack() {
+        // It starts 5 px outside the rim, 35° off its normal, and crosses the seed ring as a
+        // crack would; between it and the rim lies tissue.
+        let e = hole();
+        let t = 0.9;
+        let (x, y) = e.point_at(t);
+        let (nx, ny) = e.outward_normal_at(t);
+        let (c, s) = (35f64.to_radians().cos(), 35f64.to_radians().sin());
+        let (dx, dy) = (c * nx - s * ny, s * nx + c * ny);
+        let from = (x + 5.0 * nx, y + 5.0 * ny);
+        let line = Line {
+            pts: vec![from, (from.0 + 60.0 * dx, from.1 + 60.0 * dy)],
+            width: |_| 3.0,
+            darkness: 0.7,
+            over_hole: false,
+            inside: HOLE,
+        };
+        let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
+        assert!(cracks.is_empty(), "{cracks:?}");
     }
 
     #[test]
