@@ -1141,6 +1141,13 @@ mod tests {
         (fit, cracks)
     }
 
+    /// The one crack found around `e` in a frame with `line` drawn.
+    fn only_crack(e: &Ellipse, line: Line) -> Crack {
+        let (_, cracks) = cracks_of(&frame(420, 380, e, &[line]));
+        assert_eq!(cracks.len(), 1, "{cracks:?}");
+        cracks[0]
+    }
+
     fn hole() -> Ellipse {
         Ellipse::new(200.0, 180.0, 110.0, 90.0, 0.3)
     }
@@ -1168,9 +1175,7 @@ mod tests {
             over_hole: false,
             inside: HOLE,
         };
-        let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
-        assert_eq!(cracks.len(), 1, "{cracks:?}");
-        let c = cracks[0];
+        let c = only_crack(&e, line);
         let (x, y) = e.point_at(t);
         assert!((c.start_px.0 - x).hypot(c.start_px.1 - y) < 2.0, "{c:?}");
         assert!((c.length_px - 60.0).abs() < 3.0, "{c:?}");
@@ -1196,9 +1201,8 @@ mod tests {
             over_hole: false,
             inside: HOLE,
         };
-        let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
-        assert_eq!(cracks.len(), 1, "{cracks:?}");
-        assert!((cracks[0].length_px - 40.0).abs() < 2.5, "{:?}", cracks[0]);
+        let c = only_crack(&e, line);
+        assert!((c.length_px - 40.0).abs() < 2.5, "{c:?}");
     }
 
     #[test]
@@ -1215,9 +1219,8 @@ mod tests {
             over_hole: false,
             inside: HOLE,
         };
-        let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
-        assert_eq!(cracks.len(), 1, "{cracks:?}");
-        assert!((cracks[0].length_px - 80.0).abs() < 8.0, "{:?}", cracks[0]);
+        let c = only_crack(&e, line);
+        assert!((c.length_px - 80.0).abs() < 8.0, "{c:?}");
     }
 
     /// A path from the rim at parameter `t` that leaves it `angle` (radians) off its normal,
@@ -1245,9 +1248,7 @@ mod tests {
             over_hole: false,
             inside: HOLE,
         };
-        let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
-        assert_eq!(cracks.len(), 1, "{cracks:?}");
-        let c = cracks[0];
+        let c = only_crack(&e, line);
         let (x, y) = e.point_at(5.0);
         assert!((c.start_px.0 - x).hypot(c.start_px.1 - y) < 2.0, "{c:?}");
         assert!((c.length_px - 50.0).abs() < 3.0, "{c:?}");
