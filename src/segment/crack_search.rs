@@ -468,6 +468,8 @@ enum End {
 struct Trace {
     steps: Vec<Step>,
     end: End,
+    /// The depth its steps were followed down to.
+    floor: f64,
 }
 
 /// What a seed turned out to be.
@@ -514,8 +516,8 @@ fn trace<P: GreyPixel>(
         }
         End::Faded => {}
     }
-    let start = start_on_rim(&fit.ellipse, rim, &path.steps[0]);
-    let Some(crack) = crack_of(start, &path.steps, stats, view.blur_px) else {
+    let start = start_on_rim(&fit.ellipse, rim, &path.steps);
+    let Some(crack) = crack_of(start, &path, stats, view.blur_px) else {
         return Traced::NotACrack;
     };
     let min_len = (MIN_LENGTH_BLURS * view.blur_px).max(MIN_LENGTH_PX);
@@ -574,79 +576,129 @@ fn follow<P: GreyPixel>(
     seed: &Seed,
     max_len: f64,
 ) -> Option<Trace> {
-    let normal = seed.sample.normal;
-    let max_turn_cos = MAX_TURN_DEG.to_radians().cos();
-    let mut farthest = f64::NEG_INFINITY;
-    let mut dir = seed.sample.normal;
-    let mut at = seed.sample.xy;
-    // The ring sits this far from the rim: the trace's arc length counts from the rim.
-    let mut s = (at.0 - seed.sample.rim_xy.0).hypot(at.1 - seed.sample.rim_xy.1);
-    let first = profile_valley(view, at, dir)?;
-    let rim_depth = first.depth;
-    let mut steps = vec![Step {
-        s,
-        xy: first.xy,
-        depth: first.depth,
-        dark_area: first.dark_area,
-    }];
-    at = first.xy;
-    let track_floor = (TRACK_FRACTION * rim_depth).max(NOISE_SIGMAS * stats.noise / 3f64.sqrt());
-    let mut gap = 0;
-    let mut pending: Vec<Step> = Vec::new();
+    let mut tracer = Tracer::start(view, stats, seed)?;
     loop {
-        let next = (at.0 + STEP_PX * dir.0, at.1 + STEP_PX * dir.1);
-        s += STEP_PX;
-        if s > max_len {
+        if let Some(end) = tracer.step(view, hole, max_len) {
             return Some(Trace {
-                steps,
-                end: End::RanOn,
+                steps: tracer.steps,
+                end,
+                floor: tracer.floor,
             });
         }
-        let Some(v) = profile_valley(view, next, dir) else {
-            return Some(Trace {
-                steps,
-                end: End::Frame,
-            });
-        };
-        let moved = (v.xy.0 - at.0, v.xy.1 - at.1);
-        let step = Step {
+    }
+}
+
+/// A trace in progress: where it is, which way it heads, and the steps so far.
+struct Tracer {
+    /// The rim's outward normal at the seed.
+    normal: (f64, f64),
+    /// The direction of the next step.
+    dir: (f64, f64),
+    /// The last accepted valley bottom (or, after a failed step, where the step went).
+    at: (f64, f64),
+    /// Arc length from the rim (px).
+    s: f64,
+    /// The largest distance outside the hole reached so far (px).
+    farthest: f64,
+    /// A step belongs to the crack while its valley is at least this deep.
+    floor: f64,
+    /// Consecutive failed steps.
+    gap: usize,
+    /// Failed steps, kept in case the valley deepens again.
+    pending: Vec<Step>,
+    steps: Vec<Step>,
+}
+
+impl Tracer {
+    /// The trace's first step, on the seed ring; `None` when its profile leaves the frame.
+    fn start<P: GreyPixel>(view: &View<P>, stats: &RingStats, seed: &Seed) -> Option<Tracer> {
+        let at = seed.sample.xy;
+        // The ring sits this far from the rim: the trace's arc length counts from the rim.
+        let s = (at.0 - seed.sample.rim_xy.0).hypot(at.1 - seed.sample.rim_xy.1);
+        let first = profile_valley(view, at, seed.sample.normal)?;
+        let floor = (TRACK_FRACTION * first.depth).max(NOISE_SIGMAS * stats.noise / 3f64.sqrt());
+        Some(Tracer {
+            normal: seed.sample.normal,
+            dir: seed.sample.normal,
+            at: first.xy,
             s,
+            farthest: f64::NEG_INFINITY,
+            floor,
+            gap: 0,
+            pending: Vec::new(),
+            steps: vec![Step {
+                s,
+                xy: first.xy,
+                depth: first.depth,
+                dark_area: first.dark_area,
+            }],
+        })
+    }
+
+    /// One step outwards; `Some` with how the trace ends when it ends here.
+    fn step<P: GreyPixel>(&mut self, view: &View<P>, hole: &Ellipse, max_len: f64) -> Option<End> {
+        let next = (
+            self.at.0 + STEP_PX * self.dir.0,
+            self.at.1 + STEP_PX * self.dir.1,
+        );
+        self.s += STEP_PX;
+        if self.s > max_len {
+            return Some(End::RanOn);
+        }
+        let Some(v) = profile_valley(view, next, self.dir) else {
+            return Some(End::Frame);
+        };
+        if self.left_the_crack(hole, &v) {
+            return Some(End::Faded);
+        }
+        self.farthest = self.farthest.max(hole.signed_distance(v.xy.0, v.xy.1));
+        let step = Step {
+            s: self.s,
             xy: v.xy,
             depth: v.depth,
             dark_area: v.dark_area,
         };
-        // A crack runs away from the hole and curves gently; a trace that turns back or
-        // sideways has left it for a hair or a wrinkle.
-        let away = hole.signed_distance(v.xy.0, v.xy.1);
-        let turned = dir.0 * normal.0 + dir.1 * normal.1 < max_turn_cos;
-        if turned || away < farthest - 2.0 * STEP_PX {
-            return Some(Trace {
-                steps,
-                end: End::Faded,
-            });
-        }
-        farthest = farthest.max(away);
-        if v.depth >= track_floor {
-            steps.append(&mut pending);
-            steps.push(step);
-            gap = 0;
-            let len = moved.0.hypot(moved.1).max(1e-9);
-            dir = unit((
-                (1.0 - DIRECTION_GAIN) * dir.0 + DIRECTION_GAIN * moved.0 / len,
-                (1.0 - DIRECTION_GAIN) * dir.1 + DIRECTION_GAIN * moved.1 / len,
-            ));
-            at = v.xy;
+        if v.depth >= self.floor {
+            self.accept(step);
+            None
         } else {
-            gap += 1;
-            if gap >= MAX_GAP_STEPS {
-                return Some(Trace {
-                    steps,
-                    end: End::Faded,
-                });
-            }
-            pending.push(step);
-            at = next;
+            self.miss(step, next)
         }
+    }
+
+    /// A crack runs away from the hole and curves gently; a trace that turns back or sideways
+    /// has left it for a hair or a wrinkle.
+    fn left_the_crack(&self, hole: &Ellipse, v: &Valley) -> bool {
+        let away = hole.signed_distance(v.xy.0, v.xy.1);
+        let turned = self.dir.0 * self.normal.0 + self.dir.1 * self.normal.1
+            < MAX_TURN_DEG.to_radians().cos();
+        turned || away < self.farthest - 2.0 * STEP_PX
+    }
+
+    /// A deep enough step: the failed ones before it were gaps in the crack, and the direction
+    /// follows where the valley moved.
+    fn accept(&mut self, step: Step) {
+        let moved = (step.xy.0 - self.at.0, step.xy.1 - self.at.1);
+        self.steps.append(&mut self.pending);
+        self.steps.push(step);
+        self.gap = 0;
+        let len = moved.0.hypot(moved.1).max(1e-9);
+        self.dir = unit((
+            (1.0 - DIRECTION_GAIN) * self.dir.0 + DIRECTION_GAIN * moved.0 / len,
+            (1.0 - DIRECTION_GAIN) * self.dir.1 + DIRECTION_GAIN * moved.1 / len,
+        ));
+        self.at = step.xy;
+    }
+
+    /// A step too shallow: [`MAX_GAP_STEPS`] of them in a row end the trace.
+    fn miss(&mut self, step: Step, next: (f64, f64)) -> Option<End> {
+        self.gap += 1;
+        if self.gap >= MAX_GAP_STEPS {
+            return Some(End::Faded);
+        }
+        self.pending.push(step);
+        self.at = next;
+        None
     }
 }
 
@@ -715,9 +767,39 @@ fn parabola_vertex(v: &[f64], i: usize) -> f64 {
     }
 }
 
-/// Where the crack's path, traced back from its first step, meets the rim.
-fn start_on_rim(e: &Ellipse, rim: &RimOffsets, first: &Step) -> (f64, f64) {
-    let t = e.parameter_of(first.xy.0, first.xy.1);
+/// Steps of the path whose direction is carried back to the rim (px): a crack may leave the
+/// rim obliquely, and between the rim and the seed ring it keeps its first direction.
+const START_DIRECTION_STEPS: usize = 4;
+
+/// Where the crack's path, traced back from its first step along its first direction, meets
+/// the located rim; straight in along the rim's normal when that direction never gets there
+/// (a path about tangent to the rim).
+fn start_on_rim(e: &Ellipse, rim: &RimOffsets, steps: &[Step]) -> (f64, f64) {
+    let first = steps[0].xy;
+    let outside = |p: (f64, f64)| {
+        let t = e.parameter_of(p.0, p.1);
+        e.signed_distance(p.0, p.1) - rim.at(t)
+    };
+    let along = steps
+        .get(START_DIRECTION_STEPS.min(steps.len() - 1))
+        .map(|s| unit((s.xy.0 - first.0, s.xy.1 - first.1)));
+    let back = |r: f64, u: (f64, f64)| (first.0 - r * u.0, first.1 - r * u.1);
+    // The seed ring lies a few px out: three times as far back is plenty for a path that is
+    // not about tangent.
+    let reach = 3.0 * outside(first).max(1.0);
+    if let Some(u) = along.filter(|u| u.0.is_finite() && outside(back(reach, *u)) < 0.0) {
+        let (mut lo, mut hi) = (0.0, reach);
+        for _ in 0..30 {
+            let mid = 0.5 * (lo + hi);
+            if outside(back(mid, u)) > 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        return back(0.5 * (lo + hi), u);
+    }
+    let t = e.parameter_of(first.0, first.1);
     let (px, py) = e.point_at(t);
     let (nx, ny) = e.outward_normal_at(t);
     let r = rim.at(t);
@@ -737,12 +819,14 @@ fn rim_depth_of(steps: &[Step]) -> f64 {
     crate::stats::median(&head.iter().map(|s| s.depth).collect::<Vec<_>>())
 }
 
-fn crack_of(start: (f64, f64), steps: &[Step], stats: &RingStats, blur_px: f64) -> Option<Crack> {
+fn crack_of(start: (f64, f64), path: &Trace, stats: &RingStats, blur_px: f64) -> Option<Crack> {
+    let steps = &path.steps;
     let rim_depth = rim_depth_of(steps);
     if rim_depth < stats.min_crack_depth() {
         return None;
     }
-    let tip_s = tip_arc_length(steps, rim_depth, blur_px);
+    let tapering = tip_arc_length(steps, rim_depth, blur_px);
+    let tip_s = abrupt_tip(steps, path.floor, blur_px).map_or(tapering, |t| t.min(tapering));
     let tip = point_at_arc(start, steps, tip_s);
     let length_px = path_length(start, steps, tip_s);
     // Dark area per unit length, integrated, over the crack's full depth: the width of a crack
@@ -791,6 +875,42 @@ fn tip_arc_length(steps: &[Step], rim_depth: f64, blur_px: f64) -> f64 {
         Some(z) if z >= half => z.min(end + 0.5 * span + 2.0 * blur_px),
         _ => half,
     }
+}
+
+/// A trace still this many times as deep as the depth it is followed down to, one end window
+/// before it ended, ended abruptly: a blunt end, or the steep last stretch of a wedge, that only
+/// the blur rounds off. A crack that fades gradually into the noise (a long thin wedge) is still
+/// near that depth there, and its tip is where its taper runs out ([`tip_arc_length`]).
+const ABRUPT_END_FLOORS: f64 = 2.5;
+/// The end window: the last stretch of a trace over which its final fall is read, in blur σ
+/// (a blurred step falls over about ±1.5 σ), and never under 5 px.
+const END_WINDOW_BLURS: f64 = 3.0;
+const END_WINDOW_PX: f64 = 5.0;
+/// How far beyond the last deep step the zero of an abrupt fall may lie, in blur σ.
+const END_REACH_BLURS: f64 = 4.0;
+
+/// The tip of a trace that ended abruptly: the zero of the line through its depth over the end
+/// window, at most [`END_REACH_BLURS`] beyond the last step. `None` when the trace faded
+/// gradually. The line through a long, slowly tapering tail (the rule of [`tip_arc_length`])
+/// would put an abrupt end's tip far beyond it: the ragged depth of a real crack's middle makes
+/// that line shallow.
+fn abrupt_tip(steps: &[Step], floor: f64, blur_px: f64) -> Option<f64> {
+    let end = steps.last()?.s;
+    let window = (END_WINDOW_BLURS * blur_px).max(END_WINDOW_PX);
+    let before: Vec<f64> = steps
+        .iter()
+        .filter(|s| s.s >= end - 2.0 * window && s.s < end - window)
+        .map(|s| s.depth)
+        .collect();
+    if before.is_empty() || crate::stats::median(&before) < ABRUPT_END_FLOORS * floor {
+        return None;
+    }
+    let last: Vec<&Step> = steps.iter().filter(|s| s.s >= end - window).collect();
+    if last.len() < 3 {
+        return Some(end);
+    }
+    let zero = line_zero(&last).unwrap_or(end);
+    Some(zero.min(end + END_REACH_BLURS * blur_px))
 }
 
 /// The arc length where the depth first falls below `level` after the start of `steps`.
@@ -1021,6 +1141,13 @@ mod tests {
         (fit, cracks)
     }
 
+    /// The one crack found around `e` in a frame with `line` drawn.
+    fn only_crack(e: &Ellipse, line: Line) -> Crack {
+        let (_, cracks) = cracks_of(&frame(420, 380, e, &[line]));
+        assert_eq!(cracks.len(), 1, "{cracks:?}");
+        cracks[0]
+    }
+
     fn hole() -> Ellipse {
         Ellipse::new(200.0, 180.0, 110.0, 90.0, 0.3)
     }
@@ -1048,9 +1175,7 @@ mod tests {
             over_hole: false,
             inside: HOLE,
         };
-        let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
-        assert_eq!(cracks.len(), 1, "{cracks:?}");
-        let c = cracks[0];
+        let c = only_crack(&e, line);
         let (x, y) = e.point_at(t);
         assert!((c.start_px.0 - x).hypot(c.start_px.1 - y) < 2.0, "{c:?}");
         assert!((c.length_px - 60.0).abs() < 3.0, "{c:?}");
@@ -1076,9 +1201,79 @@ mod tests {
             over_hole: false,
             inside: HOLE,
         };
+        let c = only_crack(&e, line);
+        assert!((c.length_px - 40.0).abs() < 2.5, "{c:?}");
+    }
+
+    #[test]
+    fn a_blunt_crack_that_narrows_on_the_way_ends_at_its_cap() {
+        // Its width falls by half over 80 px, then it ends bluntly: its depth falls slowly,
+        // then abruptly. The line through the whole slow fall put the tip 13 px beyond; the
+        // line through the abrupt fall alone still puts it about 4 blur σ beyond the cap (the
+        // end window also holds the last of the slow fall), so 10 % is what this asks.
+        let e = hole();
+        let line = Line {
+            pts: radial(&e, 2.2, 80.0),
+            width: |f| 5.0 * (1.0 - 0.55 * f),
+            darkness: 0.6,
+            over_hole: false,
+            inside: HOLE,
+        };
+        let c = only_crack(&e, line);
+        assert!((c.length_px - 80.0).abs() < 8.0, "{c:?}");
+    }
+
+    /// A path from the rim at parameter `t` that leaves it `angle` (radians) off its normal,
+    /// `length` px long (begun 3 px inside the hole so that it joins the rim).
+    fn oblique(e: &Ellipse, t: f64, angle: f64, length: f64) -> Vec<(f64, f64)> {
+        let (x, y) = e.point_at(t);
+        let (nx, ny) = e.outward_normal_at(t);
+        let (c, s) = (angle.cos(), angle.sin());
+        let (dx, dy) = (c * nx - s * ny, s * nx + c * ny);
+        vec![
+            (x - 3.0 * dx, y - 3.0 * dy),
+            (x + length * dx, y + length * dy),
+        ]
+    }
+
+    #[test]
+    fn a_crack_that_leaves_the_rim_obliquely_is_found() {
+        // 40° off the normal: between the rim and the seed ring it moves 5 px sideways, so
+        // its start lies back along its own direction, not straight in along the normal.
+        let e = hole();
+        let line = Line {
+            pts: oblique(&e, 5.0, 40f64.to_radians(), 50.0),
+            width: |f| 4.0 * (1.0 - f),
+            darkness: 0.8,
+            over_hole: false,
+            inside: HOLE,
+        };
+        let c = only_crack(&e, line);
+        let (x, y) = e.point_at(5.0);
+        assert!((c.start_px.0 - x).hypot(c.start_px.1 - y) < 2.0, "{c:?}");
+        assert!((c.length_px - 50.0).abs() < 3.0, "{c:?}");
+    }
+
+    #[test]
+    fn an_oblique_wrinkle_that_stops_short_of_the_rim_is_not_a_crack() {
+        // It starts 5 px outside the rim, 35° off its normal, and crosses the seed ring as a
+        // crack would; between it and the rim lies tissue.
+        let e = hole();
+        let t = 0.9;
+        let (x, y) = e.point_at(t);
+        let (nx, ny) = e.outward_normal_at(t);
+        let (c, s) = (35f64.to_radians().cos(), 35f64.to_radians().sin());
+        let (dx, dy) = (c * nx - s * ny, s * nx + c * ny);
+        let from = (x + 5.0 * nx, y + 5.0 * ny);
+        let line = Line {
+            pts: vec![from, (from.0 + 60.0 * dx, from.1 + 60.0 * dy)],
+            width: |_| 3.0,
+            darkness: 0.7,
+            over_hole: false,
+            inside: HOLE,
+        };
         let (_, cracks) = cracks_of(&frame(420, 380, &e, &[line]));
-        assert_eq!(cracks.len(), 1, "{cracks:?}");
-        assert!((cracks[0].length_px - 40.0).abs() < 2.5, "{:?}", cracks[0]);
+        assert!(cracks.is_empty(), "{cracks:?}");
     }
 
     #[test]
