@@ -99,38 +99,48 @@ pub fn evaluate(truth: &[Measurement], measured: &[Measurement]) -> AccuracyRepo
         measured.iter().map(|m| (m.file.as_str(), m)).collect();
     let frames: Vec<FrameError> = truth
         .iter()
-        .map(|t| {
-            let Some(m) = by_file.get(t.file.as_str()) else {
-                return FrameError {
-                    file: t.file.clone(),
-                    status: Status::Error,
-                    area_error_pct: None,
-                    area_se_pct: None,
-                    center_error_px: None,
-                    flagged: false,
-                };
-            };
-            let area = |r: &Measurement| Some(r.r1_px? * r.r2_px?);
-            let measured = matches!(m.status, Status::Ok | Status::Review);
-            let area_error_pct = match (area(m), area(t)) {
-                (Some(a), Some(b)) if measured => Some(100.0 * (a - b) / b),
-                _ => None,
-            };
-            let center_error_px = match (m.center_x_px, m.center_y_px, t.center_x_px, t.center_y_px)
-            {
-                (Some(a), Some(b), Some(c), Some(d)) if measured => Some((a - c).hypot(b - d)),
-                _ => None,
-            };
-            FrameError {
-                file: t.file.clone(),
-                status: m.status,
-                area_error_pct,
-                area_se_pct: m.area_se_pct().filter(|_| measured),
-                center_error_px,
-                flagged: !m.flags.is_empty(),
-            }
-        })
+        .map(|t| frame_error(t, by_file.get(t.file.as_str()).copied()))
         .collect();
+    let summary = summarise(&frames);
+    AccuracyReport { frames, summary }
+}
+
+/// One truth row's errors against its measurement (`None`: the frame is missing from the
+/// measurements, which counts as an error). Only measured rows (`ok`, `review`) get errors.
+fn frame_error(t: &Measurement, m: Option<&Measurement>) -> FrameError {
+    let Some(m) = m else {
+        return FrameError {
+            file: t.file.clone(),
+            status: Status::Error,
+            area_error_pct: None,
+            area_se_pct: None,
+            center_error_px: None,
+            flagged: false,
+        };
+    };
+    let area = |r: &Measurement| Some(r.r1_px? * r.r2_px?);
+    let measured = matches!(m.status, Status::Ok | Status::Review);
+    let area_error_pct = match (area(m), area(t)) {
+        (Some(a), Some(b)) if measured => Some(100.0 * (a - b) / b),
+        _ => None,
+    };
+    let center_error_px = match (m.center_x_px, m.center_y_px, t.center_x_px, t.center_y_px) {
+        (Some(a), Some(b), Some(c), Some(d)) if measured => Some((a - c).hypot(b - d)),
+        _ => None,
+    };
+    FrameError {
+        file: t.file.clone(),
+        status: m.status,
+        area_error_pct,
+        area_se_pct: m.area_se_pct().filter(|_| measured),
+        center_error_px,
+        flagged: !m.flags.is_empty(),
+    }
+}
+
+/// The summary of the frames' errors: counts by status, the spread of |area error|, the share
+/// within each target, the frames that are wrong, and how honest the standard errors are.
+fn summarise(frames: &[FrameError]) -> AccuracySummary {
     let n = frames.len();
     let mut abs: Vec<f64> = frames
         .iter()
@@ -145,7 +155,7 @@ pub fn evaluate(truth: &[Measurement], measured: &[Measurement]) -> AccuracyRepo
         }
     };
     let count = |s: Status| frames.iter().filter(|f| f.status == s).count();
-    let summary = AccuracySummary {
+    AccuracySummary {
         frames: n,
         measured: count(Status::Ok),
         review: count(Status::Review),
@@ -169,14 +179,13 @@ pub fn evaluate(truth: &[Measurement], measured: &[Measurement]) -> AccuracyRepo
             .iter()
             .filter(|f| f.status == Status::Ok && f.area_error_pct.is_some_and(|e| e.abs() > 2.0))
             .count(),
-        coverage_1_96: coverage(&frames),
+        coverage_1_96: coverage(frames),
         median_area_se_pct: {
             let mut se: Vec<f64> = frames.iter().filter_map(|f| f.area_se_pct).collect();
             se.sort_by(f64::total_cmp);
             percentile(&se, 0.5)
         },
-    };
-    AccuracyReport { frames, summary }
+    }
 }
 
 impl AccuracySummary {

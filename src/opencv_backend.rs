@@ -262,7 +262,10 @@ fn find_hole(grey: &Grey, roi: Roi, opts: &SegmentOptions) -> opencv::Result<Det
     Ok(measure(best, &cands, roi, opts))
 }
 
-/// The elliptical contours of one polarity, in full-frame coordinates.
+/// The elliptical contours of one polarity, in full-frame coordinates: each outer contour of
+/// the Otsu mask ([`otsu_contours`]) that is large enough, elliptical and convex
+/// ([`elliptical_fit`]), of a plausible size ([`size_prior`]), not mostly on the ROI's edge and
+/// distinct from the tissue around it ([`is_distinct`]).
 fn candidates(
     blurred: &Mat,
     kernel: &Mat,
@@ -271,62 +274,20 @@ fn candidates(
     roi: Roi,
     opts: &SegmentOptions,
 ) -> opencv::Result<Vec<Candidate>> {
-    let typ = match polarity {
-        Polarity::Bright => imgproc::THRESH_BINARY,
-        _ => imgproc::THRESH_BINARY_INV,
-    };
-    let mut mask = Mat::default();
-    imgproc::threshold(blurred, &mut mask, 0.0, 255.0, typ | imgproc::THRESH_OTSU)?;
-    let mut opened = Mat::default();
-    imgproc::morphology_ex_def(&mask, &mut opened, imgproc::MORPH_OPEN, kernel)?;
-    let mut contours = Vector::<Vector<Point>>::new();
-    imgproc::find_contours_def(
-        &opened,
-        &mut contours,
-        imgproc::RETR_EXTERNAL,
-        imgproc::CHAIN_APPROX_NONE,
-    )?;
-    let short = roi.w.min(roi.h) as f64;
+    let contours = otsu_contours(blurred, kernel, polarity)?;
     let min_radius = match opts.expected_radius_px {
         Some(r0) => SIZE_RANGE.0 * r0,
-        None => MIN_RADIUS_FRACTION * short,
+        None => MIN_RADIUS_FRACTION * roi.w.min(roi.h) as f64,
     };
     let mut out = Vec::new();
     for contour in contours.iter() {
-        if contour.len() < 5 {
-            continue;
-        }
-        let area = imgproc::contour_area_def(&contour)?;
-        if area < PI * min_radius * min_radius {
-            continue;
-        }
-        let Some(local) = to_ellipse(&fit_rotated_rect(&contour, MEASURE_FIT)?) else {
+        let Some((local, area)) = elliptical_fit(&contour, min_radius)? else {
             continue;
         };
-        let mut hull = Vector::<Point>::new();
-        imgproc::convex_hull_def(&contour, &mut hull)?;
-        let hull_area = imgproc::contour_area_def(&hull)?;
-        let fitted = local.area_px2();
-        let close = |a: f64| (a / fitted - 1.0).abs() <= SHAPE_TOLERANCE;
-        if !(close(area) && close(hull_area)) {
+        let Some(prior) = size_prior(&local, opts) else {
             continue;
-        }
-        let radius = (local.r1_px * local.r2_px).sqrt();
-        let prior = match opts.expected_radius_px {
-            Some(r0) => {
-                let l = (radius / r0).ln();
-                if !(SIZE_RANGE.0..=SIZE_RANGE.1).contains(&(radius / r0)) {
-                    continue;
-                }
-                (-l * l / (2.0 * SIZE_PRIOR_LOG_WIDTH * SIZE_PRIOR_LOG_WIDTH)).exp()
-            }
-            None => 1.0,
         };
-        let (w1, h1) = (roi.w as i32 - 1, roi.h as i32 - 1);
-        let on_border = contour
-            .iter()
-            .filter(|p| p.x <= 0 || p.y <= 0 || p.x >= w1 || p.y >= h1)
-            .count();
+        let on_border = points_on_border(&contour, roi);
         if on_border as f64 > MAX_BORDER_FRACTION * contour.len() as f64 {
             continue;
         }
@@ -335,11 +296,7 @@ fn candidates(
         let Some(contrast) = contrast(&ellipse, roi_pixels, roi) else {
             continue;
         };
-        let distinct = match polarity {
-            Polarity::Bright => contrast * MIN_CONTRAST >= 1.0,
-            _ => contrast <= MIN_CONTRAST,
-        };
-        if !distinct {
+        if !is_distinct(polarity, contrast) {
             continue;
         }
         out.push(Candidate {
@@ -355,6 +312,92 @@ fn candidates(
         });
     }
     Ok(out)
+}
+
+/// The outer contours of the regions of one polarity: Otsu's threshold of the blurred ROI
+/// (inverted for a dark hole), opened with `kernel` so that hairs and cracks neither join the
+/// hole to its surroundings nor split it.
+fn otsu_contours(
+    blurred: &Mat,
+    kernel: &Mat,
+    polarity: Polarity,
+) -> opencv::Result<Vector<Vector<Point>>> {
+    let typ = match polarity {
+        Polarity::Bright => imgproc::THRESH_BINARY,
+        _ => imgproc::THRESH_BINARY_INV,
+    };
+    let mut mask = Mat::default();
+    imgproc::threshold(blurred, &mut mask, 0.0, 255.0, typ | imgproc::THRESH_OTSU)?;
+    let mut opened = Mat::default();
+    imgproc::morphology_ex_def(&mask, &mut opened, imgproc::MORPH_OPEN, kernel)?;
+    let mut contours = Vector::<Vector<Point>>::new();
+    imgproc::find_contours_def(
+        &opened,
+        &mut contours,
+        imgproc::RETR_EXTERNAL,
+        imgproc::CHAIN_APPROX_NONE,
+    )?;
+    Ok(contours)
+}
+
+/// The OpenCV fit to a contour (ROI px) and the contour's area (px²), if the region is a hole's
+/// shape: at least five points, an area of a disc of `min_radius` or more, and an area and a
+/// convex hull's area both within [`SHAPE_TOLERANCE`] of the fitted ellipse's.
+fn elliptical_fit(
+    contour: &Vector<Point>,
+    min_radius: f64,
+) -> opencv::Result<Option<(Ellipse, f64)>> {
+    if contour.len() < 5 {
+        return Ok(None);
+    }
+    let area = imgproc::contour_area_def(contour)?;
+    if area < PI * min_radius * min_radius {
+        return Ok(None);
+    }
+    let Some(local) = to_ellipse(&fit_rotated_rect(contour, MEASURE_FIT)?) else {
+        return Ok(None);
+    };
+    let mut hull = Vector::<Point>::new();
+    imgproc::convex_hull_def(contour, &mut hull)?;
+    let hull_area = imgproc::contour_area_def(&hull)?;
+    let fitted = local.area_px2();
+    let close = |a: f64| (a / fitted - 1.0).abs() <= SHAPE_TOLERANCE;
+    Ok((close(area) && close(hull_area)).then_some((local, area)))
+}
+
+/// The size prior `exp(−ln²(r/r0) / 2w²)` of a fit's equivalent radius r against the expected
+/// one r0 (1 without a scale), or `None` when r is outside [`SIZE_RANGE`] of r0.
+fn size_prior(fit: &Ellipse, opts: &SegmentOptions) -> Option<f64> {
+    let radius = (fit.r1_px * fit.r2_px).sqrt();
+    match opts.expected_radius_px {
+        Some(r0) => {
+            let l = (radius / r0).ln();
+            if !(SIZE_RANGE.0..=SIZE_RANGE.1).contains(&(radius / r0)) {
+                return None;
+            }
+            Some((-l * l / (2.0 * SIZE_PRIOR_LOG_WIDTH * SIZE_PRIOR_LOG_WIDTH)).exp())
+        }
+        None => Some(1.0),
+    }
+}
+
+/// How many of the contour's points lie on the ROI's edge (ROI px): a region cut off there.
+fn points_on_border(contour: &Vector<Point>, roi: Roi) -> usize {
+    let (w1, h1) = (roi.w as i32 - 1, roi.h as i32 - 1);
+    contour
+        .iter()
+        .filter(|p| p.x <= 0 || p.y <= 0 || p.x >= w1 || p.y >= h1)
+        .count()
+}
+
+/// Whether a region's [`contrast`] sets it apart from the tissue: a dark hole at most
+/// [`MIN_CONTRAST`] as bright as its surroundings, a bright one at least the inverse (Otsu
+/// finds a level even in a frame without a hole).
+fn is_distinct(polarity: Polarity, contrast: f64) -> bool {
+    match polarity {
+        Polarity::Bright => contrast * MIN_CONTRAST >= 1.0,
+        _ => contrast <= MIN_CONTRAST,
+    }
 }
 
 /// The winner's row: residual, coverage, flags.

@@ -303,21 +303,72 @@ fn velocity_key(v: Option<f64>) -> (Option<u64>, Option<f64>) {
     (v.map(f64::to_bits), v)
 }
 
+/// Table 3 of any rows: sorts the rows into velocity groups ([`sort_rows`]), then adds each
+/// group's statistics and the trend tests, with the notes that say what was left out.
 fn build<'a>(
     rows: impl Iterator<Item = (&'a str, &'a Measurement, Option<&'a str>)>,
     alpha: f64,
     review: ReviewRows,
 ) -> TableResult {
-    let mut excluded = Vec::new();
-    let mut notes = Vec::new();
+    let sorted = sort_rows(rows, review);
+    let mut notes = row_notes(sorted.duplicates, sorted.reviews_counted);
+    let groups = by_velocity(sorted.groups);
+    let stats: Vec<GroupStats> = groups
+        .iter()
+        .map(|(v, h)| {
+            let n_review = sorted
+                .reviews
+                .get(&velocity_key(*v).0)
+                .copied()
+                .unwrap_or(0);
+            group_stats(*v, h, n_review)
+        })
+        .collect();
+    let areas_by_group: Vec<Vec<f64>> = groups
+        .iter()
+        .map(|(_, h)| h.iter().map(|h| h.area).collect())
+        .collect();
+    let trend = area_trend(&groups, &areas_by_group, alpha, &mut notes);
+    let crack_span_trend = crack_span_trend(&groups, alpha, &mut notes);
+    TableResult {
+        groups: stats,
+        trend,
+        excluded: sorted.excluded,
+        notes,
+        crack_span_trend,
+        areas_by_group,
+        source_count: sorted.sources.len(),
+    }
+}
+
+/// The rows sorted into velocity groups, and what was left out on the way.
+#[derive(Default)]
+struct SortedRows<'a> {
+    /// The rows left out, in the order read, each with its reason.
+    excluded: Vec<Excluded>,
+    /// The counted holes by group key ([`velocity_key`]), with the group's velocity.
+    groups: HashMap<Option<u64>, (Option<f64>, Vec<Hole>)>,
+    /// `review` rows by group key, counted or not (a group's `n_review`).
+    reviews: HashMap<Option<u64>, usize>,
+    /// `review` rows counted in n (with [`ReviewRows::Include`]).
+    reviews_counted: usize,
+    /// Rows left out as a second reading of a photo or `file`.
+    duplicates: usize,
+    /// The sources read.
+    sources: std::collections::HashSet<&'a str>,
+}
+
+/// One pass over the rows: the first reading of each hole ([`RowId`]) goes into its velocity's
+/// group when [`counted_hole`] takes it; every other row is excluded with its reason. Kept
+/// apart from the statistics so that the rules of what counts are in one place.
+fn sort_rows<'a>(
+    rows: impl Iterator<Item = (&'a str, &'a Measurement, Option<&'a str>)>,
+    review: ReviewRows,
+) -> SortedRows<'a> {
+    let mut s = SortedRows::default();
     let mut seen: HashMap<RowId, (&str, &str)> = HashMap::new();
-    let mut groups: HashMap<Option<u64>, (Option<f64>, Vec<Hole>)> = HashMap::new();
-    let mut reviews: HashMap<Option<u64>, usize> = HashMap::new();
-    let mut reviews_counted = 0usize;
-    let mut duplicates = 0usize;
-    let mut sources = std::collections::HashSet::new();
     for (source, row, photo_sha256) in rows {
-        sources.insert(source);
+        s.sources.insert(source);
         let exclude = |reason: String| Excluded {
             source: source.to_string(),
             file: row.file.clone(),
@@ -333,49 +384,67 @@ fn build<'a>(
                 RowId::Photo(_) => format!("same photo (SHA-256) as {file} in {first}"),
                 RowId::Named(..) => format!("duplicate of {file} in {first}"),
             };
-            excluded.push(exclude(reason));
-            duplicates += 1;
+            s.excluded.push(exclude(reason));
+            s.duplicates += 1;
             continue;
         }
         seen.insert(id, (row.file.as_str(), source));
         let (key, v) = velocity_key(row.velocity_mm_s);
         if row.status == Status::Review {
-            *reviews.entry(key).or_default() += 1;
+            *s.reviews.entry(key).or_default() += 1;
         }
-        if !review.counts(row.status) {
-            excluded.push(exclude(format!("status {}", row.status)));
-            continue;
-        }
-        let (Some(area), Some(r1), Some(r2)) = (row.area_mm2, row.r1_mm, row.r2_mm) else {
-            let reason = if row.area_mm2.is_some() {
-                "no r1_mm or r2_mm"
-            } else {
-                "no area (no scale)"
-            };
-            excluded.push(exclude(reason.into()));
-            continue;
+        let hole = match counted_hole(row, review) {
+            Ok(hole) => hole,
+            Err(reason) => {
+                s.excluded.push(exclude(reason));
+                continue;
+            }
         };
-        if !(area.is_finite() && r1.is_finite() && r2.is_finite()) {
-            excluded.push(exclude("non-finite area".into()));
-            continue;
-        }
         if row.status == Status::Review {
-            reviews_counted += 1;
+            s.reviews_counted += 1;
         }
-        groups
+        s.groups
             .entry(key)
             .or_insert_with(|| (v, Vec::new()))
             .1
-            .push(Hole {
-                area,
-                r1,
-                r2,
-                area_se: row.area_se_mm2.filter(|se| se.is_finite()),
-                crack_count: row.crack_count,
-                crack_length_mm: row.crack_length_mm.filter(|x| x.is_finite()),
-                crack_span_mm: row.crack_span_mm.filter(|x| x.is_finite()),
-            });
+            .push(hole);
     }
+    s
+}
+
+/// The hole a row adds to its group, or the reason it is excluded: a status that does not
+/// count, no area or semi-axes in mm, or a non-finite one. Non-finite standard errors and
+/// crack figures are dropped rather than counted.
+fn counted_hole(row: &Measurement, review: ReviewRows) -> Result<Hole, String> {
+    if !review.counts(row.status) {
+        return Err(format!("status {}", row.status));
+    }
+    let (Some(area), Some(r1), Some(r2)) = (row.area_mm2, row.r1_mm, row.r2_mm) else {
+        let reason = if row.area_mm2.is_some() {
+            "no r1_mm or r2_mm"
+        } else {
+            "no area (no scale)"
+        };
+        return Err(reason.into());
+    };
+    if !(area.is_finite() && r1.is_finite() && r2.is_finite()) {
+        return Err("non-finite area".into());
+    }
+    Ok(Hole {
+        area,
+        r1,
+        r2,
+        area_se: row.area_se_mm2.filter(|se| se.is_finite()),
+        crack_count: row.crack_count,
+        crack_length_mm: row.crack_length_mm.filter(|x| x.is_finite()),
+        crack_span_mm: row.crack_span_mm.filter(|x| x.is_finite()),
+    })
+}
+
+/// The table's first notes, on the rows themselves: duplicates ignored, and `review` rows
+/// counted in n (so that a reader knows n is not only `ok` holes).
+fn row_notes(duplicates: usize, reviews_counted: usize) -> Vec<String> {
+    let mut notes = Vec::new();
     if duplicates > 0 {
         notes.push(format!(
             "warning: {duplicates} duplicate row(s) of photos already read were ignored (first kept)"
@@ -386,6 +455,13 @@ fn build<'a>(
             "{reviews_counted} hole(s) with status review are counted in n"
         ));
     }
+    notes
+}
+
+/// The groups in the table's order: ascending velocity, the group without a velocity last.
+fn by_velocity(
+    groups: HashMap<Option<u64>, (Option<f64>, Vec<Hole>)>,
+) -> Vec<(Option<f64>, Vec<Hole>)> {
     let mut groups: Vec<(Option<f64>, Vec<Hole>)> = groups.into_values().collect();
     groups.sort_by(|a, b| match (a.0, b.0) {
         (Some(x), Some(y)) => x.total_cmp(&y),
@@ -393,19 +469,18 @@ fn build<'a>(
         (None, Some(_)) => std::cmp::Ordering::Greater,
         (None, None) => std::cmp::Ordering::Equal,
     });
-    let stats: Vec<GroupStats> = groups
-        .iter()
-        .map(|(v, h)| {
-            let n_review = reviews.get(&velocity_key(*v).0).copied().unwrap_or(0);
-            group_stats(*v, h, n_review)
-        })
-        .collect();
-    let areas_by_group: Vec<Vec<f64>> = groups
-        .iter()
-        .map(|(_, h)| h.iter().map(|h| h.area).collect())
-        .collect();
+    groups
+}
 
-    let trend = if groups.is_empty() {
+/// The decrease test of the areas across the groups (sorted by velocity), or `None` with a
+/// note saying why none can be run: no group, a group without a velocity, a single velocity.
+fn area_trend(
+    groups: &[(Option<f64>, Vec<Hole>)],
+    areas_by_group: &[Vec<f64>],
+    alpha: f64,
+    notes: &mut Vec<String>,
+) -> Option<Trend> {
+    if groups.is_empty() {
         notes.push("no trend can be tested: no row has an area".into());
         None
     } else if groups.iter().any(|g| g.0.is_none()) {
@@ -419,22 +494,12 @@ fn build<'a>(
     } else {
         let samples: Vec<(f64, &[f64])> = groups
             .iter()
-            .zip(&areas_by_group)
+            .zip(areas_by_group)
             .map(|((v, _), a)| (v.unwrap(), a.as_slice()))
             .collect();
         let (trend, note) = decrease_test(&samples, alpha, Quantity::Area);
         notes.extend(note);
         Some(trend)
-    };
-    let crack_span_trend = crack_span_trend(&groups, alpha, &mut notes);
-    TableResult {
-        groups: stats,
-        trend,
-        excluded,
-        notes,
-        crack_span_trend,
-        areas_by_group,
-        source_count: sources.len(),
     }
 }
 

@@ -105,84 +105,110 @@ pub fn evaluate_cracks(
         .iter()
         .filter_map(|f| Some((f.file.as_str(), f.area_error_pct?)))
         .collect();
-    let mut s = CrackSummary {
-        frames: truth.len(),
-        searched: 0,
-        true_cracks: 0,
-        frames_with_cracks: 0,
-        found: 0,
-        false_cracks: 0,
-        false_on_incomplete_truth: 0,
-        length_error_pct: Vec::new(),
-        length_error_px: Vec::new(),
-        length_error_signed_pct: Vec::new(),
-        length_within_target: 0,
-        span_error_pct: Vec::new(),
-        area_error_with_cracks_pct: Vec::new(),
-        area_error_without_cracks_pct: Vec::new(),
-    };
+    let mut s = CrackSummary::empty(truth.len());
     for t in truth {
         let true_cracks = cracks_of(t);
-        s.true_cracks += true_cracks.len();
-        let cracked = !true_cracks.is_empty();
-        s.frames_with_cracks += usize::from(cracked);
-        if let Some(&a) = area_by_file.get(t.file.as_str()) {
-            if cracked {
-                s.area_error_with_cracks_pct.push(a);
-            } else {
-                s.area_error_without_cracks_pct.push(a);
-            }
-        }
+        s.add_truth(&true_cracks, area_by_file.get(t.file.as_str()).copied());
         let Some(m) = by_file.get(t.file.as_str()) else {
             continue;
         };
         if !matches!(m.status, Status::Ok | Status::Review) || m.crack_count.is_none() {
             continue;
         }
-        s.searched += 1;
-        let found = cracks_of(m);
-        let r1 = t.r1_px.or(m.r1_px).unwrap_or(0.0);
-        let pairs = match_cracks(&true_cracks, &found, r1);
-        s.found += pairs.len();
-        let false_here = found.len() - pairs.len();
-        s.false_cracks += false_here;
-        if t.flag_list()
-            .iter()
-            .any(|f| matches!(*f, "crack_cut" | "crack_hidden"))
-        {
-            s.false_on_incomplete_truth += false_here;
-        }
-        for (i, j) in pairs {
-            let (a, b) = (true_cracks[i].length_px, found[j].length_px);
-            let px = (b - a).abs();
-            let pct = 100.0 * px / a;
-            s.length_error_px.push(px);
-            s.length_error_pct.push(pct);
-            s.length_error_signed_pct.push(100.0 * (b - a) / a);
-            s.length_within_target +=
-                usize::from(pct <= LENGTH_TARGET_PCT || px <= LENGTH_TARGET_PX);
-        }
-        let true_span = t
-            .crack_span_px
-            .or_else(|| Some(span_px(&t.ellipse()?, &true_cracks)));
-        if let (true, Some(a), Some(b)) = (cracked, true_span, m.crack_span_px) {
-            s.span_error_pct.push(100.0 * (b - a).abs() / a);
-        }
+        s.add_searched(t, m, &true_cracks);
     }
-    for v in [
-        &mut s.length_error_pct,
-        &mut s.length_error_px,
-        &mut s.length_error_signed_pct,
-        &mut s.span_error_pct,
-        &mut s.area_error_with_cracks_pct,
-        &mut s.area_error_without_cracks_pct,
-    ] {
-        v.sort_by(f64::total_cmp);
-    }
+    s.sort_errors();
     s
 }
 
 impl CrackSummary {
+    /// The summary of `frames` frames before any is counted.
+    fn empty(frames: usize) -> Self {
+        CrackSummary {
+            frames,
+            searched: 0,
+            true_cracks: 0,
+            frames_with_cracks: 0,
+            found: 0,
+            false_cracks: 0,
+            false_on_incomplete_truth: 0,
+            length_error_pct: Vec::new(),
+            length_error_px: Vec::new(),
+            length_error_signed_pct: Vec::new(),
+            length_within_target: 0,
+            span_error_pct: Vec::new(),
+            area_error_with_cracks_pct: Vec::new(),
+            area_error_without_cracks_pct: Vec::new(),
+        }
+    }
+
+    /// Count a truth row's cracks, and its hole-area error (if it was measured) on the side of
+    /// frames with or without a crack: every frame counts here, searched or not.
+    fn add_truth(&mut self, true_cracks: &[Crack], area_error_pct: Option<f64>) {
+        self.true_cracks += true_cracks.len();
+        let cracked = !true_cracks.is_empty();
+        self.frames_with_cracks += usize::from(cracked);
+        if let Some(a) = area_error_pct {
+            if cracked {
+                self.area_error_with_cracks_pct.push(a);
+            } else {
+                self.area_error_without_cracks_pct.push(a);
+            }
+        }
+    }
+
+    /// Compare the cracks found on a searched frame `m` with its truth row `t`: matches, false
+    /// cracks (and those the truth may have left out), length errors and the span error.
+    fn add_searched(&mut self, t: &Measurement, m: &Measurement, true_cracks: &[Crack]) {
+        self.searched += 1;
+        let found = cracks_of(m);
+        let r1 = t.r1_px.or(m.r1_px).unwrap_or(0.0);
+        let pairs = match_cracks(true_cracks, &found, r1);
+        self.found += pairs.len();
+        let false_here = found.len() - pairs.len();
+        self.false_cracks += false_here;
+        if t.flag_list()
+            .iter()
+            .any(|f| matches!(*f, "crack_cut" | "crack_hidden"))
+        {
+            self.false_on_incomplete_truth += false_here;
+        }
+        for (i, j) in pairs {
+            self.add_length(true_cracks[i].length_px, found[j].length_px);
+        }
+        let true_span = t
+            .crack_span_px
+            .or_else(|| Some(span_px(&t.ellipse()?, true_cracks)));
+        if let (true, Some(a), Some(b)) = (!true_cracks.is_empty(), true_span, m.crack_span_px) {
+            self.span_error_pct.push(100.0 * (b - a).abs() / a);
+        }
+    }
+
+    /// The length errors of a matched pair: true length `a`, found length `b` (px).
+    fn add_length(&mut self, a: f64, b: f64) {
+        let px = (b - a).abs();
+        let pct = 100.0 * px / a;
+        self.length_error_px.push(px);
+        self.length_error_pct.push(pct);
+        self.length_error_signed_pct.push(100.0 * (b - a) / a);
+        self.length_within_target +=
+            usize::from(pct <= LENGTH_TARGET_PCT || px <= LENGTH_TARGET_PX);
+    }
+
+    /// Sort the error lists, as their fields promise (the percentiles read them sorted).
+    fn sort_errors(&mut self) {
+        for v in [
+            &mut self.length_error_pct,
+            &mut self.length_error_px,
+            &mut self.length_error_signed_pct,
+            &mut self.span_error_pct,
+            &mut self.area_error_with_cracks_pct,
+            &mut self.area_error_without_cracks_pct,
+        ] {
+            v.sort_by(f64::total_cmp);
+        }
+    }
+
     /// A short table for people. Without a searched frame it says so, rather than print
     /// detection rates of zero.
     pub fn to_text(&self, title: &str) -> String {
