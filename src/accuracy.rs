@@ -3,6 +3,7 @@
 pub mod cracks;
 
 use crate::measurement::{Measurement, Status};
+use crate::stats::{percentile, PercentileRule};
 use serde::Serialize;
 use std::collections::HashMap;
 
@@ -70,17 +71,6 @@ pub struct AccuracyReport {
     pub frames: Vec<FrameError>,
     /// The summary.
     pub summary: AccuracySummary,
-}
-
-fn percentile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    // Linear interpolation between order statistics (NumPy's default).
-    let pos = q * (sorted.len() - 1) as f64;
-    let lo = pos.floor() as usize;
-    let hi = pos.ceil() as usize;
-    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
 }
 
 /// The fraction of measured frames whose true area lies within ±1.96 standard errors of the
@@ -161,8 +151,8 @@ fn summarise(frames: &[FrameError]) -> AccuracySummary {
         review: count(Status::Review),
         no_hole: count(Status::NoHole),
         errors: count(Status::Error),
-        median_abs_area_error_pct: percentile(&abs, 0.5),
-        p90_abs_area_error_pct: percentile(&abs, 0.9),
+        median_abs_area_error_pct: percentile(&abs, 0.5, PercentileRule::Linear),
+        p90_abs_area_error_pct: percentile(&abs, 0.9, PercentileRule::Linear),
         max_abs_area_error_pct: abs.last().copied().unwrap_or(f64::NAN),
         max_center_error_px: frames
             .iter()
@@ -181,9 +171,8 @@ fn summarise(frames: &[FrameError]) -> AccuracySummary {
             .count(),
         coverage_1_96: coverage(frames),
         median_area_se_pct: {
-            let mut se: Vec<f64> = frames.iter().filter_map(|f| f.area_se_pct).collect();
-            se.sort_by(f64::total_cmp);
-            percentile(&se, 0.5)
+            let se: Vec<f64> = frames.iter().filter_map(|f| f.area_se_pct).collect();
+            percentile(&se, 0.5, PercentileRule::Linear)
         },
     }
 }
@@ -297,11 +286,5 @@ mod tests {
         assert_eq!(r.summary.errors, 1, "a frame missing from the measurements");
         assert_eq!(r.summary.wrong_object, 1);
         assert!((r.summary.within_1pct - 1.0 / 3.0).abs() < 1e-9);
-    }
-
-    #[test]
-    fn percentiles_interpolate() {
-        assert_eq!(percentile(&[1.0, 2.0, 3.0, 4.0], 0.5), 2.5);
-        assert!((percentile(&[0.0, 10.0], 0.9) - 9.0).abs() < 1e-12);
     }
 }

@@ -729,6 +729,62 @@ pub fn median(xs: &[f64]) -> f64 {
     }
 }
 
+/// How [`percentile`] takes a quantile that falls between two order statistics. The names
+/// are NumPy's `method`s of `numpy.percentile`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PercentileRule {
+    /// Linear interpolation between the values of ranks ⌊h⌋ and ⌈h⌉, h = q·(n − 1): NumPy's
+    /// default `linear`, definition 7 of Hyndman & Fan (1996, *Am. Stat.* 50, 361–365).
+    Linear,
+    /// The value of rank ⌊q·(n − 1)⌋: always one of the values (NumPy's `lower`).
+    Lower,
+}
+
+/// The `q`-quantile (0 ≤ q ≤ 1) of `values`, given in any order, taken by `rule`; NaN for an
+/// empty slice. By selection ([`select_rank`], O(n)), not by sorting: values are ranked by
+/// `total_cmp`, so the result is that of sorting them with `total_cmp` and reading the rank.
+///
+/// # Panics
+/// If `q` is above 1 (a rank past the last value).
+///
+/// # Examples
+/// ```
+/// use orifice::stats::{percentile, PercentileRule};
+///
+/// let xs = [4.0, 1.0, 3.0, 2.0];
+/// assert_eq!(percentile(&xs, 0.5, PercentileRule::Linear), 2.5);
+/// assert_eq!(percentile(&xs, 0.5, PercentileRule::Lower), 2.0);
+/// assert_eq!(percentile(&[0.0f32, 10.0], 0.9, PercentileRule::Lower), 0.0);
+/// assert!(percentile::<f64>(&[], 0.5, PercentileRule::Linear).is_nan());
+/// ```
+pub fn percentile<T: TotalOrder + Into<f64>>(values: &[T], q: f64, rule: PercentileRule) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    let mut v = values.to_vec();
+    let h = (v.len() - 1) as f64 * q;
+    let lo = h.floor() as usize;
+    let low: f64 = select_rank(&mut v, lo).into();
+    match rule {
+        PercentileRule::Lower => low,
+        PercentileRule::Linear => {
+            // After the selection every value right of `lo` ranks above it: the smallest of
+            // them is the value of rank lo + 1.
+            let high: f64 = if (h.ceil() as usize) == lo {
+                low
+            } else {
+                v[lo + 1..]
+                    .iter()
+                    .copied()
+                    .min_by(T::total_order)
+                    .expect("rank ⌈h⌉ ≤ n − 1 leaves a value right of ⌊h⌋")
+                    .into()
+            };
+            low + (high - low) * (h - lo as f64)
+        }
+    }
+}
+
 /// The running median of a circular sequence over ±`half` neighbours, skipping missing values;
 /// `None` where a value is missing or its window holds no more than `half` values. A sorted
 /// window slides along (one removal and one insertion a step), so it costs O(n·half), not a
@@ -2006,7 +2062,44 @@ mod tests {
         assert_eq!(t.trend.unwrap().wrong_order, vec![(1.0, 2.0)]);
     }
 
+    #[test]
+    fn percentiles_interpolate_or_take_the_lower_value() {
+        assert_eq!(
+            percentile(&[1.0, 2.0, 3.0, 4.0], 0.5, PercentileRule::Linear),
+            2.5
+        );
+        assert!((percentile(&[0.0, 10.0], 0.9, PercentileRule::Linear) - 9.0).abs() < 1e-12);
+        assert_eq!(percentile(&[10.0, 0.0], 0.9, PercentileRule::Lower), 0.0);
+        assert_eq!(
+            percentile(&[3.0f32, 1.0, 2.0], 1.0, PercentileRule::Lower),
+            3.0
+        );
+        assert!(percentile::<f32>(&[], 0.5, PercentileRule::Lower).is_nan());
+    }
+
     proptest! {
+        /// Both rules read the sorted values at rank q·(n − 1), bit for bit, for f64 and f32.
+        #[test]
+        fn percentile_reads_the_sorted_values(xs in proptest::collection::vec(
+            -1e6f64..1e6, 1..40), q in 0.0f64..=1.0) {
+            let mut sorted = xs.clone();
+            sorted.sort_by(f64::total_cmp);
+            let h = q * (sorted.len() - 1) as f64;
+            let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+            let lower = percentile(&xs, q, PercentileRule::Lower);
+            prop_assert_eq!(lower, sorted[lo]);
+            let linear = percentile(&xs, q, PercentileRule::Linear);
+            prop_assert_eq!(linear, sorted[lo] + (sorted[hi] - sorted[lo]) * (h - lo as f64));
+            prop_assert!(sorted[lo] <= linear && linear <= sorted[hi]);
+            let single: Vec<f32> = xs.iter().map(|&x| x as f32).collect();
+            let mut single_sorted = single.clone();
+            single_sorted.sort_by(f32::total_cmp);
+            prop_assert_eq!(
+                percentile(&single, q, PercentileRule::Lower),
+                f64::from(single_sorted[lo])
+            );
+        }
+
         /// The median by selection is the sorted list's middle (or the mean of its two
         /// middles), bit for bit, with repeated values too.
         #[test]

@@ -8,9 +8,10 @@
 //! from the closest starts, each true and each found crack in at most one pair. Found cracks
 //! left unpaired are false cracks.
 
-use super::{percentile, FrameError};
+use super::FrameError;
 use crate::measurement::{Measurement, Status};
 use crate::segment::cracks::{span_px, Crack};
+use crate::stats::{percentile, PercentileRule};
 use std::collections::HashMap;
 
 /// Least distance within which two starts match (px).
@@ -236,9 +237,9 @@ impl CrackSummary {
             out.push_str(&format!(
                 "  |length error| median {:.2} % / {:.2} px (signed median {:+.2} %); within {} % \
                  or {} px: {:.0} % of {n}\n",
-                percentile(&self.length_error_pct, 0.5),
-                percentile(&self.length_error_px, 0.5),
-                percentile(&self.length_error_signed_pct, 0.5),
+                percentile(&self.length_error_pct, 0.5, PercentileRule::Linear),
+                percentile(&self.length_error_px, 0.5, PercentileRule::Linear),
+                percentile(&self.length_error_signed_pct, 0.5, PercentileRule::Linear),
                 LENGTH_TARGET_PCT,
                 LENGTH_TARGET_PX,
                 100.0 * self.length_within_target as f64 / n.max(1) as f64,
@@ -247,8 +248,8 @@ impl CrackSummary {
         if self.searched > 0 && !self.span_error_pct.is_empty() {
             out.push_str(&format!(
                 "  |span error| median {:.2} %  p90 {:.2} % ({} frames with a crack)\n",
-                percentile(&self.span_error_pct, 0.5),
-                percentile(&self.span_error_pct, 0.9),
+                percentile(&self.span_error_pct, 0.5, PercentileRule::Linear),
+                percentile(&self.span_error_pct, 0.9, PercentileRule::Linear),
                 self.span_error_pct.len(),
             ));
         }
@@ -263,9 +264,9 @@ impl CrackSummary {
             };
             format!(
                 "median {:+.3} %  |median| {:.3} %  p90 {:.3} % ({} frames)",
-                percentile(v, 0.5),
-                percentile(&abs, 0.5),
-                percentile(&abs, 0.9),
+                percentile(v, 0.5, PercentileRule::Linear),
+                percentile(&abs, 0.5, PercentileRule::Linear),
+                percentile(&abs, 0.9, PercentileRule::Linear),
                 v.len()
             )
         };

@@ -67,7 +67,8 @@ pub fn find(flat: &Reduced, polarity: Polarity, opts: &CandidateOptions) -> Vec<
     }
     // Under dark-field light a bright hole can be tens of times the background; fixed levels
     // then sit in the glow between neighbouring objects, so add levels relative to the top.
-    let top = percentile(&contrast, 0.995);
+    let top =
+        crate::stats::percentile(&contrast, 0.995, crate::stats::PercentileRule::Lower) as f32;
     if top > 1.5 {
         levels.extend([0.35 * top, 0.55 * top, 0.75 * top]);
     }
@@ -321,15 +322,6 @@ fn iou(region: &Region, labels: &image::ImageBuffer<Luma<u32>, Vec<u32>>, e: &El
     } else {
         inter as f64 / union as f64
     }
-}
-
-fn percentile(values: &[f32], q: f64) -> f32 {
-    if values.is_empty() {
-        return 0.0;
-    }
-    let mut v = values.to_vec();
-    let k = ((v.len() - 1) as f64 * q) as usize;
-    crate::stats::select_rank(&mut v, k)
 }
 
 /// Otsu's threshold (Otsu 1979) of contrast values in [0, 1.5], if the histogram is not flat.
