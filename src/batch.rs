@@ -274,16 +274,29 @@ pub struct RecordedInput {
     pub calibration_zoom: Option<String>,
 }
 
+/// Why a run record (`run.json`) could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The file is there but cannot be read.
+    #[error("{0}")]
+    Unreadable(#[source] std::io::Error),
+    /// It is not JSON, or not a run record's.
+    #[error("not a run record: {0}")]
+    NotARunRecord(#[source] serde_json::Error),
+}
+
 impl RecordedRun {
-    /// The record in `dir`: `Ok(None)` when there is none, `Err` (the reason) when it cannot
-    /// be read or is not JSON.
-    pub fn read(dir: &Path) -> Result<Option<Self>, String> {
+    /// The record in `dir`: `Ok(None)` when there is none.
+    ///
+    /// # Errors
+    /// [`RecordError`]: it cannot be read, or is not a run record.
+    pub fn read(dir: &Path) -> Result<Option<Self>, RecordError> {
         match std::fs::read(dir.join(RUN_RECORD_FILE)) {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(e.to_string()),
+            Err(e) => Err(RecordError::Unreadable(e)),
             Ok(bytes) => serde_json::from_slice(&bytes)
                 .map(Some)
-                .map_err(|e| format!("not a run record: {e}")),
+                .map_err(RecordError::NotARunRecord),
         }
     }
 
@@ -687,7 +700,7 @@ pub fn measure_file(
     }
     let (scale, calibration_zoom) = match scale_of(entry, cfg) {
         Ok(found) => found,
-        Err(msg) => return fail(msg),
+        Err(unknown) => return fail(unknown.to_string()),
     };
     let backend = match cfg.backend.backend() {
         Ok(b) => b,
@@ -736,7 +749,7 @@ pub fn measure_file(
 fn scale_of(
     entry: Option<&ManifestEntry>,
     cfg: &MeasureConfig,
-) -> Result<(Option<Scale>, Option<String>), String> {
+) -> Result<(Option<Scale>, Option<String>), crate::calibrate::UnknownZoom> {
     match (entry.and_then(|e| e.px_per_mm), &cfg.calibration) {
         (Some(s), _) => Ok((Some(Scale::exact(s)), None)),
         (None, Some(cal)) => {
@@ -744,7 +757,7 @@ fn scale_of(
                 .and_then(|e| e.zoom.clone())
                 .or_else(|| cfg.zoom.clone())
                 .unwrap_or_else(|| crate::calibrate::DEFAULT_ZOOM.to_string());
-            let c = cal.entry(&zoom).map_err(|unknown| unknown.to_string())?;
+            let c = cal.entry(&zoom)?;
             let scale = Scale {
                 px_per_mm: c.px_per_mm,
                 px_per_mm_se: c.px_per_mm_se,
@@ -1033,6 +1046,20 @@ mod tests {
             assert_eq!(escape_name_bytes(raw), text, "{raw:?}");
             assert_eq!(name_bytes(text), raw, "{text}");
         }
+    }
+
+    #[test]
+    fn a_run_record_is_absent_unreadable_or_not_a_record() {
+        let dir = tempfile::tempdir().unwrap();
+        assert!(matches!(RecordedRun::read(dir.path()), Ok(None)));
+        std::fs::write(dir.path().join(RUN_RECORD_FILE), b"{ not json").unwrap();
+        let e = RecordedRun::read(dir.path()).unwrap_err();
+        assert!(matches!(e, RecordError::NotARunRecord(_)));
+        assert!(e.to_string().starts_with("not a run record: "), "{e}");
+        std::fs::remove_file(dir.path().join(RUN_RECORD_FILE)).unwrap();
+        std::fs::create_dir(dir.path().join(RUN_RECORD_FILE)).unwrap();
+        let e = RecordedRun::read(dir.path()).unwrap_err();
+        assert!(matches!(e, RecordError::Unreadable(_)), "{e}");
     }
 
     #[cfg(unix)]

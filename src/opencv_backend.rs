@@ -127,7 +127,7 @@ impl Backend for OpencvBackend {
         if mat.empty() {
             return Err(decode_error("imdecode could not decode the data".into()));
         }
-        mat_to_grey(&mat).map_err(decode_error)
+        mat_to_grey(&mat).map_err(|e| decode_error(e.to_string()))
     }
 
     fn find_hole(&self, grey: &Grey, opts: &SegmentOptions) -> Result<Detection, BackendError> {
@@ -147,28 +147,42 @@ fn one_opencv_thread() {
     });
 }
 
+/// Why a decoded `Mat` is not a [`Grey`] frame (the decode error's reason).
+#[derive(Debug, thiserror::Error)]
+enum MatError {
+    /// More than one channel, although grey was asked for.
+    #[error("imdecode returned {0} channels, not 1")]
+    Channels(i32),
+    /// The pixels cannot be read at the `Mat`'s depth.
+    #[error("{0}")]
+    Data(#[source] opencv::Error),
+    /// Fewer pixels than the size says.
+    #[error("pixel buffer too short")]
+    Short,
+    /// A depth other than 8- and 16-bit unsigned and 32-bit float.
+    #[error("pixels of OpenCV depth {0} are not supported")]
+    Depth(i32),
+}
+
 /// A decoded single-channel `Mat` as a [`Grey`] frame at its own depth.
-fn mat_to_grey(mat: &Mat) -> Result<Grey, String> {
+fn mat_to_grey(mat: &Mat) -> Result<Grey, MatError> {
     if mat.channels() != 1 {
-        return Err(format!(
-            "imdecode returned {} channels, not 1",
-            mat.channels()
-        ));
+        return Err(MatError::Channels(mat.channels()));
     }
     let (w, h) = (mat.cols() as u32, mat.rows() as u32);
     fn image<T: core::DataType + image::Primitive>(
         mat: &Mat,
         w: u32,
         h: u32,
-    ) -> Result<GreyImage<T>, String> {
-        let data = mat.data_typed::<T>().map_err(|e| e.to_string())?.to_vec();
-        GreyImage::<T>::from_raw(w, h, data).ok_or_else(|| "pixel buffer too short".to_string())
+    ) -> Result<GreyImage<T>, MatError> {
+        let data = mat.data_typed::<T>().map_err(MatError::Data)?.to_vec();
+        GreyImage::<T>::from_raw(w, h, data).ok_or(MatError::Short)
     }
     match mat.depth() {
         core::CV_8U => image::<u8>(mat, w, h).map(Grey::U8),
         core::CV_16U => image::<u16>(mat, w, h).map(Grey::U16),
         core::CV_32F => image::<f32>(mat, w, h).map(Grey::F32),
-        d => Err(format!("pixels of OpenCV depth {d} are not supported")),
+        d => Err(MatError::Depth(d)),
     }
 }
 

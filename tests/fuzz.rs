@@ -1031,7 +1031,7 @@ proptest! {
         let t = orifice::export::read_measurements(&write_case("truth.csv", &truth));
         for r in [&m, &t] {
             if let Err(e) = r {
-                clear(e.clone())?;
+                clear(e.to_string())?;
             }
         }
         if let (Ok(m), Ok(t)) = (&m, &t) {

@@ -17,8 +17,8 @@ pub struct EvaluateOptions {
 #[derive(Debug, thiserror::Error)]
 pub enum EvaluateError {
     /// A file could not be read as measurements (the message names it).
-    #[error("{0}")]
-    Read(String),
+    #[error(transparent)]
+    Read(#[from] crate::export::ReadMeasurementsError),
     /// No truth row has a measurement of the same `file`.
     #[error(
         "no `file` of {} matches one of {}: measure the folder the truth describes (files are \

@@ -104,12 +104,13 @@ pub enum WorkError {
 #[derive(Debug, thiserror::Error)]
 pub enum CurvePlotError {
     /// The plot file's extension is not .svg or .png.
-    #[error("{}: {message}", path.display())]
+    #[error("{}: {source}", path.display())]
     Format {
         /// The plot file.
         path: PathBuf,
         /// Which extensions work.
-        message: String,
+        #[source]
+        source: crate::export::plot::UnknownPlotFormat,
     },
     /// The curves give no fracture work to plot.
     #[error(transparent)]
@@ -277,9 +278,9 @@ pub fn fracture_work(first: &ForceCurve, second: &ForceCurve) -> Result<Fracture
 /// Plot both curves and their difference on the common grid (SVG or PNG by the extension).
 pub fn plot(first: &ForceCurve, second: &ForceCurve, path: &Path) -> Result<(), CurvePlotError> {
     use crate::export::plot::{line_panels, LinePanel, PlotFormat, PlotOptions, Series};
-    let format = PlotFormat::for_path(path).map_err(|message| CurvePlotError::Format {
+    let format = PlotFormat::for_path(path).map_err(|source| CurvePlotError::Format {
         path: path.to_path_buf(),
-        message,
+        source,
     })?;
     let w = fracture_work(first, second)?;
     let n = w.grid_points;

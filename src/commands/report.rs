@@ -56,8 +56,8 @@ pub enum RunFileError {
     #[error(transparent)]
     NotARunRecord(#[from] serde_json::Error),
     /// measurements.csv does not read as orifice's rows.
-    #[error("{0}")]
-    Measurements(String),
+    #[error(transparent)]
+    Measurements(#[from] export::ReadMeasurementsError),
 }
 
 /// Why a row's thumbnail could not be made again; the page shows the row without one.

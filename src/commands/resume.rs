@@ -165,7 +165,7 @@ fn orifice_record(dir: &Path) -> Result<Option<RecordedRun>, ResumeError> {
         Ok(Some(r)) if r.is_orifice() => Ok(Some(r)),
         Ok(Some(_)) => Err(unreadable(&record_path, "not an orifice run record".into())),
         Ok(None) => Ok(None),
-        Err(problem) => Err(unreadable(&record_path, problem)),
+        Err(problem) => Err(unreadable(&record_path, problem.to_string())),
     }
 }
 
@@ -188,7 +188,7 @@ fn saved_csv_rows(dir: &Path) -> Result<HashMap<String, Measurement>, ResumeErro
         return Ok(HashMap::new());
     }
     Ok(crate::export::read_measurements(&csv_path)
-        .map_err(|problem| unreadable(&csv_path, problem))?
+        .map_err(|problem| unreadable(&csv_path, problem.to_string()))?
         .into_iter()
         .map(|r| (r.file.clone(), r))
         .collect())

@@ -80,7 +80,7 @@ pub fn write_figures(model: &Model, depth_mm: f64, path: &Path) -> Result<(), Si
         path: path.display().to_string(),
         message,
     };
-    let format = PlotFormat::for_path(path).map_err(bad)?;
+    let format = PlotFormat::for_path(path).map_err(|e| bad(e.to_string()))?;
     let run = |v: f64| {
         simulate::simulate(model, v, depth_mm).map_err(|source| SimulateError::Simulation {
             velocity_mm_s: v,

@@ -303,7 +303,7 @@ pub fn write_plot(t: &TableResult, path: &Path) -> Result<(), TableError> {
         path: path.display().to_string(),
         message,
     };
-    let format = PlotFormat::for_path(path).map_err(bad)?;
+    let format = PlotFormat::for_path(path).map_err(|e| bad(e.to_string()))?;
     let bytes = plot::plot(
         t,
         &t.areas_by_group,

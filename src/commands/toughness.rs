@@ -78,16 +78,32 @@ pub enum ToughnessError {
         /// What is wrong (with the line).
         message: String,
     },
-    /// A force curve named on a line of the list is unreadable, or the pair has no fracture
-    /// work (no shared depth range, a work too large for a number).
-    #[error("{list}: line {line}: {message}")]
+    /// A force curve named on a line of the list is unreadable.
+    #[error("{list}: line {line}: {source}")]
     Curve {
+        /// The curve list.
+        list: String,
+        /// The line naming the curve.
+        line: usize,
+        /// What is wrong, naming the curve file.
+        #[source]
+        source: fracture_work::CurveError,
+    },
+    /// The pair of a line has no fracture work (no shared depth range, a work too large for a
+    /// number).
+    #[error("{list}: line {line}: {first} and {second}: {source}")]
+    Work {
         /// The curve list.
         list: String,
         /// The line naming the curves.
         line: usize,
-        /// What is wrong, naming the curve file.
-        message: String,
+        /// The first curve.
+        first: String,
+        /// The second curve.
+        second: String,
+        /// Why there is no work.
+        #[source]
+        source: fracture_work::WorkError,
     },
     /// The fracture work of a pair is negative: the insertion did less work than the pass
     /// through the cut, so the curves are most likely swapped.
@@ -341,17 +357,22 @@ pub fn read_curve_list(path: &Path) -> Result<Vec<CurvePair>, ToughnessError> {
 /// exactly as `orifice fracture-work` reads them; a negative work is an error.
 pub fn pair_work(list: &Path, pair: &CurvePair) -> Result<FractureWork, ToughnessError> {
     let base = list.parent().unwrap_or(Path::new(""));
-    let curve_error = |message: String| ToughnessError::Curve {
-        list: list.display().to_string(),
-        line: pair.line,
-        message,
-    };
     let read = |file: &str| {
-        fracture_work::read_curve(&base.join(file)).map_err(|e| curve_error(e.to_string()))
+        fracture_work::read_curve(&base.join(file)).map_err(|source| ToughnessError::Curve {
+            list: list.display().to_string(),
+            line: pair.line,
+            source,
+        })
     };
     let (first, second) = (read(&pair.first)?, read(&pair.second)?);
-    let work = fracture_work::fracture_work(&first, &second)
-        .map_err(|m| curve_error(format!("{} and {}: {m}", pair.first, pair.second)))?;
+    let work =
+        fracture_work::fracture_work(&first, &second).map_err(|source| ToughnessError::Work {
+            list: list.display().to_string(),
+            line: pair.line,
+            first: pair.first.clone(),
+            second: pair.second.clone(),
+            source,
+        })?;
     if work.fracture_work_mj < 0.0 {
         // fracture-work's own warning, which names its flags; here they are the list's columns.
         return Err(ToughnessError::NegativeWork {
@@ -630,6 +651,46 @@ mod tests {
         m.crack_count = crack_length_mm.map(|a| u32::from(a > 0.0));
         m.crack_length_mm = crack_length_mm;
         m
+    }
+
+    #[test]
+    fn an_unreadable_curve_and_a_pair_without_work_are_told_apart() {
+        let dir = tempfile::tempdir().unwrap();
+        let list = dir.path().join("curves.csv");
+        std::fs::write(dir.path().join("a.csv"), "depth_mm,force_n\n0,1\n1,2\n").unwrap();
+        std::fs::write(dir.path().join("b.csv"), "depth_mm,force_n\n5,1\n6,2\n").unwrap();
+        let pair = |first: &str, second: &str| CurvePair {
+            velocity_mm_s: 4.0,
+            first: first.into(),
+            second: second.into(),
+            line: 2,
+        };
+        let e = pair_work(&list, &pair("a.csv", "none.csv")).unwrap_err();
+        assert!(
+            matches!(&e, ToughnessError::Curve { line: 2, source: fracture_work::CurveError::Csv { path, .. }, .. }
+                if path.ends_with("none.csv")),
+            "{e}"
+        );
+        let e = pair_work(&list, &pair("a.csv", "b.csv")).unwrap_err();
+        assert!(
+            matches!(
+                &e,
+                ToughnessError::Work {
+                    line: 2,
+                    source: fracture_work::WorkError::NoCommonRange { .. },
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let text = e.to_string();
+        assert!(
+            text.starts_with(&format!(
+                "{}: line 2: a.csv and b.csv: the two curves share",
+                list.display()
+            )),
+            "{text}"
+        );
     }
 
     #[test]

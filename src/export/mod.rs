@@ -274,12 +274,49 @@ pub fn csv_column(
     }
 }
 
+/// Why a measurements (or truth) CSV could not be read; each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadMeasurementsError {
+    /// The file cannot be opened.
+    #[error("{}: {source}", path.display())]
+    Open {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: csv::Error,
+    },
+    /// A row is not CSV, or not a row of orifice's measurement columns.
+    #[error("{}: row {row}: {source}", path.display())]
+    Row {
+        /// The file.
+        path: PathBuf,
+        /// The row's line in the file (the header is line 1).
+        row: usize,
+        /// Why.
+        #[source]
+        source: csv::Error,
+    },
+}
+
 /// Read a measurements (or truth) CSV written by orifice.
-pub fn read_measurements(path: &Path) -> Result<Vec<Measurement>, String> {
-    let mut r = csv::Reader::from_path(path).map_err(|e| format!("{}: {e}", path.display()))?;
+///
+/// # Errors
+/// [`ReadMeasurementsError`]: the file cannot be opened, or a row does not read.
+pub fn read_measurements(path: &Path) -> Result<Vec<Measurement>, ReadMeasurementsError> {
+    let mut r = csv::Reader::from_path(path).map_err(|source| ReadMeasurementsError::Open {
+        path: path.to_path_buf(),
+        source,
+    })?;
     r.deserialize()
         .enumerate()
-        .map(|(i, row)| row.map_err(|e| format!("{}: row {}: {e}", path.display(), i + 2)))
+        .map(|(i, row)| {
+            row.map_err(|source| ReadMeasurementsError::Row {
+                path: path.to_path_buf(),
+                row: i + 2,
+                source,
+            })
+        })
         .collect()
 }
 
@@ -300,6 +337,30 @@ mod tests {
         let rows = vec![row, Measurement::empty("z.png", None, Status::NoHole)];
         write_measurements(&path, &rows).unwrap();
         assert_eq!(read_measurements(&path).unwrap(), rows);
+    }
+
+    #[test]
+    fn read_errors_say_whether_the_file_or_a_row_is_wrong() {
+        let dir = tempfile::tempdir().unwrap();
+        let missing = dir.path().join("none.csv");
+        let e = read_measurements(&missing).unwrap_err();
+        assert!(matches!(&e, ReadMeasurementsError::Open { path, .. } if *path == missing));
+        assert!(e
+            .to_string()
+            .starts_with(&format!("{}: ", missing.display())));
+        let path = dir.path().join("m.csv");
+        write_measurements(&path, &[Measurement::empty("a.jpg", None, Status::Ok)]).unwrap();
+        let mut text = std::fs::read_to_string(&path).unwrap();
+        text.push_str("b.jpg,fast\n");
+        std::fs::write(&path, text).unwrap();
+        let e = read_measurements(&path).unwrap_err();
+        assert!(
+            matches!(e, ReadMeasurementsError::Row { row: 3, .. }),
+            "{e}"
+        );
+        assert!(e
+            .to_string()
+            .starts_with(&format!("{}: row 3: ", path.display())));
     }
 
     #[test]

@@ -48,11 +48,24 @@ impl PlotFormat {
         }
     }
 
-    /// The format of a plot file, from its extension; the error says which extensions work.
-    pub fn for_path(path: &std::path::Path) -> Result<Self, String> {
+    /// The format of a plot file, from its extension.
+    ///
+    /// # Errors
+    /// [`UnknownPlotFormat`] (which says which extensions work) for any other extension.
+    pub fn for_path(path: &std::path::Path) -> Result<Self, UnknownPlotFormat> {
         let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
-        Self::from_extension(ext).ok_or_else(|| "the plot file must end in .svg or .png".into())
+        Self::from_extension(ext).ok_or_else(|| UnknownPlotFormat {
+            extension: ext.to_string(),
+        })
     }
+}
+
+/// A plot file's extension is neither `.svg` nor `.png`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("the plot file must end in .svg or .png")]
+pub struct UnknownPlotFormat {
+    /// The extension given (empty for none).
+    pub extension: String,
 }
 
 /// How to draw the plot.
@@ -700,6 +713,28 @@ mod tests {
     use super::*;
     use crate::stats::fixtures::*;
     use crate::stats::{table, table_from_sources, ReviewRows};
+
+    #[test]
+    fn the_format_comes_from_the_extension() {
+        use std::path::Path;
+        assert_eq!(
+            PlotFormat::for_path(Path::new("a/b.SVG")),
+            Ok(PlotFormat::Svg)
+        );
+        assert_eq!(
+            PlotFormat::for_path(Path::new("b.png")),
+            Ok(PlotFormat::Png)
+        );
+        let e = PlotFormat::for_path(Path::new("b.gif")).unwrap_err();
+        assert_eq!(e.extension, "gif");
+        assert_eq!(e.to_string(), "the plot file must end in .svg or .png");
+        assert_eq!(
+            PlotFormat::for_path(Path::new("plot"))
+                .unwrap_err()
+                .extension,
+            ""
+        );
+    }
 
     fn svg_of(t: &TableResult, opts: PlotOptions) -> String {
         String::from_utf8(plot(t, &t.areas_by_group, &opts).unwrap()).unwrap()
