@@ -213,6 +213,7 @@ impl AccuracySummary {
     }
 }
 
+#[cfg(feature = "synth")]
 /// Render synthetic frame `index` of set `seed`, decode its JPEG bytes as a file would be, and
 /// measure it with the frame's true scale and velocity: (truth row, measured row).
 pub fn measure_synthetic_frame(
@@ -228,6 +229,7 @@ pub fn measure_synthetic_frame(
     )
 }
 
+#[cfg(feature = "synth")]
 /// Decode a synthetic frame's file bytes with `cfg`'s backend and measure it with the frame's
 /// true scale and velocity, as `orifice measure` would with a manifest.
 pub fn measure_synthetic_bytes(

@@ -40,6 +40,7 @@ impl fmt::Display for Polarity {
     }
 }
 
+#[cfg(feature = "synth")] // only the renderers of frames and slides use it
 /// Truncation of the kernels that render synthetic frames and slides: at 3.5 σ the dropped tail
 /// weighs 2·10⁻³ of the centre tap, below a grey level of an 8-bit frame, so the rendered blur
 /// has no visible edge. Changing it would change every synthetic frame and the truth tests
@@ -122,6 +123,7 @@ pub fn normalised<F: KernelFloat>(mut taps: Vec<F>) -> Vec<F> {
     taps
 }
 
+#[cfg(feature = "synth")] // only the renderers of frames and slides use it
 /// The normalised 1-D Gaussian of standard deviation `sigma_px` (in taps), truncated at
 /// `radius_sigmas` standard deviations: 2·⌈radius_sigmas·sigma_px⌉ + 1 taps, centred, summing
 /// to 1, computed in `F`.
@@ -132,9 +134,11 @@ pub fn gaussian_kernel<F: KernelFloat + Into<f64>>(sigma_px: F, radius_sigmas: f
     normalised(gaussian_taps(sigma_px, radius_sigmas))
 }
 
+#[cfg(feature = "synth")] // only the renderers of frames and slides use it
 /// Blurs below this σ (pixels) are returned unchanged: the kernel would be a single tap of 1.
 const MIN_BLUR_SIGMA_PX: f64 = 0.05;
 
+#[cfg(feature = "synth")] // only the renderers of frames and slides use it
 /// Separable Gaussian blur of a `w`×`h` row-major plane with clamped borders, accumulated in
 /// f64; a σ at or below 0.05 px (or an empty plane) returns a copy.
 ///
@@ -156,6 +160,7 @@ pub fn gaussian_blur(
     blur_pass(&tmp, w, h, &k, false)
 }
 
+#[cfg(feature = "synth")]
 /// One pass of the separable blur, along x (`along_x`) or along y, borders clamped; each
 /// output sums its taps in order, in f64.
 fn blur_pass(src: &[f32], w: usize, h: usize, k: &[f64], along_x: bool) -> Vec<f32> {

@@ -26,6 +26,14 @@
 //! atomically), [`calibrate::file`], [`simulate::Model::load`], [`decisions`], [`imagej_roi`],
 //! [`validation`], [`synth`] (its frames) and [`commands`]. The clock is read only by
 //! [`commands`] (a run's start, end and timings) and terminals are the binary's.
+//!
+//! # Features
+//! `cli`, `commands`, `plot` and `synth` are on by default. Without them
+//! (`default-features = false`) the crate is the measuring core: decoding, segmentation, fits,
+//! calibration, statistics, the simulator and the exporters of tables, overlays and the review
+//! page. `plot` adds `export::plot`; `synth` adds `synth` and the synthetic slides of
+//! `calibrate`; `commands` adds `commands` (with both); `cli` is the binary; `opencv` (off by
+//! default) the OpenCV backend.
 #![deny(missing_docs)]
 
 pub mod accuracy;
@@ -33,6 +41,7 @@ pub mod backend;
 pub mod batch;
 pub mod build_info;
 pub mod calibrate;
+#[cfg(feature = "commands")]
 pub mod commands;
 pub mod decisions;
 pub mod ellipse;
@@ -46,6 +55,7 @@ pub mod opencv_backend;
 pub mod segment;
 pub mod simulate;
 pub mod stats;
+#[cfg(feature = "synth")]
 pub mod synth;
 pub mod validation;
 

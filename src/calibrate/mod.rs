@@ -8,6 +8,7 @@
 pub mod file;
 pub mod micrometer;
 pub mod scale_bar;
+#[cfg(feature = "synth")]
 pub mod slide;
 
 pub use file::{
@@ -16,6 +17,7 @@ pub use file::{
 };
 pub use micrometer::{measure_micrometer, MicrometerOptions, MicrometerResult};
 pub use scale_bar::{measure_scale_bar, scale_bar_px_per_mm, ScaleBarResult};
+#[cfg(feature = "synth")]
 pub use slide::{
     random_slide_options, render_micrometer, render_scale_bar_frame, ScaleBarTruth, SlideOptions,
     SlideTruth,

@@ -5,9 +5,11 @@
 //! renamed over the target, so an interrupted run never leaves a half-written file behind.
 
 pub mod overlay;
+#[cfg(feature = "plot")]
 pub mod plot;
 pub mod report;
 pub mod table;
+#[cfg(feature = "commands")]
 pub mod toughness;
 
 /// The embedded font (DejaVu Sans Mono, licence beside it), so overlays and plots render the
