@@ -1,7 +1,7 @@
 //! Criterion benchmarks of the measuring kernels, on one 2048×1536 synthetic frame of each
 //! kind (standard and hard):
 //!
-//!     cargo bench --bench kernels
+//!     cargo bench --features bench-internals --bench kernels
 //!
 //! - `decode`: JPEG bytes to the grey frame (zune-jpeg, luma only);
 //! - `reduce`: block averaging to the working image (about 256 px across);
@@ -14,7 +14,8 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use orifice::ellipse::{fit_robust, RobustOptions};
 use orifice::image_io::{decode_grey, Grey, MAX_PIXELS};
-use orifice::segment::{self, background, candidates, rim, Polarity, SegmentOptions};
+use orifice::segment::internals::{background, candidates, rim};
+use orifice::segment::{self, Polarity, SegmentOptions};
 use orifice::synth::{render_jpeg, SynthOptions};
 use std::hint::black_box;
 

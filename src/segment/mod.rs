@@ -10,8 +10,20 @@
 //!    that ellipse, twice, each time refitting robustly (RANSAC, then the geometric fit on the
 //!    inliers) so that hairs, flaps, cracks and highlights on the rim are rejected.
 
-pub mod background;
-pub mod candidates;
+// Being `pub` hid unused items from the dead-code lint; `expect` names them until they go.
+#[cfg_attr(
+    not(any(test, feature = "bench-internals")),
+    expect(
+        dead_code,
+        reason = "Reduced::at and flatten are used by the tests only"
+    )
+)]
+pub(crate) mod background;
+#[cfg_attr(
+    not(feature = "bench-internals"),
+    expect(dead_code, reason = "Candidate::touches_border is never read")
+)]
+pub(crate) mod candidates;
 pub mod crack_search;
 pub use crack_search::{find_cracks, CrackOptions, CrackSearch};
 pub mod cracks;
@@ -20,7 +32,26 @@ pub(crate) mod morphology;
 mod refine;
 pub use refine::RIM_SPACING_PX;
 use refine::{refine, Frame};
-pub mod rim;
+pub(crate) mod rim;
+pub use rim::RimPoint;
+/// The pipeline's steps one by one, for `benches/kernels.rs` (feature `bench-internals`, off by
+/// default): not part of the API.
+#[cfg(feature = "bench-internals")]
+#[doc(hidden)]
+pub mod internals {
+    /// The items of `segment::background`.
+    pub mod background {
+        pub use crate::segment::background::*;
+    }
+    /// The items of `segment::candidates`.
+    pub mod candidates {
+        pub use crate::segment::candidates::*;
+    }
+    /// The items of `segment::rim`.
+    pub mod rim {
+        pub use crate::segment::rim::*;
+    }
+}
 pub(crate) mod rim_model;
 pub(crate) mod uncertainty;
 
