@@ -3,6 +3,7 @@
 pub mod cracks;
 
 use crate::measurement::{Measurement, Status};
+use crate::stats::{percentile, PercentileRule};
 use serde::Serialize;
 use std::collections::HashMap;
 
@@ -72,17 +73,6 @@ pub struct AccuracyReport {
     pub summary: AccuracySummary,
 }
 
-fn percentile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    // Linear interpolation between order statistics (NumPy's default).
-    let pos = q * (sorted.len() - 1) as f64;
-    let lo = pos.floor() as usize;
-    let hi = pos.ceil() as usize;
-    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
-}
-
 /// The fraction of measured frames whose true area lies within ±1.96 standard errors of the
 /// measured one (NaN when none was measured).
 pub fn coverage(frames: &[FrameError]) -> f64 {
@@ -99,38 +89,48 @@ pub fn evaluate(truth: &[Measurement], measured: &[Measurement]) -> AccuracyRepo
         measured.iter().map(|m| (m.file.as_str(), m)).collect();
     let frames: Vec<FrameError> = truth
         .iter()
-        .map(|t| {
-            let Some(m) = by_file.get(t.file.as_str()) else {
-                return FrameError {
-                    file: t.file.clone(),
-                    status: Status::Error,
-                    area_error_pct: None,
-                    area_se_pct: None,
-                    center_error_px: None,
-                    flagged: false,
-                };
-            };
-            let area = |r: &Measurement| Some(r.r1_px? * r.r2_px?);
-            let measured = matches!(m.status, Status::Ok | Status::Review);
-            let area_error_pct = match (area(m), area(t)) {
-                (Some(a), Some(b)) if measured => Some(100.0 * (a - b) / b),
-                _ => None,
-            };
-            let center_error_px = match (m.center_x_px, m.center_y_px, t.center_x_px, t.center_y_px)
-            {
-                (Some(a), Some(b), Some(c), Some(d)) if measured => Some((a - c).hypot(b - d)),
-                _ => None,
-            };
-            FrameError {
-                file: t.file.clone(),
-                status: m.status,
-                area_error_pct,
-                area_se_pct: m.area_se_pct().filter(|_| measured),
-                center_error_px,
-                flagged: !m.flags.is_empty(),
-            }
-        })
+        .map(|t| frame_error(t, by_file.get(t.file.as_str()).copied()))
         .collect();
+    let summary = summarise(&frames);
+    AccuracyReport { frames, summary }
+}
+
+/// One truth row's errors against its measurement (`None`: the frame is missing from the
+/// measurements, which counts as an error). Only measured rows (`ok`, `review`) get errors.
+fn frame_error(t: &Measurement, m: Option<&Measurement>) -> FrameError {
+    let Some(m) = m else {
+        return FrameError {
+            file: t.file.clone(),
+            status: Status::Error,
+            area_error_pct: None,
+            area_se_pct: None,
+            center_error_px: None,
+            flagged: false,
+        };
+    };
+    let area = |r: &Measurement| Some(r.r1_px? * r.r2_px?);
+    let measured = matches!(m.status, Status::Ok | Status::Review);
+    let area_error_pct = match (area(m), area(t)) {
+        (Some(a), Some(b)) if measured => Some(100.0 * (a - b) / b),
+        _ => None,
+    };
+    let center_error_px = match (m.center_x_px, m.center_y_px, t.center_x_px, t.center_y_px) {
+        (Some(a), Some(b), Some(c), Some(d)) if measured => Some((a - c).hypot(b - d)),
+        _ => None,
+    };
+    FrameError {
+        file: t.file.clone(),
+        status: m.status,
+        area_error_pct,
+        area_se_pct: m.area_se_pct().filter(|_| measured),
+        center_error_px,
+        flagged: !m.flags.is_empty(),
+    }
+}
+
+/// The summary of the frames' errors: counts by status, the spread of |area error|, the share
+/// within each target, the frames that are wrong, and how honest the standard errors are.
+fn summarise(frames: &[FrameError]) -> AccuracySummary {
     let n = frames.len();
     let mut abs: Vec<f64> = frames
         .iter()
@@ -145,14 +145,14 @@ pub fn evaluate(truth: &[Measurement], measured: &[Measurement]) -> AccuracyRepo
         }
     };
     let count = |s: Status| frames.iter().filter(|f| f.status == s).count();
-    let summary = AccuracySummary {
+    AccuracySummary {
         frames: n,
         measured: count(Status::Ok),
         review: count(Status::Review),
         no_hole: count(Status::NoHole),
         errors: count(Status::Error),
-        median_abs_area_error_pct: percentile(&abs, 0.5),
-        p90_abs_area_error_pct: percentile(&abs, 0.9),
+        median_abs_area_error_pct: percentile(&abs, 0.5, PercentileRule::Linear),
+        p90_abs_area_error_pct: percentile(&abs, 0.9, PercentileRule::Linear),
         max_abs_area_error_pct: abs.last().copied().unwrap_or(f64::NAN),
         max_center_error_px: frames
             .iter()
@@ -169,14 +169,12 @@ pub fn evaluate(truth: &[Measurement], measured: &[Measurement]) -> AccuracyRepo
             .iter()
             .filter(|f| f.status == Status::Ok && f.area_error_pct.is_some_and(|e| e.abs() > 2.0))
             .count(),
-        coverage_1_96: coverage(&frames),
+        coverage_1_96: coverage(frames),
         median_area_se_pct: {
-            let mut se: Vec<f64> = frames.iter().filter_map(|f| f.area_se_pct).collect();
-            se.sort_by(f64::total_cmp);
-            percentile(&se, 0.5)
+            let se: Vec<f64> = frames.iter().filter_map(|f| f.area_se_pct).collect();
+            percentile(&se, 0.5, PercentileRule::Linear)
         },
-    };
-    AccuracyReport { frames, summary }
+    }
 }
 
 impl AccuracySummary {
@@ -215,6 +213,7 @@ impl AccuracySummary {
     }
 }
 
+#[cfg(feature = "synth")]
 /// Render synthetic frame `index` of set `seed`, decode its JPEG bytes as a file would be, and
 /// measure it with the frame's true scale and velocity: (truth row, measured row).
 pub fn measure_synthetic_frame(
@@ -230,6 +229,7 @@ pub fn measure_synthetic_frame(
     )
 }
 
+#[cfg(feature = "synth")]
 /// Decode a synthetic frame's file bytes with `cfg`'s backend and measure it with the frame's
 /// true scale and velocity, as `orifice measure` would with a manifest.
 pub fn measure_synthetic_bytes(
@@ -288,11 +288,5 @@ mod tests {
         assert_eq!(r.summary.errors, 1, "a frame missing from the measurements");
         assert_eq!(r.summary.wrong_object, 1);
         assert!((r.summary.within_1pct - 1.0 / 3.0).abs() < 1e-9);
-    }
-
-    #[test]
-    fn percentiles_interpolate() {
-        assert_eq!(percentile(&[1.0, 2.0, 3.0, 4.0], 0.5), 2.5);
-        assert!((percentile(&[0.0, 10.0], 0.9) - 9.0).abs() < 1e-12);
     }
 }

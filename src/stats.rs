@@ -303,21 +303,72 @@ fn velocity_key(v: Option<f64>) -> (Option<u64>, Option<f64>) {
     (v.map(f64::to_bits), v)
 }
 
+/// Table 3 of any rows: sorts the rows into velocity groups ([`sort_rows`]), then adds each
+/// group's statistics and the trend tests, with the notes that say what was left out.
 fn build<'a>(
     rows: impl Iterator<Item = (&'a str, &'a Measurement, Option<&'a str>)>,
     alpha: f64,
     review: ReviewRows,
 ) -> TableResult {
-    let mut excluded = Vec::new();
-    let mut notes = Vec::new();
+    let sorted = sort_rows(rows, review);
+    let mut notes = row_notes(sorted.duplicates, sorted.reviews_counted);
+    let groups = by_velocity(sorted.groups);
+    let stats: Vec<GroupStats> = groups
+        .iter()
+        .map(|(v, h)| {
+            let n_review = sorted
+                .reviews
+                .get(&velocity_key(*v).0)
+                .copied()
+                .unwrap_or(0);
+            group_stats(*v, h, n_review)
+        })
+        .collect();
+    let areas_by_group: Vec<Vec<f64>> = groups
+        .iter()
+        .map(|(_, h)| h.iter().map(|h| h.area).collect())
+        .collect();
+    let trend = area_trend(&groups, &areas_by_group, alpha, &mut notes);
+    let crack_span_trend = crack_span_trend(&groups, alpha, &mut notes);
+    TableResult {
+        groups: stats,
+        trend,
+        excluded: sorted.excluded,
+        notes,
+        crack_span_trend,
+        areas_by_group,
+        source_count: sorted.sources.len(),
+    }
+}
+
+/// The rows sorted into velocity groups, and what was left out on the way.
+#[derive(Default)]
+struct SortedRows<'a> {
+    /// The rows left out, in the order read, each with its reason.
+    excluded: Vec<Excluded>,
+    /// The counted holes by group key ([`velocity_key`]), with the group's velocity.
+    groups: HashMap<Option<u64>, (Option<f64>, Vec<Hole>)>,
+    /// `review` rows by group key, counted or not (a group's `n_review`).
+    reviews: HashMap<Option<u64>, usize>,
+    /// `review` rows counted in n (with [`ReviewRows::Include`]).
+    reviews_counted: usize,
+    /// Rows left out as a second reading of a photo or `file`.
+    duplicates: usize,
+    /// The sources read.
+    sources: std::collections::HashSet<&'a str>,
+}
+
+/// One pass over the rows: the first reading of each hole ([`RowId`]) goes into its velocity's
+/// group when [`counted_hole`] takes it; every other row is excluded with its reason. Kept
+/// apart from the statistics so that the rules of what counts are in one place.
+fn sort_rows<'a>(
+    rows: impl Iterator<Item = (&'a str, &'a Measurement, Option<&'a str>)>,
+    review: ReviewRows,
+) -> SortedRows<'a> {
+    let mut s = SortedRows::default();
     let mut seen: HashMap<RowId, (&str, &str)> = HashMap::new();
-    let mut groups: HashMap<Option<u64>, (Option<f64>, Vec<Hole>)> = HashMap::new();
-    let mut reviews: HashMap<Option<u64>, usize> = HashMap::new();
-    let mut reviews_counted = 0usize;
-    let mut duplicates = 0usize;
-    let mut sources = std::collections::HashSet::new();
     for (source, row, photo_sha256) in rows {
-        sources.insert(source);
+        s.sources.insert(source);
         let exclude = |reason: String| Excluded {
             source: source.to_string(),
             file: row.file.clone(),
@@ -333,49 +384,67 @@ fn build<'a>(
                 RowId::Photo(_) => format!("same photo (SHA-256) as {file} in {first}"),
                 RowId::Named(..) => format!("duplicate of {file} in {first}"),
             };
-            excluded.push(exclude(reason));
-            duplicates += 1;
+            s.excluded.push(exclude(reason));
+            s.duplicates += 1;
             continue;
         }
         seen.insert(id, (row.file.as_str(), source));
         let (key, v) = velocity_key(row.velocity_mm_s);
         if row.status == Status::Review {
-            *reviews.entry(key).or_default() += 1;
+            *s.reviews.entry(key).or_default() += 1;
         }
-        if !review.counts(row.status) {
-            excluded.push(exclude(format!("status {}", row.status)));
-            continue;
-        }
-        let (Some(area), Some(r1), Some(r2)) = (row.area_mm2, row.r1_mm, row.r2_mm) else {
-            let reason = if row.area_mm2.is_some() {
-                "no r1_mm or r2_mm"
-            } else {
-                "no area (no scale)"
-            };
-            excluded.push(exclude(reason.into()));
-            continue;
+        let hole = match counted_hole(row, review) {
+            Ok(hole) => hole,
+            Err(reason) => {
+                s.excluded.push(exclude(reason));
+                continue;
+            }
         };
-        if !(area.is_finite() && r1.is_finite() && r2.is_finite()) {
-            excluded.push(exclude("non-finite area".into()));
-            continue;
-        }
         if row.status == Status::Review {
-            reviews_counted += 1;
+            s.reviews_counted += 1;
         }
-        groups
+        s.groups
             .entry(key)
             .or_insert_with(|| (v, Vec::new()))
             .1
-            .push(Hole {
-                area,
-                r1,
-                r2,
-                area_se: row.area_se_mm2.filter(|se| se.is_finite()),
-                crack_count: row.crack_count,
-                crack_length_mm: row.crack_length_mm.filter(|x| x.is_finite()),
-                crack_span_mm: row.crack_span_mm.filter(|x| x.is_finite()),
-            });
+            .push(hole);
     }
+    s
+}
+
+/// The hole a row adds to its group, or the reason it is excluded: a status that does not
+/// count, no area or semi-axes in mm, or a non-finite one. Non-finite standard errors and
+/// crack figures are dropped rather than counted.
+fn counted_hole(row: &Measurement, review: ReviewRows) -> Result<Hole, String> {
+    if !review.counts(row.status) {
+        return Err(format!("status {}", row.status));
+    }
+    let (Some(area), Some(r1), Some(r2)) = (row.area_mm2, row.r1_mm, row.r2_mm) else {
+        let reason = if row.area_mm2.is_some() {
+            "no r1_mm or r2_mm"
+        } else {
+            "no area (no scale)"
+        };
+        return Err(reason.into());
+    };
+    if !(area.is_finite() && r1.is_finite() && r2.is_finite()) {
+        return Err("non-finite area".into());
+    }
+    Ok(Hole {
+        area,
+        r1,
+        r2,
+        area_se: row.area_se_mm2.filter(|se| se.is_finite()),
+        crack_count: row.crack_count,
+        crack_length_mm: row.crack_length_mm.filter(|x| x.is_finite()),
+        crack_span_mm: row.crack_span_mm.filter(|x| x.is_finite()),
+    })
+}
+
+/// The table's first notes, on the rows themselves: duplicates ignored, and `review` rows
+/// counted in n (so that a reader knows n is not only `ok` holes).
+fn row_notes(duplicates: usize, reviews_counted: usize) -> Vec<String> {
+    let mut notes = Vec::new();
     if duplicates > 0 {
         notes.push(format!(
             "warning: {duplicates} duplicate row(s) of photos already read were ignored (first kept)"
@@ -386,6 +455,13 @@ fn build<'a>(
             "{reviews_counted} hole(s) with status review are counted in n"
         ));
     }
+    notes
+}
+
+/// The groups in the table's order: ascending velocity, the group without a velocity last.
+fn by_velocity(
+    groups: HashMap<Option<u64>, (Option<f64>, Vec<Hole>)>,
+) -> Vec<(Option<f64>, Vec<Hole>)> {
     let mut groups: Vec<(Option<f64>, Vec<Hole>)> = groups.into_values().collect();
     groups.sort_by(|a, b| match (a.0, b.0) {
         (Some(x), Some(y)) => x.total_cmp(&y),
@@ -393,19 +469,18 @@ fn build<'a>(
         (None, Some(_)) => std::cmp::Ordering::Greater,
         (None, None) => std::cmp::Ordering::Equal,
     });
-    let stats: Vec<GroupStats> = groups
-        .iter()
-        .map(|(v, h)| {
-            let n_review = reviews.get(&velocity_key(*v).0).copied().unwrap_or(0);
-            group_stats(*v, h, n_review)
-        })
-        .collect();
-    let areas_by_group: Vec<Vec<f64>> = groups
-        .iter()
-        .map(|(_, h)| h.iter().map(|h| h.area).collect())
-        .collect();
+    groups
+}
 
-    let trend = if groups.is_empty() {
+/// The decrease test of the areas across the groups (sorted by velocity), or `None` with a
+/// note saying why none can be run: no group, a group without a velocity, a single velocity.
+fn area_trend(
+    groups: &[(Option<f64>, Vec<Hole>)],
+    areas_by_group: &[Vec<f64>],
+    alpha: f64,
+    notes: &mut Vec<String>,
+) -> Option<Trend> {
+    if groups.is_empty() {
         notes.push("no trend can be tested: no row has an area".into());
         None
     } else if groups.iter().any(|g| g.0.is_none()) {
@@ -419,22 +494,12 @@ fn build<'a>(
     } else {
         let samples: Vec<(f64, &[f64])> = groups
             .iter()
-            .zip(&areas_by_group)
+            .zip(areas_by_group)
             .map(|((v, _), a)| (v.unwrap(), a.as_slice()))
             .collect();
         let (trend, note) = decrease_test(&samples, alpha, Quantity::Area);
         notes.extend(note);
         Some(trend)
-    };
-    let crack_span_trend = crack_span_trend(&groups, alpha, &mut notes);
-    TableResult {
-        groups: stats,
-        trend,
-        excluded,
-        notes,
-        crack_span_trend,
-        areas_by_group,
-        source_count: sources.len(),
     }
 }
 
@@ -661,6 +726,62 @@ pub fn median(xs: &[f64]) -> f64 {
             .max_by(f64::total_cmp)
             .expect("an even count of at least 2 leaves a lower half");
         0.5 * (lower + upper)
+    }
+}
+
+/// How [`percentile`] takes a quantile that falls between two order statistics. The names
+/// are NumPy's `method`s of `numpy.percentile`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PercentileRule {
+    /// Linear interpolation between the values of ranks ⌊h⌋ and ⌈h⌉, h = q·(n − 1): NumPy's
+    /// default `linear`, definition 7 of Hyndman & Fan (1996, *Am. Stat.* 50, 361–365).
+    Linear,
+    /// The value of rank ⌊q·(n − 1)⌋: always one of the values (NumPy's `lower`).
+    Lower,
+}
+
+/// The `q`-quantile (0 ≤ q ≤ 1) of `values`, given in any order, taken by `rule`; NaN for an
+/// empty slice. By selection ([`select_rank`], O(n)), not by sorting: values are ranked by
+/// `total_cmp`, so the result is that of sorting them with `total_cmp` and reading the rank.
+///
+/// # Panics
+/// If `q` is above 1 (a rank past the last value).
+///
+/// # Examples
+/// ```
+/// use orifice::stats::{percentile, PercentileRule};
+///
+/// let xs = [4.0, 1.0, 3.0, 2.0];
+/// assert_eq!(percentile(&xs, 0.5, PercentileRule::Linear), 2.5);
+/// assert_eq!(percentile(&xs, 0.5, PercentileRule::Lower), 2.0);
+/// assert_eq!(percentile(&[0.0f32, 10.0], 0.9, PercentileRule::Lower), 0.0);
+/// assert!(percentile::<f64>(&[], 0.5, PercentileRule::Linear).is_nan());
+/// ```
+pub fn percentile<T: TotalOrder + Into<f64>>(values: &[T], q: f64, rule: PercentileRule) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    let mut v = values.to_vec();
+    let h = (v.len() - 1) as f64 * q;
+    let lo = h.floor() as usize;
+    let low: f64 = select_rank(&mut v, lo).into();
+    match rule {
+        PercentileRule::Lower => low,
+        PercentileRule::Linear => {
+            // After the selection every value right of `lo` ranks above it: the smallest of
+            // them is the value of rank lo + 1.
+            let high: f64 = if (h.ceil() as usize) == lo {
+                low
+            } else {
+                v[lo + 1..]
+                    .iter()
+                    .copied()
+                    .min_by(T::total_order)
+                    .expect("rank ⌈h⌉ ≤ n − 1 leaves a value right of ⌊h⌋")
+                    .into()
+            };
+            low + (high - low) * (h - lo as f64)
+        }
     }
 }
 
@@ -1941,7 +2062,44 @@ mod tests {
         assert_eq!(t.trend.unwrap().wrong_order, vec![(1.0, 2.0)]);
     }
 
+    #[test]
+    fn percentiles_interpolate_or_take_the_lower_value() {
+        assert_eq!(
+            percentile(&[1.0, 2.0, 3.0, 4.0], 0.5, PercentileRule::Linear),
+            2.5
+        );
+        assert!((percentile(&[0.0, 10.0], 0.9, PercentileRule::Linear) - 9.0).abs() < 1e-12);
+        assert_eq!(percentile(&[10.0, 0.0], 0.9, PercentileRule::Lower), 0.0);
+        assert_eq!(
+            percentile(&[3.0f32, 1.0, 2.0], 1.0, PercentileRule::Lower),
+            3.0
+        );
+        assert!(percentile::<f32>(&[], 0.5, PercentileRule::Lower).is_nan());
+    }
+
     proptest! {
+        /// Both rules read the sorted values at rank q·(n − 1), bit for bit, for f64 and f32.
+        #[test]
+        fn percentile_reads_the_sorted_values(xs in proptest::collection::vec(
+            -1e6f64..1e6, 1..40), q in 0.0f64..=1.0) {
+            let mut sorted = xs.clone();
+            sorted.sort_by(f64::total_cmp);
+            let h = q * (sorted.len() - 1) as f64;
+            let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+            let lower = percentile(&xs, q, PercentileRule::Lower);
+            prop_assert_eq!(lower, sorted[lo]);
+            let linear = percentile(&xs, q, PercentileRule::Linear);
+            prop_assert_eq!(linear, sorted[lo] + (sorted[hi] - sorted[lo]) * (h - lo as f64));
+            prop_assert!(sorted[lo] <= linear && linear <= sorted[hi]);
+            let single: Vec<f32> = xs.iter().map(|&x| x as f32).collect();
+            let mut single_sorted = single.clone();
+            single_sorted.sort_by(f32::total_cmp);
+            prop_assert_eq!(
+                percentile(&single, q, PercentileRule::Lower),
+                f64::from(single_sorted[lo])
+            );
+        }
+
         /// The median by selection is the sorted list's middle (or the mean of its two
         /// middles), bit for bit, with repeated values too.
         #[test]
