@@ -4,7 +4,7 @@
 //! the median and worst |px/mm error|, the share of slides whose error is within 3 standard
 //! errors, and the time per slide; then the two real photos against their known answers.
 use orifice::calibrate::*;
-use orifice::image_io::to_gray_f32;
+use orifice::image_io::to_grey_f32;
 
 fn main() {
     synthetic();
@@ -40,7 +40,7 @@ fn synthetic() {
     for i in 0..n {
         let o = random_slide_options(seed, i);
         let (img, truth) = render_micrometer(seed.wrapping_mul(1000) + i as u64, &o);
-        let g = to_gray_f32(&image::DynamicImage::ImageLuma8(img));
+        let g = to_grey_f32(&image::DynamicImage::ImageLuma8(img));
         let t = std::time::Instant::now();
         let r = measure_micrometer(&g, &MicrometerOptions::default());
         let ms = t.elapsed().as_secs_f64() * 1e3;
@@ -97,7 +97,7 @@ fn synthetic() {
 fn real_photos() {
     let load = |name: &str| {
         let p = format!("{}/tests/fixtures/real/{name}", env!("CARGO_MANIFEST_DIR"));
-        to_gray_f32(&image::open(p).expect("fixture"))
+        to_grey_f32(&image::open(p).expect("fixture"))
     };
     let t = std::time::Instant::now();
     let g = load("stage-micrometer-10um-cal10.png");

@@ -29,7 +29,7 @@ fn kernels(c: &mut Criterion) {
             ..Default::default()
         };
         let (jpeg, truth) = render_jpeg(2026, 3, &synth);
-        let Grey::U8(gray) = decode_grey(&jpeg, MAX_PIXELS).expect("synthetic JPEG decodes") else {
+        let Grey::U8(grey) = decode_grey(&jpeg, MAX_PIXELS).expect("synthetic JPEG decodes") else {
             unreachable!("JPEG frames decode to 8-bit grey")
         };
         let mut g = c.benchmark_group(kind);
@@ -37,12 +37,12 @@ fn kernels(c: &mut Criterion) {
         g.bench_function("decode", |b| {
             b.iter(|| decode_grey(black_box(&jpeg), MAX_PIXELS).unwrap())
         });
-        let (w, h) = gray.dimensions();
+        let (w, h) = grey.dimensions();
         let factor = background::reduction_factor(w, h, segment::REDUCED_SIZE);
         g.bench_function("reduce", |b| {
-            b.iter(|| background::reduce(black_box(&gray), Rect::frame(w, h), factor))
+            b.iter(|| background::reduce(black_box(&grey), Rect::frame(w, h), factor))
         });
-        let reduced = background::reduce(&gray, Rect::frame(w, h), factor);
+        let reduced = background::reduce(&grey, Rect::frame(w, h), factor);
         g.bench_function("illumination", |b| {
             b.iter(|| {
                 let illumination = background::Illumination::of(black_box(&reduced));
@@ -51,7 +51,7 @@ fn kernels(c: &mut Criterion) {
         });
         g.bench_function("find", |b| {
             b.iter(|| {
-                let reduced = background::reduce(black_box(&gray), Rect::frame(w, h), factor);
+                let reduced = background::reduce(black_box(&grey), Rect::frame(w, h), factor);
                 let illumination = background::Illumination::of(&reduced);
                 let opts = candidates::CandidateOptions {
                     expected_radius: None,
@@ -69,9 +69,9 @@ fn kernels(c: &mut Criterion) {
         };
         let n = (truth.ellipse.perimeter_px() / segment::RIM_SPACING_PX).round() as usize;
         g.bench_function("rim", |b| {
-            b.iter(|| rim::search(black_box(&gray), &truth.ellipse, n, None, &search))
+            b.iter(|| rim::search(black_box(&grey), &truth.ellipse, n, None, &search))
         });
-        let points: Vec<(f64, f64)> = rim::search(&gray, &truth.ellipse, n, None, &search)
+        let points: Vec<(f64, f64)> = rim::search(&grey, &truth.ellipse, n, None, &search)
             .into_iter()
             .flatten()
             .map(|p| (p.x, p.y))
@@ -87,7 +87,7 @@ fn kernels(c: &mut Criterion) {
             b.iter(|| fit_robust(black_box(&points), &fit_opts).unwrap())
         });
         g.bench_function("find_hole", |b| {
-            b.iter(|| segment::find_hole(black_box(&gray), &SegmentOptions::default()).unwrap())
+            b.iter(|| segment::find_hole(black_box(&grey), &SegmentOptions::default()).unwrap())
         });
         g.finish();
     }

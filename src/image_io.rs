@@ -14,7 +14,7 @@ use std::io::Cursor;
 use std::path::Path;
 
 /// A grey-level image with values in [0, 1] (whatever the bit depth of the source).
-pub type GrayF32 = ImageBuffer<Luma<f32>, Vec<f32>>;
+pub type GreyF32 = ImageBuffer<Luma<f32>, Vec<f32>>;
 
 /// A pixel type the pipeline reads, as a fraction of its full scale.
 pub trait GreyPixel: image::Primitive + Copy + Send + Sync + 'static {
@@ -60,7 +60,7 @@ pub enum Grey {
     /// 16-bit PNG and TIFF.
     U16(GreyImage<u16>),
     /// Floating-point TIFF, and frames made in memory.
-    F32(GrayF32),
+    F32(GreyF32),
 }
 
 impl Grey {
@@ -274,16 +274,16 @@ pub fn decode_grey(bytes: &[u8], max_pixels: u64) -> Result<Grey, ImageIoError> 
         | DynamicImage::ImageLumaA16(_)
         | DynamicImage::ImageRgb16(_)
         | DynamicImage::ImageRgba16(_) => {
-            let f = to_gray_f32(&img);
+            let f = to_grey_f32(&img);
             Grey::U16(GreyImage::<u16>::from_fn(f.width(), f.height(), |x, y| {
                 Luma([(f.get_pixel(x, y)[0] * 65535.0).round() as u16])
             }))
         }
         DynamicImage::ImageRgb32F(_) | DynamicImage::ImageRgba32F(_) => {
-            Grey::F32(to_gray_f32(&img))
+            Grey::F32(to_grey_f32(&img))
         }
         other => {
-            let f = to_gray_f32(&other);
+            let f = to_grey_f32(&other);
             let (w, h) = f.dimensions();
             let raw = f
                 .into_raw()
@@ -368,7 +368,7 @@ fn decode_float_grey_tiff(bytes: &[u8], max_pixels: u64) -> Result<Option<Grey>,
                 .into_iter()
                 .map(|x| if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) })
                 .collect();
-            GrayF32::from_raw(width, height, v)
+            GreyF32::from_raw(width, height, v)
                 .map(|g| Some(Grey::F32(g)))
                 .ok_or_else(|| {
                     decode_error(
@@ -432,7 +432,7 @@ fn read_image_file(path: &Path) -> Result<Vec<u8>, (Option<Vec<u8>>, ImageIoErro
 
 /// Convert to grey in [0, 1] with Rec. 709 luma weights (what `image` uses for its own luma),
 /// keeping the full precision of 16-bit and float sources.
-pub fn to_gray_f32(img: &DynamicImage) -> GrayF32 {
+pub fn to_grey_f32(img: &DynamicImage) -> GreyF32 {
     const WR: f32 = 0.2126;
     const WG: f32 = 0.7152;
     const WB: f32 = 0.0722;
@@ -478,7 +478,7 @@ pub fn to_gray_f32(img: &DynamicImage) -> GrayF32 {
         }
     }
     debug_assert_eq!(out.len(), n);
-    GrayF32::from_raw(w, h, out).expect("buffer length matches dimensions")
+    GreyF32::from_raw(w, h, out).expect("buffer length matches dimensions")
 }
 
 #[cfg(test)]
@@ -510,10 +510,10 @@ mod tests {
     fn every_supported_format_decodes_to_the_same_grey() {
         let rgb = RgbImage::from_fn(16, 8, |x, y| Rgb([(x * 15) as u8, (y * 30) as u8, 100]));
         let dynimg = DynamicImage::ImageRgb8(rgb);
-        let reference = to_gray_f32(&dynimg);
+        let reference = to_grey_f32(&dynimg);
         for format in [ImageFormat::Png, ImageFormat::Tiff, ImageFormat::Bmp] {
             let bytes = encode(&dynimg, format);
-            let back = to_gray_f32(&decode(&bytes, MAX_PIXELS).unwrap());
+            let back = to_grey_f32(&decode(&bytes, MAX_PIXELS).unwrap());
             assert_eq!(back.as_raw(), reference.as_raw(), "{format:?}");
         }
         let jpeg = decode(&encode(&dynimg, ImageFormat::Jpeg), MAX_PIXELS).unwrap();
@@ -524,7 +524,7 @@ mod tests {
     fn sixteen_bit_grey_keeps_its_precision() {
         let img = ImageBuffer::<Luma<u16>, _>::from_fn(4, 4, |x, _| Luma([x as u16 * 1000 + 1]));
         let bytes = encode(&DynamicImage::ImageLuma16(img), ImageFormat::Tiff);
-        let g = to_gray_f32(&decode(&bytes, MAX_PIXELS).unwrap());
+        let g = to_grey_f32(&decode(&bytes, MAX_PIXELS).unwrap());
         assert!((g.get_pixel(3, 0)[0] - 3001.0 / 65535.0).abs() < 1e-7);
     }
 
@@ -635,7 +635,7 @@ mod tests {
     fn a_cmyk_jpeg_decodes_to_the_grey_of_its_colours() {
         let jpeg = flat_cmyk_jpeg(4, 2);
         // `calibrate`'s path: the full colour decode and Rec. 709 luma.
-        let reference = to_gray_f32(&decode(&jpeg, MAX_PIXELS).unwrap());
+        let reference = to_grey_f32(&decode(&jpeg, MAX_PIXELS).unwrap());
         let grey = decode_grey(&jpeg, MAX_PIXELS).expect("a CMYK JPEG decodes for measure too");
         assert_eq!(grey.dimensions(), (32, 16));
         let expected: Vec<u8> = reference

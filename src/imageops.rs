@@ -240,16 +240,16 @@ fn accumulate_taps<'a, F: KernelFloat + std::ops::AddAssign>(
     }
 }
 
-/// Bilinear sample of `gray` at (x, y), scaled to [0, 1] by the pixel type's unit; pixel
+/// Bilinear sample of `grey` at (x, y), scaled to [0, 1] by the pixel type's unit; pixel
 /// centres at integers, and a point outside [0, w − 1] × [0, h − 1] is clamped onto it (the
 /// edge value, not an extrapolation). Images of one row or column work too.
 ///
 /// # Panics
 /// On an empty image.
 #[inline]
-pub fn bilinear<P: GreyPixel>(gray: &GreyImage<P>, x: f64, y: f64) -> f32 {
-    let w = gray.width() as usize;
-    let h = gray.height() as usize;
+pub fn bilinear<P: GreyPixel>(grey: &GreyImage<P>, x: f64, y: f64) -> f32 {
+    let w = grey.width() as usize;
+    let h = grey.height() as usize;
     assert!(w > 0 && h > 0, "bilinear sample of an empty image");
     let x = x.clamp(0.0, (w - 1) as f64);
     let y = y.clamp(0.0, (h - 1) as f64);
@@ -262,7 +262,7 @@ pub fn bilinear<P: GreyPixel>(gray: &GreyImage<P>, x: f64, y: f64) -> f32 {
     let y1 = (y0 + 1).min(h - 1);
     let fx = (x - x0 as f64) as f32;
     let fy = (y - y0 as f64) as f32;
-    let raw = gray.as_raw();
+    let raw = grey.as_raw();
     let at = |xx: usize, yy: usize| raw[yy * w + xx].raw_f32();
     let (p00, p10) = (at(x0, y0), at(x1, y0));
     let (p01, p11) = (at(x0, y1), at(x1, y1));
@@ -274,11 +274,11 @@ pub fn bilinear<P: GreyPixel>(gray: &GreyImage<P>, x: f64, y: f64) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::image_io::GrayF32;
+    use crate::image_io::GreyF32;
     use proptest::prelude::*;
 
-    fn ramp(w: u32, h: u32) -> GrayF32 {
-        GrayF32::from_fn(w, h, |x, y| image::Luma([x as f32 + 10.0 * y as f32]))
+    fn ramp(w: u32, h: u32) -> GreyF32 {
+        GreyF32::from_fn(w, h, |x, y| image::Luma([x as f32 + 10.0 * y as f32]))
     }
 
     #[test]
@@ -305,7 +305,7 @@ mod tests {
 
     #[test]
     fn bilinear_reads_a_single_pixel_image_and_scales_u8() {
-        let one = GrayF32::from_pixel(1, 1, image::Luma([0.25]));
+        let one = GreyF32::from_pixel(1, 1, image::Luma([0.25]));
         assert_eq!(bilinear(&one, 0.7, -2.0), 0.25);
         let g = image::GrayImage::from_raw(2, 1, vec![0, 255]).unwrap();
         assert!((bilinear(&g, 0.5, 0.0) - 0.5).abs() < 1e-6);
@@ -370,7 +370,7 @@ mod tests {
         fn bilinear_stays_within_the_pixel_range(
             w in 1u32..6, h in 1u32..6, seed in any::<u64>(), x in -2.0f64..8.0, y in -2.0f64..8.0
         ) {
-            let img = GrayF32::from_fn(w, h, |i, j| {
+            let img = GreyF32::from_fn(w, h, |i, j| {
                 let v = (seed ^ (i as u64 * 31 + j as u64 * 977)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
                 image::Luma([(v >> 40) as f32 / (1u64 << 24) as f32])
             });

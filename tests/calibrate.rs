@@ -1,18 +1,18 @@
 //! Tests of the scale-calibration algorithms on real fixtures and synthetic slides.
 
 use orifice::calibrate::*;
-use orifice::image_io::to_gray_f32;
+use orifice::image_io::to_grey_f32;
 
-fn fixture(name: &str) -> GrayF32 {
+fn fixture(name: &str) -> GreyF32 {
     let p = format!("{}/tests/fixtures/real/{name}", env!("CARGO_MANIFEST_DIR"));
-    to_gray_f32(&image::open(p).expect("fixture image"))
+    to_grey_f32(&image::open(p).expect("fixture image"))
 }
 
-fn to_f32(img: image::GrayImage) -> GrayF32 {
-    to_gray_f32(&image::DynamicImage::ImageLuma8(img))
+fn to_f32(img: image::GrayImage) -> GreyF32 {
+    to_grey_f32(&image::DynamicImage::ImageLuma8(img))
 }
 
-fn slide(seed: u64, o: &SlideOptions) -> (GrayF32, SlideTruth) {
+fn slide(seed: u64, o: &SlideOptions) -> (GreyF32, SlideTruth) {
     let (img, t) = render_micrometer(seed, o);
     (to_f32(img), t)
 }
@@ -221,14 +221,14 @@ fn is_no_scale<T: std::fmt::Debug>(r: &Result<T, CalibrationError>) -> bool {
 fn no_scale_blank_noise_text() {
     let opts = MicrometerOptions::default();
     // Blank.
-    let blank = GrayF32::from_pixel(400, 300, image::Luma([0.7]));
+    let blank = GreyF32::from_pixel(400, 300, image::Luma([0.7]));
     let r = measure_micrometer(&blank, &opts);
     assert!(is_no_scale(&r), "{r:?}");
     assert!(r.unwrap_err().to_string().contains("no scale found"));
     // Pure noise.
     use rand::{RngExt, SeedableRng};
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(5);
-    let noise = GrayF32::from_fn(500, 400, |_, _| {
+    let noise = GreyF32::from_fn(500, 400, |_, _| {
         image::Luma([0.5 + rng.random_range(-0.2f32..0.2)])
     });
     let r = measure_micrometer(&noise, &opts);
@@ -275,17 +275,17 @@ fn no_panic_on_degenerate_inputs() {
         (64, 64),
     ] {
         for v in [0.0f32, 1.0, 0.5] {
-            let g = GrayF32::from_pixel(w, h, image::Luma([v]));
+            let g = GreyF32::from_pixel(w, h, image::Luma([v]));
             assert!(measure_micrometer(&g, &opts).is_err());
             assert!(measure_scale_bar(&g).is_err());
         }
-        let g = GrayF32::from_fn(w, h, |x, y| {
+        let g = GreyF32::from_fn(w, h, |x, y| {
             image::Luma([((x * 7 + y * 13) % 5) as f32 / 4.0])
         });
         let _ = measure_micrometer(&g, &opts);
         let _ = measure_scale_bar(&g);
     }
-    let extreme = GrayF32::from_fn(200, 150, |x, y| {
+    let extreme = GreyF32::from_fn(200, 150, |x, y| {
         image::Luma([match (x + y) % 4 {
             0 => f32::MAX,
             1 => -f32::MAX,
@@ -295,7 +295,7 @@ fn no_panic_on_degenerate_inputs() {
     });
     let _ = measure_micrometer(&extreme, &opts);
     let _ = measure_scale_bar(&extreme);
-    let stripes = GrayF32::from_fn(300, 200, |x, _| {
+    let stripes = GreyF32::from_fn(300, 200, |x, _| {
         image::Luma([if x % 2 == 0 { 1e9 } else { -1e9 }])
     });
     let _ = measure_micrometer(&stripes, &opts);
@@ -359,7 +359,7 @@ fn scale_bar_shorter_than_20px_is_an_error() {
 
 #[test]
 fn scale_bar_two_equal_bars_is_ambiguous() {
-    let mut g = GrayF32::from_pixel(400, 300, image::Luma([0.05]));
+    let mut g = GreyF32::from_pixel(400, 300, image::Luma([0.05]));
     for (y0, x0) in [(50u32, 40u32), (240, 220)] {
         for y in y0..y0 + 4 {
             for x in x0..x0 + 120 {
@@ -375,7 +375,7 @@ fn scale_bar_two_equal_bars_is_ambiguous() {
 
 #[test]
 fn scale_bar_none_in_blob_image() {
-    let mut g = GrayF32::from_pixel(300, 300, image::Luma([0.05]));
+    let mut g = GreyF32::from_pixel(300, 300, image::Luma([0.05]));
     for (cx, cy, r) in [(80.0, 80.0, 40.0), (200.0, 180.0, 60.0)] {
         for y in 0..300 {
             for x in 0..300 {
@@ -472,7 +472,7 @@ fn no_panic_on_random_small_images() {
         let h = rng.random_range(1..120u32);
         let period = rng.random_range(2.0..30.0f32);
         let mode = rng.random_range(0..3u32);
-        let g = GrayF32::from_fn(w, h, |x, y| {
+        let g = GreyF32::from_fn(w, h, |x, y| {
             let v = match mode {
                 0 => rng.random_range(0.0..1.0f32),
                 1 => ((x as f32 / period).fract() < 0.3) as u8 as f32,

@@ -33,7 +33,7 @@
 //!    ticks without showing them (unresolved divisions whose long ticks were
 //!    found).
 
-use super::{norm_angle_180, CalibrationError, GrayF32, Polarity, TickMark};
+use super::{norm_angle_180, CalibrationError, GreyF32, Polarity, TickMark};
 use crate::imageops::bilinear;
 use crate::stats::{median, running_upper_median, select_rank};
 use rustfft::{num_complex::Complex, FftPlanner};
@@ -99,7 +99,7 @@ const AMBIGUOUS_SCORE: f64 = 0.5;
 /// The most spectral peaks tried.
 const MAX_PEAKS: usize = 6;
 
-/// Measure the tick spacing of a stage micrometer in `gray`.
+/// Measure the tick spacing of a stage micrometer in `grey`.
 ///
 /// # Errors
 /// [`CalibrationError::BadImage`] for invalid options or an image too small;
@@ -107,11 +107,11 @@ const MAX_PEAKS: usize = 6;
 /// [`CalibrationError::Ambiguous`] when two scales, or a period and its sub-multiple, are about
 /// equally plausible.
 pub fn measure_micrometer(
-    gray: &GrayF32,
+    grey: &GreyF32,
     opts: &MicrometerOptions,
 ) -> Result<MicrometerResult, CalibrationError> {
-    let (pmin, pmax) = period_range(gray, opts)?;
-    let img = super::sanitized(gray);
+    let (pmin, pmax) = period_range(grey, opts)?;
+    let img = super::sanitized(grey);
     let mean = uniform_check(&img)?;
     let peaks = spectral_peaks(&img, mean as f32, pmin, pmax);
     if peaks.is_empty() {
@@ -149,8 +149,8 @@ pub fn measure_micrometer(
 }
 
 /// The allowed tick spacing (px), checked along with the division and the image size.
-fn period_range(gray: &GrayF32, opts: &MicrometerOptions) -> Result<(f64, f64), CalibrationError> {
-    let (w, h) = gray.dimensions();
+fn period_range(grey: &GreyF32, opts: &MicrometerOptions) -> Result<(f64, f64), CalibrationError> {
+    let (w, h) = grey.dimensions();
     if !(opts.division_um.is_finite() && opts.division_um > 0.0) {
         return Err(CalibrationError::BadImage(
             "division length must be a positive number of micrometres".into(),
@@ -178,7 +178,7 @@ fn period_range(gray: &GrayF32, opts: &MicrometerOptions) -> Result<(f64, f64), 
 const UNIFORM_SD: f64 = 1e-4;
 
 /// The image's mean, or an error if it is uniform.
-fn uniform_check(img: &GrayF32) -> Result<f64, CalibrationError> {
+fn uniform_check(img: &GreyF32) -> Result<f64, CalibrationError> {
     let data = img.as_raw();
     let n = data.len() as f64;
     let mean = data.iter().map(|&v| v as f64).sum::<f64>() / n;
@@ -193,7 +193,7 @@ fn uniform_check(img: &GrayF32) -> Result<f64, CalibrationError> {
 
 /// Analyse one spectral peak, retrying at the periods it may really stand for.
 fn analyse_peak(
-    img: &GrayF32,
+    img: &GreyF32,
     pk: &SpectralPeak,
     pmin: f64,
     pmax: f64,
@@ -338,7 +338,7 @@ struct PowerSpectrum {
 }
 
 impl PowerSpectrum {
-    fn new(img: &GrayF32, mean: f32) -> PowerSpectrum {
+    fn new(img: &GreyF32, mean: f32) -> PowerSpectrum {
         let (w, h) = img.dimensions();
         let (w, h) = (w as usize, h as usize);
         let data = img.as_raw();
@@ -452,7 +452,7 @@ fn parabolic_offset(m: f64, c: f64, p: f64) -> f64 {
 
 /// Strongest local maxima of the power spectrum in the annulus of allowed
 /// periods, one per direction (harmonics along the same direction merged).
-fn spectral_peaks(img: &GrayF32, mean: f32, pmin: f64, pmax: f64) -> Vec<SpectralPeak> {
+fn spectral_peaks(img: &GreyF32, mean: f32, pmin: f64, pmax: f64) -> Vec<SpectralPeak> {
     let mut cands = PowerSpectrum::new(img, mean).local_maxima(pmin, pmax);
     cands.sort_by(|a, b| b.power.total_cmp(&a.power));
     let mut out = strongest_per_direction(&cands);
@@ -571,7 +571,7 @@ const BAND_THRESHOLD: f32 = 0.4;
 /// Magnitude of the grating of direction/period `pk` at each pixel, by complex demodulation:
 /// the image minus its local mean over ±1 period, times e^(−2πi f·x), box-averaged over
 /// ±1.5 periods. Returns the magnitudes and that averaging radius (px).
-fn demodulate(img: &GrayF32, pk: &SpectralPeak) -> (Vec<f32>, usize) {
+fn demodulate(img: &GreyF32, pk: &SpectralPeak) -> (Vec<f32>, usize) {
     let (w, h) = img.dimensions();
     let (w, h) = (w as usize, h as usize);
     let data = img.as_raw();
@@ -715,7 +715,7 @@ fn band_of(members: &[usize], w: usize, pk: &SpectralPeak, rb: usize) -> Option<
 }
 
 /// Locate the grating of direction/period `pk` with complex demodulation.
-fn locate_band(img: &GrayF32, pk: &SpectralPeak) -> Option<Band> {
+fn locate_band(img: &GreyF32, pk: &SpectralPeak) -> Option<Band> {
     let (w, h) = img.dimensions();
     let (w, h) = (w as usize, h as usize);
     let (mag, rb) = demodulate(img, pk);
@@ -733,7 +733,7 @@ const STEP: f64 = 0.5;
 
 /// Profile along u (step [`STEP`]) averaged over v in `[va, vb)`.
 /// Returns (u positions, values) only where most of the band is inside the image.
-fn profile(img: &GrayF32, band: &Band, va: f64, vb: f64) -> (Vec<f64>, Vec<f64>) {
+fn profile(img: &GreyF32, band: &Band, va: f64, vb: f64) -> (Vec<f64>, Vec<f64>) {
     let (w, h) = img.dimensions();
     let (a, b) = band.axes();
     let nv = ((vb - va).round() as usize).max(1);
@@ -1127,7 +1127,7 @@ fn fold_peak(f: &[f64], ph: f64, r: f64) -> f64 {
 /// `None` if the slab is shorter than 4 periods or leaves a bin empty.
 #[allow(clippy::too_many_arguments)]
 fn fold_slab(
-    img: &GrayF32,
+    img: &GreyF32,
     band: &Band,
     sign: f64,
     fit: &CombFit,
@@ -1175,7 +1175,7 @@ fn fold_slab(
 /// than the ticks yet shows no ticks: unresolved divisions whose long ticks
 /// were found.
 fn folded_submultiple(
-    img: &GrayF32,
+    img: &GreyF32,
     band: &Band,
     sign: f64,
     fit: &CombFit,
@@ -1328,7 +1328,7 @@ fn no_scale(what: String) -> CalibrationError {
 }
 
 fn analyse_candidate(
-    img: &GrayF32,
+    img: &GreyF32,
     pk: &SpectralPeak,
     pmin: f64,
     pmax: f64,
@@ -1352,7 +1352,7 @@ fn analyse_candidate(
 /// Turn the band's direction until the grating has the same phase in both halves of the band
 /// (a tilt shifts the ticks along u by tan(tilt) per unit of v); returns the period refined
 /// on the way.
-fn refine_direction(img: &GrayF32, band: &mut Band, period: f64) -> f64 {
+fn refine_direction(img: &GreyF32, band: &mut Band, period: f64) -> f64 {
     let mut p = period;
     for _ in 0..4 {
         let vm = 0.5 * (band.v0 + band.v1);
@@ -1392,7 +1392,7 @@ fn refine_direction(img: &GrayF32, band: &mut Band, period: f64) -> f64 {
 /// than any period (removes uneven illumination without creating moats between ticks), signed
 /// by the ticks' polarity.
 fn signed_profile(
-    img: &GrayF32,
+    img: &GreyF32,
     band: &Band,
     pmax: f64,
 ) -> Result<SignedProfile, CalibrationError> {
@@ -1423,7 +1423,7 @@ fn signed_profile(
 /// A row of dark ticks is darker on average than the field around it (image median); if that
 /// is unclear, narrow ticks are the minority excursions (the sign of the skewness of the
 /// detrended profile `d0`).
-fn tick_polarity(img: &GrayF32, prof: &[f64], d0: &[f64]) -> Polarity {
+fn tick_polarity(img: &GreyF32, prof: &[f64], d0: &[f64]) -> Polarity {
     let field = {
         let v: Vec<f64> = img.as_raw().iter().step_by(5).map(|&x| x as f64).collect();
         median(&v)
@@ -1587,7 +1587,7 @@ fn final_fit(sp: &SignedProfile, best: &Eval) -> CombFit {
 /// the same place, in the band's first and last thirds (marks seen obliquely, e.g. long ticks
 /// of another scale, fail this).
 fn check_straight_ticks(
-    img: &GrayF32,
+    img: &GreyF32,
     band: &Band,
     sign: f64,
     fit: &CombFit,
@@ -1637,7 +1637,7 @@ fn check_straight_ticks(
 /// at 1/m of the period mean finer ticks, and a slab darker (brighter) than the ticks without
 /// ticks means unresolved divisions.
 fn check_submultiples(
-    img: &GrayF32,
+    img: &GreyF32,
     band: &Band,
     sign: f64,
     fit: &CombFit,
@@ -1838,7 +1838,7 @@ mod tests {
 
     #[test]
     fn dark_ticks_are_told_from_the_field_level() {
-        let img = GrayF32::from_pixel(40, 40, image::Luma([0.8]));
+        let img = GreyF32::from_pixel(40, 40, image::Luma([0.8]));
         let prof = vec![0.5; 50];
         let d0 = vec![0.0; 50];
         assert_eq!(tick_polarity(&img, &prof, &d0), Polarity::Dark);
@@ -1853,7 +1853,7 @@ mod tests {
 
     #[test]
     fn bad_options_and_tiny_or_uniform_images_are_named_errors() {
-        let img = GrayF32::from_pixel(40, 40, image::Luma([0.5]));
+        let img = GreyF32::from_pixel(40, 40, image::Luma([0.5]));
         let bad = MicrometerOptions {
             division_um: 0.0,
             ..Default::default()
@@ -1871,7 +1871,7 @@ mod tests {
             period_range(&img, &inverted),
             Err(CalibrationError::BadImage(m)) if m.contains("30..10")
         ));
-        let tiny = GrayF32::new(15, 40);
+        let tiny = GreyF32::new(15, 40);
         assert!(matches!(
             period_range(&tiny, &MicrometerOptions::default()),
             Err(CalibrationError::BadImage(m)) if m.contains("15x40")

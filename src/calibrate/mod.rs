@@ -23,7 +23,7 @@ pub use slide::{
     SlideTruth,
 };
 
-pub use crate::image_io::GrayF32;
+pub use crate::image_io::GreyF32;
 /// Whether the ticks or the bar are darker or brighter than the field; a result is never
 /// [`Polarity::Auto`].
 pub use crate::imageops::Polarity;
@@ -124,7 +124,7 @@ pub enum CalibrationError {
 
 /// Replace non-finite values by 0 and clamp to a sane range, so nothing
 /// downstream sees NaN.
-pub(crate) fn sanitized(img: &GrayF32) -> GrayF32 {
+pub(crate) fn sanitized(img: &GreyF32) -> GreyF32 {
     let (w, h) = img.dimensions();
     let data = img
         .as_raw()
@@ -137,7 +137,7 @@ pub(crate) fn sanitized(img: &GrayF32) -> GrayF32 {
             }
         })
         .collect();
-    GrayF32::from_raw(w, h, data).expect("buffer size matches")
+    GreyF32::from_raw(w, h, data).expect("buffer size matches")
 }
 
 pub(crate) fn norm_angle_180(a: f64) -> f64 {

@@ -9,7 +9,7 @@
 //! of cross-profiles, and its ends are located at the 50 % crossings of end
 //! profiles sampled on every line across the bar's thickness.
 
-use super::{norm_angle_180, CalibrationError, GrayF32, Polarity};
+use super::{norm_angle_180, CalibrationError, GreyF32, Polarity};
 use crate::imageops::bilinear;
 use crate::rect::Rect;
 use crate::stats::median;
@@ -63,15 +63,15 @@ impl Candidate {
     }
 }
 
-/// Find and measure a burned-in scale bar in `gray`.
-pub fn measure_scale_bar(gray: &GrayF32) -> Result<ScaleBarResult, CalibrationError> {
-    let (w, h) = gray.dimensions();
+/// Find and measure a burned-in scale bar in `grey`.
+pub fn measure_scale_bar(grey: &GreyF32) -> Result<ScaleBarResult, CalibrationError> {
+    let (w, h) = grey.dimensions();
     if w < 8 || h < 8 {
         return Err(CalibrationError::BadImage(format!(
             "image {w}x{h} is too small to hold a scale bar"
         )));
     }
-    let img = super::sanitized(gray);
+    let img = super::sanitized(grey);
     let mut cands = find_candidates(&img);
     if cands.is_empty() {
         return Err(CalibrationError::NoScale {
@@ -104,7 +104,7 @@ pub fn measure_scale_bar(gray: &GrayF32) -> Result<ScaleBarResult, CalibrationEr
     })
 }
 
-fn find_candidates(img: &GrayF32) -> Vec<Candidate> {
+fn find_candidates(img: &GreyF32) -> Vec<Candidate> {
     let (w, h) = img.dimensions();
     let (w, h) = (w as usize, h as usize);
     let data = img.as_raw();
@@ -303,7 +303,7 @@ fn thickness_profile(members: &[usize], w: usize, obox: &OrientedBox, length: f6
 /// inside the box grown by `thick` + 2, at least 5), or `global_bg` if the ring is nearly
 /// empty.
 fn ring_background(
-    img: &GrayF32,
+    img: &GreyF32,
     label: &[u32],
     id: u32,
     m: &Moments,
@@ -359,7 +359,7 @@ fn bar_score(contrast: f64, straight: f64, aspect: f64, length: f64, ang: f64, c
 }
 
 fn describe_component(
-    img: &GrayF32,
+    img: &GreyF32,
     members: &[usize],
     label: &[u32],
     id: u32,
@@ -429,7 +429,7 @@ struct Axis {
 
 impl Axis {
     /// The image at (u, v) in the bar's frame (u along it).
-    fn at(&self, img: &GrayF32, u: f64, v: f64) -> f64 {
+    fn at(&self, img: &GreyF32, u: f64, v: f64) -> f64 {
         let (ux, uy) = (self.theta.cos(), self.theta.sin());
         bilinear(
             img,
@@ -438,7 +438,7 @@ impl Axis {
         ) as f64
     }
     /// Samples along the line at offset `v`, one per pixel over u in [−span, span].
-    fn line(&self, img: &GrayF32, span: f64, v: f64) -> Vec<f64> {
+    fn line(&self, img: &GreyF32, span: f64, v: f64) -> Vec<f64> {
         let mut out = Vec::new();
         let mut u = -span;
         while u <= span {
@@ -451,7 +451,7 @@ impl Axis {
 
 /// What the end search knows of the candidate bar.
 struct BarSearch<'a> {
-    img: &'a GrayF32,
+    img: &'a GreyF32,
     /// +1 for a bright bar, −1 for a dark one.
     sgn: f64,
     bg: f64,
@@ -568,7 +568,7 @@ fn mean_and_se(x: &[f64]) -> (f64, f64) {
 /// Least interior contrast (grey, 0..1) of the bar against its background.
 const MIN_INTERIOR_CONTRAST: f64 = 0.02;
 
-fn measure(img: &GrayF32, c: &Candidate) -> Option<ScaleBarResult> {
+fn measure(img: &GreyF32, c: &Candidate) -> Option<ScaleBarResult> {
     let half_l = 0.5 * c.length;
     let half_t = 0.5 * c.thickness;
     let search = BarSearch {

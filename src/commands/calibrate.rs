@@ -148,18 +148,18 @@ pub fn run(
         path: path.clone(),
         source,
     })?;
-    let gray = image_io::to_gray_f32(&img);
+    let grey = image_io::to_grey_f32(&img);
     let what = match opts.mode {
         CalibrateMode::Micrometer { .. } => "micrometer ticks",
         CalibrateMode::ScaleBar { .. } => "a scale bar",
     };
     progress(&format!(
         "searching {path} ({}×{} px) for {what}",
-        gray.width(),
-        gray.height()
+        grey.width(),
+        grey.height()
     ));
     let (mut report, marks) =
-        measure(&gray, opts.mode, &path, sha.unwrap_or_default()).map_err(|source| {
+        measure(&grey, opts.mode, &path, sha.unwrap_or_default()).map_err(|source| {
             CalibrateError::Calibration {
                 path: path.clone(),
                 source,
@@ -185,9 +185,9 @@ struct Marks {
     bar: Option<((f64, f64), (f64, f64))>,
 }
 
-/// Measure the scale in `gray` the way `mode` says; the report has no check, zoom or file yet.
+/// Measure the scale in `grey` the way `mode` says; the report has no check, zoom or file yet.
 fn measure(
-    gray: &image_io::GrayF32,
+    grey: &image_io::GreyF32,
     mode: CalibrateMode,
     path: &str,
     image_sha256: String,
@@ -198,7 +198,7 @@ fn measure(
                 division_um,
                 ..Default::default()
             };
-            let r = calibrate::measure_micrometer(gray, &opts)?;
+            let r = calibrate::measure_micrometer(grey, &opts)?;
             let marks = Marks {
                 ticks: r.ticks.iter().map(|t| (t.centre, t.used)).collect(),
                 bar: None,
@@ -206,7 +206,7 @@ fn measure(
             Ok((micrometer_report(&r, path, image_sha256), marks))
         }
         CalibrateMode::ScaleBar { bar_um } => {
-            let r = calibrate::measure_scale_bar(gray)?;
+            let r = calibrate::measure_scale_bar(grey)?;
             let marks = Marks {
                 ticks: Vec::new(),
                 bar: Some(r.endpoints),

@@ -47,16 +47,16 @@ pub fn reduction_factor(width: u32, height: u32, target: u32) -> usize {
 }
 
 /// Block-average a rectangle of the frame by `factor` (partial blocks at the edge are dropped).
-pub fn reduce<P: GreyPixel>(gray: &GreyImage<P>, area: Rect, factor: usize) -> Reduced {
+pub fn reduce<P: GreyPixel>(grey: &GreyImage<P>, area: Rect, factor: usize) -> Reduced {
     let Rect { x: x0, y: y0, w, h } = area;
     let rw = (w as usize / factor).max(1);
     let rh = (h as usize / factor).max(1);
-    let stride = gray.width() as usize;
-    let raw = gray.as_raw();
+    let stride = grey.width() as usize;
+    let raw = grey.as_raw();
     let mut data = vec![0f32; rw * rh];
     let norm = P::UNIT / (factor * factor) as f32;
-    let fw = gray.width() as usize;
-    let fh = gray.height() as usize;
+    let fw = grey.width() as usize;
+    let fh = grey.height() as usize;
     // Sum each band of `factor` rows column by column (a loop the compiler vectorises), then
     // the columns block by block. Sums stay exact in f32: at most 65535 × factor² < 2²⁴ for
     // the factors used.
@@ -383,7 +383,7 @@ mod tests {
 
     #[test]
     fn reduction_maps_pixel_centres() {
-        let g = crate::image_io::GrayF32::from_fn(12, 6, |x, _| image::Luma([x as f32]));
+        let g = crate::image_io::GreyF32::from_fn(12, 6, |x, _| image::Luma([x as f32]));
         let r = reduce(&g, Rect::frame(12, 6), 3);
         assert_eq!((r.width, r.height), (4, 2));
         // Block 1 covers x = 3, 4, 5: mean 4, which is where to_full puts its centre.

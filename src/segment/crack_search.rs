@@ -104,7 +104,7 @@ pub fn find_cracks(grey: &Grey, fit: &HoleFit, opts: &CrackOptions) -> CrackSear
 
 /// The frame as the search reads it: grey levels with the hole dark, whatever the light.
 struct View<'a, P: GreyPixel> {
-    gray: &'a GreyImage<P>,
+    grey: &'a GreyImage<P>,
     /// +1 for a dark hole, −1 for a bright one: `level` is then low in the hole and cracks.
     sign: f32,
     /// The edge's optical blur σ (px).
@@ -114,9 +114,9 @@ struct View<'a, P: GreyPixel> {
 impl<P: GreyPixel> View<'_, P> {
     /// The grey level at (x, y), signed so that the tissue is high; `None` outside the frame.
     fn level(&self, x: f64, y: f64) -> Option<f64> {
-        let (w, h) = self.gray.dimensions();
+        let (w, h) = self.grey.dimensions();
         let inside = x >= 0.0 && y >= 0.0 && x <= f64::from(w) - 1.0 && y <= f64::from(h) - 1.0;
-        inside.then(|| f64::from(self.sign * crate::imageops::bilinear(self.gray, x, y)))
+        inside.then(|| f64::from(self.sign * crate::imageops::bilinear(self.grey, x, y)))
     }
 }
 
@@ -133,9 +133,9 @@ struct RingStats {
     min_depth_fraction: f64,
 }
 
-fn find<P: GreyPixel>(gray: &GreyImage<P>, fit: &HoleFit, opts: &CrackOptions) -> CrackSearch {
+fn find<P: GreyPixel>(grey: &GreyImage<P>, fit: &HoleFit, opts: &CrackOptions) -> CrackSearch {
     let view = View {
-        gray,
+        grey,
         sign: if fit.polarity == Polarity::Bright {
             -1.0
         } else {
@@ -1011,7 +1011,7 @@ fn continues_inside<P: GreyPixel>(
     let reach = 3.0 * view.blur_px;
     let floor = (HAIR_NOISE_SIGMAS * stats.hole_noise).max(HAIR_DEPTH_FRACTION * stats.contrast);
     let inverted = View {
-        gray: view.gray,
+        grey: view.grey,
         sign: -view.sign,
         blur_px: view.blur_px,
     };
@@ -1050,7 +1050,7 @@ fn drop_duplicates(cracks: &mut Vec<Crack>, blur_px: f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::image_io::GrayF32;
+    use crate::image_io::GreyF32;
     use crate::segment::{find_hole_in, Detection, SegmentOptions};
 
     const TISSUE: f32 = 0.75;
@@ -1130,7 +1130,7 @@ mod tests {
             let u = (state >> 11) as f64 / (1u64 << 53) as f64;
             *v += (0.01 * 3f64.sqrt() * (2.0 * u - 1.0)) as f32;
         }
-        Grey::F32(GrayF32::from_raw(w, h, out).unwrap())
+        Grey::F32(GreyF32::from_raw(w, h, out).unwrap())
     }
 
     fn cracks_of(grey: &Grey) -> (HoleFit, Vec<Crack>) {

@@ -57,7 +57,7 @@ pub(crate) mod uncertainty;
 
 use crate::ellipse::{Ellipse, FitError};
 #[cfg(test)]
-use crate::image_io::GrayF32;
+use crate::image_io::GreyF32;
 use crate::image_io::{Grey, GreyImage, GreyPixel};
 use crate::rect::Rect;
 use std::fmt;
@@ -560,16 +560,16 @@ pub fn find_hole_in(grey: &Grey, opts: &SegmentOptions) -> Result<Detection, Sea
 /// # Errors
 /// As [`find_hole_in`].
 pub fn find_hole<P: GreyPixel>(
-    gray: &GreyImage<P>,
+    grey: &GreyImage<P>,
     opts: &SegmentOptions,
 ) -> Result<Detection, SearchAreaError> {
-    let (fw, fh) = gray.dimensions();
+    let (fw, fh) = grey.dimensions();
     let roi = searched_area(opts.roi, fw, fh)?;
     let factor = background::reduction_factor(roi.w, roi.h, REDUCED_SIZE);
-    let reduced = background::reduce(gray, roi, factor);
+    let reduced = background::reduce(grey, roi, factor);
     let cands = all_candidates(&reduced, factor, opts);
     let frame = Frame {
-        gray,
+        grey,
         reduced: &reduced,
         factor,
         roi,
@@ -749,7 +749,7 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    fn image_from(w: u32, h: u32, seed: u64, kind: u8) -> GrayF32 {
+    fn image_from(w: u32, h: u32, seed: u64, kind: u8) -> GreyF32 {
         let mut state = seed | 1;
         // A dark ellipse of any size, anywhere (partly outside the frame too), for kind 4.
         let e = Ellipse::new(
@@ -759,7 +759,7 @@ mod tests {
             1.0 + (seed % 53) as f64,
             (seed % 7) as f64,
         );
-        GrayF32::from_fn(w, h, |x, y| {
+        GreyF32::from_fn(w, h, |x, y| {
             state ^= state << 13;
             state ^= state >> 7;
             state ^= state << 17;
@@ -898,7 +898,7 @@ mod tests {
 
     #[test]
     fn a_blank_frame_has_no_hole() {
-        let img = GrayF32::from_pixel(640, 480, image::Luma([0.6]));
+        let img = GreyF32::from_pixel(640, 480, image::Luma([0.6]));
         match find_hole(&img, &SegmentOptions::default()) {
             Ok(Detection::NoHole(reason)) => {
                 assert_eq!(

@@ -18,7 +18,7 @@ pub const RIM_SPACING_PX: f64 = 3.0;
 
 /// What every rim search of a frame shares.
 pub(super) struct Frame<'a, P: GreyPixel> {
-    pub(super) gray: &'a GreyImage<P>,
+    pub(super) grey: &'a GreyImage<P>,
     pub(super) reduced: &'a background::Reduced,
     pub(super) factor: usize,
     pub(super) roi: Rect,
@@ -50,7 +50,7 @@ impl<P: GreyPixel> Frame<'_, P> {
         coarse: bool,
     ) -> Vec<(usize, rim::RimPoint)> {
         let found = rim::search(
-            self.gray,
+            self.grey,
             guide,
             n,
             centres,

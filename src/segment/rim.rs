@@ -9,7 +9,7 @@
 
 use crate::ellipse::Ellipse;
 #[cfg(test)]
-use crate::image_io::GrayF32;
+use crate::image_io::GreyF32;
 use crate::image_io::{GreyImage, GreyPixel};
 use crate::imageops::{bilinear, gaussian_taps, normalised, MEASURE_RADIUS_SIGMAS};
 use crate::rect::Rect;
@@ -98,7 +98,7 @@ pub fn arc_length_parameters(e: &Ellipse, n: usize) -> Vec<f64> {
 /// along the normal by that many px (outwards positive): where a smooth model of the rim
 /// expects it, rather than on the guide ellipse.
 pub fn search<P: GreyPixel>(
-    gray: &GreyImage<P>,
+    grey: &GreyImage<P>,
     guide: &Ellipse,
     n: usize,
     centres: Option<&[f64]>,
@@ -117,7 +117,7 @@ pub fn search<P: GreyPixel>(
             let (x, y) = guide.point_at(t);
             let c = centres.map_or(0.0, |c| c[i]);
             let centre = (x + c * normal.0, y + c * normal.1);
-            stencil.locate(gray, centre, normal, opts, &mut work)
+            stencil.locate(grey, centre, normal, opts, &mut work)
         })
         .collect()
 }
@@ -191,7 +191,7 @@ impl Stencil {
     /// bounds or holds no edge of the expected sign.
     fn locate<P: GreyPixel>(
         &self,
-        gray: &GreyImage<P>,
+        grey: &GreyImage<P>,
         centre: (f64, f64),
         normal: (f64, f64),
         opts: &RimSearch,
@@ -200,7 +200,7 @@ impl Stencil {
         if !self.fits(centre, normal, opts.bounds) {
             return None;
         }
-        self.sample(gray, centre, normal, &mut work.profile);
+        self.sample(grey, centre, normal, &mut work.profile);
         self.differentiate(&work.profile, opts.outward_sign, &mut work.deriv);
         let (j, strength, delta) = self.strongest_edge(&work.deriv)?;
         let s = ((j as isize - self.samples) as f64 + delta as f64) * self.step_px;
@@ -210,8 +210,8 @@ impl Stencil {
             x,
             y,
             strength: strength / (2.0 * self.step_px as f32),
-            inner: side_level(gray, (x, y), normal, -1.0, opts.bounds),
-            outer: side_level(gray, (x, y), normal, 1.0, opts.bounds),
+            inner: side_level(grey, (x, y), normal, -1.0, opts.bounds),
+            outer: side_level(grey, (x, y), normal, 1.0, opts.bounds),
         })
     }
 
@@ -234,7 +234,7 @@ impl Stencil {
     /// The grey levels along the normal, each the mean of the tangential offsets' samples.
     fn sample<P: GreyPixel>(
         &self,
-        gray: &GreyImage<P>,
+        grey: &GreyImage<P>,
         (px, py): (f64, f64),
         (nx, ny): (f64, f64),
         profile: &mut [f32],
@@ -245,7 +245,7 @@ impl Stencil {
             let s = (j as isize - self.samples) as f64 * self.step_px;
             let mut acc = 0f32;
             for &o in self.tangential {
-                acc += bilinear(gray, px + s * nx + o * tx, py + s * ny + o * ty);
+                acc += bilinear(grey, px + s * nx + o * tx, py + s * ny + o * ty);
             }
             *slot = acc * norm;
         }
@@ -292,7 +292,7 @@ impl Stencil {
 /// The mean grey level [`LEVEL_OFFSETS_PX`] from a located edge, on the hole's side (`side`
 /// −1) or the tissue's (+1), clamped into the bounds.
 fn side_level<P: GreyPixel>(
-    gray: &GreyImage<P>,
+    grey: &GreyImage<P>,
     (x, y): (f64, f64),
     (nx, ny): (f64, f64),
     side: f64,
@@ -302,7 +302,7 @@ fn side_level<P: GreyPixel>(
         .iter()
         .map(|&d| {
             let (sx, sy) = bounds.clamp_point(x + side * d * nx, y + side * d * ny);
-            bilinear(gray, sx, sy)
+            bilinear(grey, sx, sy)
         })
         .sum::<f32>()
         / LEVEL_OFFSETS_PX.len() as f32
@@ -313,8 +313,8 @@ mod tests {
     use super::*;
 
     /// A disc rendered with exact-area anti-aliasing (16×16 supersampling) and no blur.
-    fn disc(w: u32, h: u32, e: &Ellipse, inside: f32, outside: f32) -> GrayF32 {
-        GrayF32::from_fn(w, h, |x, y| {
+    fn disc(w: u32, h: u32, e: &Ellipse, inside: f32, outside: f32) -> GreyF32 {
+        GreyF32::from_fn(w, h, |x, y| {
             let mut cover = 0;
             for i in 0..16 {
                 for j in 0..16 {
@@ -391,7 +391,7 @@ mod tests {
     #[test]
     fn windows_leaving_the_bounds_give_no_point() {
         let e = Ellipse::new(10.0, 50.0, 30.0, 20.0, 0.0);
-        let img = GrayF32::new(100, 100);
+        let img = GreyF32::new(100, 100);
         let opts = RimSearch {
             half_width_px: 3.0,
             outward_sign: 1.0,
