@@ -397,7 +397,7 @@ fn size_prior(fit: &Ellipse, opts: &SegmentOptions) -> Option<f64> {
 }
 
 /// How many of the contour's points lie on the ROI's edge (ROI px): a region cut off there.
-fn points_on_border(contour: &Vector<Point>, roi: Roi) -> usize {
+fn points_on_border(contour: &Vector<Point>, roi: Rect) -> usize {
     let (w1, h1) = (roi.w as i32 - 1, roi.h as i32 - 1);
     contour
         .iter()
