@@ -66,8 +66,10 @@ pub trait KernelFloat:
     /// ⌈self⌉ as a tap count.
     fn ceil_int(self) -> i32;
     /// A sample, widened to `Self` (exact).
+    #[cfg(feature = "synth")]
     fn from_sample(v: f32) -> Self;
     /// Back to a sample (rounded to nearest).
+    #[cfg(feature = "synth")]
     fn to_sample(self) -> f32;
 }
 
@@ -84,9 +86,11 @@ impl KernelFloat for f32 {
     fn ceil_int(self) -> i32 {
         self.ceil() as i32
     }
+    #[cfg(feature = "synth")]
     fn from_sample(v: f32) -> Self {
         v
     }
+    #[cfg(feature = "synth")]
     fn to_sample(self) -> f32 {
         self
     }
@@ -105,9 +109,11 @@ impl KernelFloat for f64 {
     fn ceil_int(self) -> i32 {
         self.ceil() as i32
     }
+    #[cfg(feature = "synth")]
     fn from_sample(v: f32) -> Self {
         f64::from(v)
     }
+    #[cfg(feature = "synth")]
     fn to_sample(self) -> f32 {
         self as f32
     }
