@@ -83,8 +83,10 @@ pub fn read_manifest(path: &Path) -> Result<Manifest, ConfigError> {
         path: path.to_path_buf(),
         message,
     };
-    let (mut reader, headers) = crate::export::open_csv(path).map_err(bad)?;
-    let col = |name: &str| crate::export::csv_column(&headers, name, false).map_err(bad);
+    let (mut reader, headers) = crate::export::open_csv(path).map_err(|e| bad(e.to_string()))?;
+    let col = |name: &str| {
+        crate::export::csv_column(&headers, name, false).map_err(|e| bad(e.to_string()))
+    };
     let file_col = col("file")?.ok_or_else(|| {
         let found: Vec<&str> = headers.iter().collect();
         // A `;`- or tab-separated file reads as one column holding the whole header line.

@@ -68,8 +68,9 @@ pub fn read_points(path: &Path) -> Result<Vec<(f64, f64)>, FitCommandError> {
         path: path.display().to_string(),
         message,
     };
-    let (mut r, headers) = crate::export::open_csv(path).map_err(bad)?;
-    let col = |n: &str| crate::export::csv_column(&headers, n, true).map_err(bad);
+    let (mut r, headers) = crate::export::open_csv(path).map_err(|e| bad(e.to_string()))?;
+    let col =
+        |n: &str| crate::export::csv_column(&headers, n, true).map_err(|e| bad(e.to_string()));
     let (Some(xc), Some(yc)) = (col("x")?, col("y")?) else {
         return Err(bad("needs columns named `x` and `y`".into()));
     };

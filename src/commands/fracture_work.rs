@@ -165,8 +165,8 @@ pub fn read_curve(path: &Path) -> Result<ForceCurve, CurveError> {
         path: path_buf(),
         message,
     };
-    let (mut r, h) = crate::export::open_csv(path).map_err(bad)?;
-    let col = |n: &str| crate::export::csv_column(&h, n, false).map_err(bad);
+    let (mut r, h) = crate::export::open_csv(path).map_err(|e| bad(e.to_string()))?;
+    let col = |n: &str| crate::export::csv_column(&h, n, false).map_err(|e| bad(e.to_string()));
     let (Some(dc), Some(fc)) = (col("depth_mm")?, col("force_n")?) else {
         return Err(CurveError::MissingColumns { path: path_buf() });
     };

@@ -97,7 +97,7 @@ pub fn read_for_table_with_header(
     path: &Path,
 ) -> Result<(Vec<Measurement>, csv::StringRecord), TableError> {
     let bad = |message: String| input_error(path, message);
-    let (mut r, headers) = export::open_csv(path).map_err(bad)?;
+    let (mut r, headers) = export::open_csv(path).map_err(|e| bad(e.to_string()))?;
     let cols = TableColumns::find(&headers, path)?;
     let mut rows = Vec::new();
     for (i, rec) in r.records().enumerate() {
@@ -138,7 +138,9 @@ struct TableColumns {
 impl TableColumns {
     /// The columns in `headers`; an error names the [`REQUIRED_COLUMNS`] missing.
     fn find(headers: &csv::StringRecord, path: &Path) -> Result<Self, TableError> {
-        let col = |n: &str| export::csv_column(headers, n, false).map_err(|m| input_error(path, m));
+        let col = |n: &str| {
+            export::csv_column(headers, n, false).map_err(|e| input_error(path, e.to_string()))
+        };
         let mut missing = Vec::new();
         for c in REQUIRED_COLUMNS {
             if col(c)?.is_none() {

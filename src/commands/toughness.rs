@@ -302,8 +302,8 @@ pub fn read_curve_list(path: &Path) -> Result<Vec<CurvePair>, ToughnessError> {
         path: path.display().to_string(),
         message,
     };
-    let (mut r, headers) = export::open_csv(path).map_err(&bad)?;
-    let col = |n: &str| export::csv_column(&headers, n, false).map_err(&bad);
+    let (mut r, headers) = export::open_csv(path).map_err(|e| bad(e.to_string()))?;
+    let col = |n: &str| export::csv_column(&headers, n, false).map_err(|e| bad(e.to_string()));
     let (Some(vc), Some(fc), Some(sc)) = (col("velocity_mm_s")?, col("first")?, col("second")?)
     else {
         return Err(bad(format!(

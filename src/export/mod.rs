@@ -154,9 +154,20 @@ pub const CRACK_COLUMNS: [&str; 12] = [
     "width_mm",
 ];
 
+/// A row's `cracks` cell that does not read, so `cracks.csv` cannot be written.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}: cracks column: {source}")]
+pub struct CracksCellError {
+    /// The row's `file`.
+    pub file: String,
+    /// Why the cell does not read.
+    #[source]
+    pub source: crate::segment::cracks::CrackCellError,
+}
+
 /// Serialise every crack of the rows as `cracks.csv`; an error names the row whose `cracks`
 /// cell does not read.
-pub fn cracks_csv(rows: &[Measurement]) -> Result<Vec<u8>, String> {
+pub fn cracks_csv(rows: &[Measurement]) -> Result<Vec<u8>, CracksCellError> {
     // The header is written once, also for a run without cracks; serialize must not add its own.
     let mut w = csv::WriterBuilder::new()
         .has_headers(false)
@@ -164,9 +175,10 @@ pub fn cracks_csv(rows: &[Measurement]) -> Result<Vec<u8>, String> {
     w.write_record(CRACK_COLUMNS)
         .expect("writing to memory cannot fail");
     for r in rows {
-        let cracks = r
-            .crack_list()
-            .map_err(|e| format!("{}: cracks column: {e}", r.file))?;
+        let cracks = r.crack_list().map_err(|source| CracksCellError {
+            file: r.file.clone(),
+            source,
+        })?;
         for (k, c) in cracks.iter().enumerate() {
             let mm = |px: f64| r.px_per_mm.map(|s| px / s);
             w.serialize(CrackLine {
@@ -225,9 +237,9 @@ mod crack_csv_tests {
         assert!(lines[2].starts_with("a.jpg,4.0,2,") && lines[2].contains(",180.0,"));
         let mut bad = Measurement::empty("c.jpg", None, Status::Ok);
         bad.cracks = "1 2 3".into();
-        assert!(cracks_csv(&[bad])
-            .unwrap_err()
-            .starts_with("c.jpg: cracks column"));
+        let err = cracks_csv(&[bad]).unwrap_err();
+        assert_eq!(err.file, "c.jpg");
+        assert!(err.to_string().starts_with("c.jpg: cracks column"));
     }
 }
 
@@ -238,14 +250,15 @@ pub fn write_measurements(path: &Path, rows: &[Measurement]) -> Result<(), Write
 }
 
 /// Open a CSV file as every reader of orifice does: cells trimmed, the first line the header,
-/// every line as long as it. Returns the reader and the header; the error is the csv crate's
-/// message, for the caller to put after the file's name in its own error type.
-pub fn open_csv(path: &Path) -> Result<(csv::Reader<std::fs::File>, csv::StringRecord), String> {
+/// every line as long as it. Returns the reader and the header; the error is the csv crate's,
+/// for the caller to put after the file's name in its own error type.
+pub fn open_csv(
+    path: &Path,
+) -> Result<(csv::Reader<std::fs::File>, csv::StringRecord), csv::Error> {
     let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
-        .from_path(path)
-        .map_err(|e| e.to_string())?;
-    let headers = reader.headers().map_err(|e| e.to_string())?.clone();
+        .from_path(path)?;
+    let headers = reader.headers()?.clone();
     Ok((reader, headers))
 }
 
@@ -257,7 +270,7 @@ pub fn csv_column(
     headers: &csv::StringRecord,
     name: &str,
     ignore_case: bool,
-) -> Result<Option<usize>, String> {
+) -> Result<Option<usize>, DuplicateColumn> {
     let same = |h: &str| {
         if ignore_case {
             h.eq_ignore_ascii_case(name)
@@ -267,13 +280,25 @@ pub fn csv_column(
     };
     let mut found = headers.iter().enumerate().filter(|(_, h)| same(h));
     match (found.next(), found.next()) {
-        (Some((i, _)), Some((j, _))) => Err(format!(
-            "the header names the column `{name}` twice (columns {} and {})",
-            i + 1,
-            j + 1
-        )),
+        (Some((i, _)), Some((j, _))) => Err(DuplicateColumn {
+            name: name.to_string(),
+            first: i + 1,
+            second: j + 1,
+        }),
         (first, _) => Ok(first.map(|(i, _)| i)),
     }
+}
+
+/// A column that a CSV header names twice (columns counted from 1).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("the header names the column `{name}` twice (columns {first} and {second})")]
+pub struct DuplicateColumn {
+    /// The column's name.
+    pub name: String,
+    /// Where it first appears.
+    pub first: usize,
+    /// Where it appears again.
+    pub second: usize,
 }
 
 /// Why a measurements (or truth) CSV could not be read; each names the file.
@@ -375,7 +400,17 @@ mod tests {
         assert_eq!(csv_column(&headers, "x", true), Ok(Some(2)));
         assert_eq!(
             csv_column(&headers, "px_per_mm", false),
-            Err("the header names the column `px_per_mm` twice (columns 2 and 4)".into())
+            Err(DuplicateColumn {
+                name: "px_per_mm".into(),
+                first: 2,
+                second: 4
+            })
+        );
+        assert_eq!(
+            csv_column(&headers, "px_per_mm", false)
+                .unwrap_err()
+                .to_string(),
+            "the header names the column `px_per_mm` twice (columns 2 and 4)"
         );
     }
 
