@@ -1053,7 +1053,7 @@ proptest! {
                         prop_assert!(g.n >= 1 && magnitude(Some(g.area_mean_mm2)), "{g:?}");
                     }
                 }
-                Err(e) => clear(e)?,
+                Err(e) => clear(e.to_string())?,
             }
         }
     }

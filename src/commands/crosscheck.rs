@@ -5,7 +5,7 @@
 use crate::simulate::{self, model::Model};
 use crate::stats::{self, GroupStats};
 use serde::Serialize;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// One velocity: what was measured beside what the model predicts.
 #[derive(Debug, Clone, Serialize)]
@@ -84,17 +84,75 @@ pub fn kendall_tau_b(x: &[f64], y: &[f64]) -> f64 {
     }
 }
 
+/// Why the measured groups could not be read; each names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum GroupsError {
+    /// The table.json cannot be read.
+    #[error("{}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not a table.json.
+    #[error("{}: not a table.json: {source}", path.display())]
+    NotTableJson {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// A group of a table.json that the model cannot be compared with.
+    #[error(
+        "{}: group {group} needs a positive velocity_mm_s, n ≥ 1 and an area_mean_mm2 ≥ 0, \
+         got {velocity_mm_s:?} mm/s, n = {n}, {area_mean_mm2} mm²",
+        path.display()
+    )]
+    BadGroup {
+        /// The file.
+        path: PathBuf,
+        /// The group, counted from 1.
+        group: usize,
+        /// Its velocity (mm/s).
+        velocity_mm_s: Option<f64>,
+        /// Its number of holes.
+        n: usize,
+        /// Its mean area (mm²).
+        area_mean_mm2: f64,
+    },
+    /// The measurements.csv does not read (the message names the file).
+    #[error(transparent)]
+    Measurements(#[from] super::table::TableError),
+    /// Fewer than two velocities have measured areas.
+    #[error("{}: needs measured areas at two velocities or more, found {found}", path.display())]
+    TooFewVelocities {
+        /// The file.
+        path: PathBuf,
+        /// How many velocities it has.
+        found: usize,
+    },
+}
+
 /// Read the measured groups from a measurements.csv or a table.json.
-pub fn read_groups(path: &Path) -> Result<Vec<GroupStats>, String> {
+pub fn read_groups(path: &Path) -> Result<Vec<GroupStats>, GroupsError> {
     let is_json = path.extension().and_then(|e| e.to_str()) == Some("json");
     let groups = if is_json {
         #[derive(serde::Deserialize)]
         struct TableJson {
             groups: Vec<GroupStats>,
         }
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let text = std::fs::read_to_string(path).map_err(|source| GroupsError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
         let groups = serde_json::from_str::<TableJson>(&text)
-            .map_err(|e| format!("{}: not a table.json: {e}", path.display()))?
+            .map_err(|source| GroupsError::NotTableJson {
+                path: path.to_path_buf(),
+                source,
+            })?
             .groups;
         // The checks `table::read_for_table` makes on rows, made on the groups of a file that
         // may have been edited by hand: the model is simulated at each velocity and compared
@@ -103,20 +161,18 @@ pub fn read_groups(path: &Path) -> Result<Vec<GroupStats>, String> {
             let velocity_ok = g.velocity_mm_s.is_none_or(|v| v.is_finite() && v > 0.0);
             let area_ok = g.area_mean_mm2.is_finite() && g.area_mean_mm2 >= 0.0;
             if !(velocity_ok && area_ok && g.n > 0) {
-                return Err(format!(
-                    "{}: group {} needs a positive velocity_mm_s, n ≥ 1 and an area_mean_mm2 ≥ 0, \
-                     got {:?} mm/s, n = {}, {} mm²",
-                    path.display(),
-                    i + 1,
-                    g.velocity_mm_s,
-                    g.n,
-                    g.area_mean_mm2
-                ));
+                return Err(GroupsError::BadGroup {
+                    path: path.to_path_buf(),
+                    group: i + 1,
+                    velocity_mm_s: g.velocity_mm_s,
+                    n: g.n,
+                    area_mean_mm2: g.area_mean_mm2,
+                });
             }
         }
         groups
     } else {
-        let rows = super::table::read_for_table(path).map_err(|e| e.to_string())?;
+        let rows = super::table::read_for_table(path)?;
         stats::table(&rows, 0.05, stats::ReviewRows::Exclude).groups
     };
     let groups: Vec<GroupStats> = groups
@@ -124,11 +180,10 @@ pub fn read_groups(path: &Path) -> Result<Vec<GroupStats>, String> {
         .filter(|g| g.velocity_mm_s.is_some())
         .collect();
     if groups.len() < 2 {
-        return Err(format!(
-            "{}: needs measured areas at two velocities or more, found {}",
-            path.display(),
-            groups.len()
-        ));
+        return Err(GroupsError::TooFewVelocities {
+            path: path.to_path_buf(),
+            found: groups.len(),
+        });
     }
     Ok(groups)
 }
@@ -354,7 +409,12 @@ mod tests {
         std::fs::write(&p, format!("{{\"groups\": [{}, {}]}}", group(1), group(-1))).unwrap();
         let err = read_groups(&p).unwrap_err();
         assert!(
-            err.contains("table.json: group 2 needs a positive velocity_mm_s"),
+            matches!(err, GroupsError::BadGroup { group: 2, velocity_mm_s: Some(v), .. } if v == -1.0),
+            "{err}"
+        );
+        assert!(
+            err.to_string()
+                .contains("table.json: group 2 needs a positive velocity_mm_s"),
             "{err}"
         );
         std::fs::write(&p, format!("{{\"groups\": [{}, {}]}}", group(1), group(2))).unwrap();
