@@ -365,8 +365,8 @@ fn utc(t: SystemTime) -> String {
 
 /// Run the batch and write its outputs.
 ///
-/// The steps: [`plan`] the inputs, take the output folder, start from the rows `--resume`
-/// keeps (or none), [`measure_missing`] frames, then [`finish`] (decisions, the final record,
+/// The steps: `plan` the inputs, take the output folder, start from the rows `--resume`
+/// keeps (or none), `measure_missing` frames, then `finish` (decisions, the final record,
 /// tables and the review page).
 pub fn run(opts: &MeasureOptions, progress: &dyn Progress) -> Result<MeasureReport, MeasureError> {
     let started = SystemTime::now();

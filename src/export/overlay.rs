@@ -41,7 +41,7 @@ const MAX_LABEL_SHARE: f32 = 0.25;
 /// at the tip), and the text lines top left.
 ///
 /// A frame with a side below [`MIN_OVERLAY_SIDE_PX`] is drawn enlarged (see [`enlargement`]),
-/// and a text that would cover more than [`MAX_LABEL_SHARE`] of the picture goes into a band
+/// and a text that would cover more than `MAX_LABEL_SHARE` of the picture goes into a band
 /// below it; otherwise the overlay has the frame's own size.
 pub fn render(base: &RgbImage, fit: Option<&HoleFit>, lines: &[String]) -> RgbImage {
     let k = enlargement(base.width(), base.height());

@@ -55,7 +55,7 @@ pub struct Thumbnail {
 
 /// Reduce a frame to at most [`THUMBNAIL_SIZE`] px on its longest side by averaging blocks of
 /// `factor`×`factor` pixels (`factor` = ⌈longest side / 320⌉), as 8-bit grey JPEG. The block
-/// average is the segmentation's own ([`crate::segment::background::reduce`]): partial blocks
+/// average is the segmentation's own (`crate::segment::background::reduce`): partial blocks
 /// at the right and bottom edges are dropped, so the thumbnail covers exactly `width`·`factor`
 /// by `height`·`factor` frame pixels and the ellipse drawn over it lands where it belongs.
 pub fn thumbnail(grey: &Grey) -> Thumbnail {

@@ -1,12 +1,12 @@
 //! Finding the insertion hole in a frame and measuring its rim.
 //!
 //! The pipeline, each step in its own module:
-//! 1. [`background`]: block-average the frame to a few hundred pixels and divide out a robust
+//! 1. `background`: block-average the frame to a few hundred pixels and divide out a robust
 //!    polynomial model of the illumination and vignetting;
-//! 2. [`candidates`]: threshold the contrast at several levels, open away thin structures, and
+//! 2. `candidates`: threshold the contrast at several levels, open away thin structures, and
 //!    score every blob for shape, contrast, size and distance from the border; the winner's
 //!    outline gives a robust first ellipse;
-//! 3. [`rim`]: at full resolution, locate the rim to sub-pixel precision along the normals of
+//! 3. `rim`: at full resolution, locate the rim to sub-pixel precision along the normals of
 //!    that ellipse, twice, each time refitting robustly (RANSAC, then the geometric fit on the
 //!    inliers) so that hairs, flaps, cracks and highlights on the rim are rejected.
 
@@ -90,7 +90,7 @@ pub enum Flag {
     /// rival whose rim is confirmed too makes the measurement `review`).
     MultipleCandidates,
     /// The rim points scatter more than [`HIGH_RESIDUAL_PX`] about the smooth rim (the
-    /// ellipse with its lobes; see [`rim_model`]).
+    /// ellipse with its lobes; see `rim_model`).
     HighResidual,
     /// With a scale: the hole's size is far from what the needle makes.
     ImplausibleSize,

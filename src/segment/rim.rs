@@ -38,7 +38,7 @@ pub struct RimPoint {
     pub y: f64,
     /// Peak derivative along the normal (grey levels per px, in the expected direction).
     pub strength: f32,
-    /// Mean grey level on the hole's side of the edge, [`LEVEL_OFFSETS_PX`] from it.
+    /// Mean grey level on the hole's side of the edge, `LEVEL_OFFSETS_PX` from it.
     pub inner: f32,
     /// Mean grey level on the tissue's side of the edge, as far from it.
     pub outer: f32,
