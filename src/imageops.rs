@@ -317,6 +317,7 @@ mod tests {
         assert!((bilinear(&g, 0.5, 0.0) - 0.5).abs() < 1e-6);
     }
 
+    #[cfg(feature = "synth")]
     #[test]
     fn kernel_radius_and_sum_follow_the_truncation() {
         let k3 = gaussian_kernel(1.0f64, MEASURE_RADIUS_SIGMAS);
@@ -343,6 +344,7 @@ mod tests {
         }
     }
 
+    #[cfg(feature = "synth")]
     #[test]
     fn blur_keeps_a_constant_and_moves_no_edge() {
         let flat = vec![0.3f32; 6 * 5];
@@ -386,6 +388,7 @@ mod tests {
         }
 
         /// A blur keeps the plane's mean inside its range and never overshoots it.
+        #[cfg(feature = "synth")]
         #[test]
         fn blur_stays_within_the_input_range(
             vals in proptest::collection::vec(0.0f32..1.0, 12), sigma in 0.1f64..3.0
@@ -399,6 +402,7 @@ mod tests {
 
         /// The row-at-a-time blur gives, bit for bit, each output's clamped taps summed in
         /// order, rows first: the sums the renderer (f32) and the measuring (f64) always made.
+        #[cfg(feature = "synth")]
         #[test]
         fn separable_blur_is_the_ordered_clamped_sum(
             vals in proptest::collection::vec(0.0f32..1.0, 35), sigma in 0.3f32..2.5

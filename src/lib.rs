@@ -53,6 +53,7 @@ pub mod measurement;
 #[cfg(feature = "opencv")]
 pub mod opencv_backend;
 pub mod rect;
+mod rng;
 pub mod segment;
 pub mod simulate;
 pub mod stats;

@@ -158,10 +158,49 @@ pub struct Excluded {
     pub file: String,
     /// The row's velocity.
     pub velocity_mm_s: Option<f64>,
-    /// `status review`, `status no_hole`, `status rejected`, `status error`,
-    /// `no area (no scale)`, `non-finite area`, `duplicate of <file> in <source>` or
-    /// `same photo (SHA-256) as <file> in <source>`.
-    pub reason: String,
+    /// Why; written as its message (`status review`, `no area (no scale)`, …) in table.json.
+    #[serde(serialize_with = "serialize_display")]
+    pub reason: Exclusion,
+}
+
+/// Why a row is left out of the table.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Exclusion {
+    /// Its status does not count (`review` counts with [`ReviewRows::Include`]).
+    #[error("status {0}")]
+    Status(Status),
+    /// An area but no semi-axes in mm.
+    #[error("no r1_mm or r2_mm")]
+    NoRadii,
+    /// No area: the frame had no scale.
+    #[error("no area (no scale)")]
+    NoArea,
+    /// An area or semi-axis that is infinite or NaN.
+    #[error("non-finite area")]
+    NonFinite,
+    /// A second row of the same photo (by SHA-256), first read as `file` in `input`.
+    #[error("same photo (SHA-256) as {file} in {input}")]
+    SamePhoto {
+        /// The first row's `file`.
+        file: String,
+        /// The input the first row came from.
+        input: String,
+    },
+    /// A second row of the same `file` in the same input.
+    #[error("duplicate of {file} in {input}")]
+    Duplicate {
+        /// The first row's `file`.
+        file: String,
+        /// The input the first row came from.
+        input: String,
+    },
+}
+
+fn serialize_display<S: serde::Serializer>(
+    v: &impl std::fmt::Display,
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    s.collect_str(v)
 }
 
 /// Everything `orifice table` reports.
@@ -369,7 +408,7 @@ fn sort_rows<'a>(
     let mut seen: HashMap<RowId, (&str, &str)> = HashMap::new();
     for (source, row, photo_sha256) in rows {
         s.sources.insert(source);
-        let exclude = |reason: String| Excluded {
+        let exclude = |reason: Exclusion| Excluded {
             source: source.to_string(),
             file: row.file.clone(),
             velocity_mm_s: row.velocity_mm_s,
@@ -380,9 +419,10 @@ fn sort_rows<'a>(
             None => RowId::Named(source, row.file.as_str()),
         };
         if let Some((file, first)) = seen.get(&id) {
+            let (file, input) = (file.to_string(), first.to_string());
             let reason = match id {
-                RowId::Photo(_) => format!("same photo (SHA-256) as {file} in {first}"),
-                RowId::Named(..) => format!("duplicate of {file} in {first}"),
+                RowId::Photo(_) => Exclusion::SamePhoto { file, input },
+                RowId::Named(..) => Exclusion::Duplicate { file, input },
             };
             s.excluded.push(exclude(reason));
             s.duplicates += 1;
@@ -415,20 +455,19 @@ fn sort_rows<'a>(
 /// The hole a row adds to its group, or the reason it is excluded: a status that does not
 /// count, no area or semi-axes in mm, or a non-finite one. Non-finite standard errors and
 /// crack figures are dropped rather than counted.
-fn counted_hole(row: &Measurement, review: ReviewRows) -> Result<Hole, String> {
+fn counted_hole(row: &Measurement, review: ReviewRows) -> Result<Hole, Exclusion> {
     if !review.counts(row.status) {
-        return Err(format!("status {}", row.status));
+        return Err(Exclusion::Status(row.status));
     }
     let (Some(area), Some(r1), Some(r2)) = (row.area_mm2, row.r1_mm, row.r2_mm) else {
-        let reason = if row.area_mm2.is_some() {
-            "no r1_mm or r2_mm"
+        return Err(if row.area_mm2.is_some() {
+            Exclusion::NoRadii
         } else {
-            "no area (no scale)"
-        };
-        return Err(reason.into());
+            Exclusion::NoArea
+        });
     };
     if !(area.is_finite() && r1.is_finite() && r2.is_finite()) {
-        return Err("non-finite area".into());
+        return Err(Exclusion::NonFinite);
     }
     Ok(Hole {
         area,
@@ -1825,7 +1864,7 @@ mod tests {
         assert_eq!(t.excluded.len(), 1);
         assert_eq!(t.excluded[0].source, "again");
         assert_eq!(
-            t.excluded[0].reason,
+            t.excluded[0].reason.to_string(),
             "same photo (SHA-256) as v4/hole_0000.jpg in day1"
         );
         assert!(
@@ -1838,20 +1877,34 @@ mod tests {
     #[test]
     fn exclusions_and_duplicates() {
         let t = table_from_sources(&edge_sources(), 0.05, ReviewRows::Exclude);
-        let reasons: Vec<(&str, &str)> = t
+        let reasons: Vec<(&str, &Exclusion)> = t
             .excluded
             .iter()
-            .map(|e| (e.file.as_str(), e.reason.as_str()))
+            .map(|e| (e.file.as_str(), &e.reason))
             .collect();
+        let duplicate = Exclusion::Duplicate {
+            file: "20/f.jpg".into(),
+            input: "run2/measurements.csv".into(),
+        };
         assert_eq!(
             reasons,
             [
-                ("20/c.jpg", "status no_hole"),
-                ("20/d.jpg", "status error"),
-                ("20/f.jpg", "duplicate of 20/f.jpg in run2/measurements.csv"),
-                ("20/e.jpg", "no area (no scale)"),
-                ("20/g.jpg", "status review"),
-                ("20/h.jpg", "status rejected"),
+                ("20/c.jpg", &Exclusion::Status(Status::NoHole)),
+                ("20/d.jpg", &Exclusion::Status(Status::Error)),
+                ("20/f.jpg", &duplicate),
+                ("20/e.jpg", &Exclusion::NoArea),
+                ("20/g.jpg", &Exclusion::Status(Status::Review)),
+                ("20/h.jpg", &Exclusion::Status(Status::Rejected)),
+            ]
+        );
+        let messages: Vec<String> = t.excluded.iter().map(|e| e.reason.to_string()).collect();
+        assert_eq!(
+            messages[..4],
+            [
+                "status no_hole",
+                "status error",
+                "duplicate of 20/f.jpg in run2/measurements.csv",
+                "no area (no scale)",
             ]
         );
         assert_eq!(t.excluded[2].source, "run2/measurements.csv");
@@ -1881,15 +1934,13 @@ mod tests {
         assert_eq!(out.groups.len(), 1, "40 mm/s has only a review row");
         let g = &out.groups[0];
         assert_eq!((g.n, g.n_review, g.area_min_mm2), (2, 1, 2.0));
-        let listed: Vec<(&str, &str)> = out
+        let listed: Vec<(&str, &Exclusion)> = out
             .excluded
             .iter()
-            .map(|e| (e.file.as_str(), e.reason.as_str()))
+            .map(|e| (e.file.as_str(), &e.reason))
             .collect();
-        assert_eq!(
-            listed,
-            [("4/c.jpg", "status review"), ("40/a.jpg", "status review")]
-        );
+        let review = Exclusion::Status(Status::Review);
+        assert_eq!(listed, [("4/c.jpg", &review), ("40/a.jpg", &review)]);
         assert!(out.notes.iter().all(|n| !n.contains("review")));
 
         let with = table(&rows, 0.05, ReviewRows::Include);
@@ -1915,7 +1966,7 @@ mod tests {
         for review in [ReviewRows::Exclude, ReviewRows::Include] {
             let t = table(&rows, 0.05, review);
             assert_eq!((t.groups[0].n, t.groups[0].area_max_mm2), (1, 2.0));
-            assert_eq!(t.excluded[0].reason, "status rejected");
+            assert_eq!(t.excluded[0].reason, Exclusion::Status(Status::Rejected));
         }
     }
 

@@ -295,35 +295,8 @@ fn gauss(rng: &mut Pcg64Mcg) -> f64 {
     (0..12).map(|_| rng.random::<f64>()).sum::<f64>() - 6.0
 }
 
-/// Fast per-pixel generator (SplitMix64).
-///
-/// Kept beside `rand_pcg`: neither `rand` nor the crates in the tree offer SplitMix64, and any
-/// other generator draws a different sequence, which would change every frame's grain and so
-/// every committed digest and reference set (`default_hard_and_bright_frames_are_unchanged`).
-struct Fast(u64);
-
-impl Fast {
-    #[inline]
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [-1, 1).
-    #[inline]
-    fn sym(&mut self) -> f32 {
-        ((self.next() >> 40) as f32) * (2.0 / 16_777_216.0) - 1.0
-    }
-    /// Approximately standard normal (Irwin–Hall of 4 from one draw).
-    #[inline]
-    fn gauss(&mut self) -> f32 {
-        let z = self.next();
-        let s = (z & 0xFFFF) + ((z >> 16) & 0xFFFF) + ((z >> 32) & 0xFFFF) + (z >> 48);
-        (s as f32 * (1.0 / 65536.0) - 2.0) * 1.732_050_8
-    }
-}
+/// The per-pixel grain's generator (see `crate::rng` for why it is SplitMix64).
+use crate::rng::SplitMix64 as Fast;
 
 // ---------------------------------------------------------------------------
 // Geometry
@@ -1870,7 +1843,7 @@ fn texture_base(alb: &mut [f32], w: usize, h: usize, rng: &mut Pcg64Mcg) {
             g.add_row(y, 0, row, *a);
         }
         for v in row.iter_mut() {
-            *v += grain * fast.sym();
+            *v += grain * fast.sym_f32();
         }
     }
 }
@@ -2152,7 +2125,7 @@ impl FlapLook {
                 let Some(alpha) = disc.alpha(e, geo.sdist(xf, yf)) else {
                     continue;
                 };
-                let a = (1.0 + row[x - x0] + 0.025 * self.fast.sym()) * self.shade(e);
+                let a = (1.0 + row[x - x0] + 0.025 * self.fast.sym_f32()) * self.shade(e);
                 let o = y * w + x;
                 for c in 0..3 {
                     ch[c][o] = alpha * tissue_rgb[c] * a + (1.0 - alpha) * ch[c][o];
@@ -2356,7 +2329,7 @@ fn finish(pl: &Planes, nz: &NoiseParams) -> RgbImage {
             let mut v = plane[i];
             if nz.enabled {
                 let s = (r2 + nz.shot_k * v.max(0.0)).sqrt();
-                v += s * fast.gauss();
+                v += s * fast.gauss_f32();
             }
             *out = (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
         }

@@ -4,6 +4,15 @@
 //! WSCG 1998 — the numerically stable form of A. Fitzgibbon, M. Pilu and R. B. Fisher,
 //! "Direct least square fitting of ellipses", IEEE TPAMI 21(5), 1999. It is the algorithm behind
 //! OpenCV's `fitEllipseDirect` and scikit-image's `EllipseModel`.
+//!
+//! The 3×3 algebra is written out here, not taken from nalgebra, for two reasons. Its
+//! eigenproblem is Fitzgibbon's non-symmetric C⁻¹M, whose real eigenvalues come from the
+//! characteristic cubic; nalgebra offers only the general (complex Schur) route. And this fit
+//! seeds every RANSAC consensus and every rim pass, so its rounding decides which points a
+//! frame keeps: a nalgebra version of the products and the inverse (tried during the tidying
+//! of the code, issue 14) changed fits enough to fail the comparison with OpenCV's
+//! `fitEllipseDirect` in `tests/opencv.rs`. `robust::conic_through` keeps its 5×6 elimination
+//! for the same reason and because it runs thousands of times per frame.
 
 use super::{check_finite, Ellipse, FitError};
 

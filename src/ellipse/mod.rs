@@ -14,8 +14,6 @@ mod direct;
 mod geometric;
 mod robust;
 
-pub(crate) use robust::SplitMix64;
-
 pub use direct::fit_direct;
 pub use geometric::{fit_geometric, fit_geometric_weighted};
 pub use robust::{fit_robust, fit_robust_from, RobustFit, RobustOptions};

@@ -10,6 +10,7 @@
 
 use super::direct::{hf_conic, Normalisation};
 use super::{check_finite, fit_geometric, Ellipse, Fit, FitError};
+use crate::rng::SplitMix64;
 
 /// Options of [`fit_robust`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -339,24 +340,6 @@ fn conic_through(p: &[(f64, f64); 5]) -> Option<[f64; 6]> {
         out[*slot] = v;
     }
     out.iter().all(|v| v.is_finite()).then_some(out)
-}
-
-/// splitmix64 (S. Vigna): tiny, fast and good enough to draw sample indices.
-pub(crate) struct SplitMix64(pub(crate) u64);
-
-impl SplitMix64 {
-    pub(crate) fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in 0..n by Lemire's multiply-shift (bias below 2⁻³² for n < 2³²).
-    fn below(&mut self, n: usize) -> usize {
-        ((self.next_u64() as u128 * n as u128) >> 64) as usize
-    }
 }
 
 /// K distinct indices in 0..n (n ≥ K) by rejection, cheap since K ≪ n in practice.

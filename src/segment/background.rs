@@ -24,7 +24,7 @@ pub struct Reduced {
 
 impl Reduced {
     /// Value at (x, y).
-    #[inline]
+    #[cfg(test)]
     pub fn at(&self, x: usize, y: usize) -> f32 {
         self.data[y * self.width + x]
     }
@@ -109,6 +109,8 @@ fn monomials(x: f64, y: f64, out: &mut Vec<f64>) {
 /// hairs out) by iteratively reweighted least squares that rejects blocks on the hole's side
 /// of the surface and down-weights the other side with Tukey's biweight (Beaton & Tukey 1974):
 /// the hole may cover a third of the frame and the vignetted corners may be as dark as it.
+/// The pipeline fits [`Illumination`] once for both polarities; the tests take this shortcut.
+#[cfg(test)]
 pub fn flatten(img: &Reduced, polarity: Polarity) -> Reduced {
     Illumination::of(img).flatten(img, polarity)
 }
@@ -310,7 +312,7 @@ fn lmeds_inliers(design: &[Row], vals: &[f64], terms: usize) -> Vec<f64> {
     const TRIALS: usize = 80;
     let n = vals.len();
     // A fixed seed, so a frame always gets the same background.
-    let mut rng = crate::ellipse::SplitMix64(0x9e37_79b9_7f4a_7c15);
+    let mut rng = crate::rng::SplitMix64(0x9e37_79b9_7f4a_7c15);
     let mut best: Option<(f64, Vec<f64>)> = None;
     let mut sq = vec![0.0; n];
     for _ in 0..TRIALS {

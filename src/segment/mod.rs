@@ -10,19 +10,7 @@
 //!    that ellipse, twice, each time refitting robustly (RANSAC, then the geometric fit on the
 //!    inliers) so that hairs, flaps, cracks and highlights on the rim are rejected.
 
-// Being `pub` hid unused items from the dead-code lint; `expect` names them until they go.
-#[cfg_attr(
-    not(any(test, feature = "bench-internals")),
-    expect(
-        dead_code,
-        reason = "Reduced::at and flatten are used by the tests only"
-    )
-)]
 pub(crate) mod background;
-#[cfg_attr(
-    not(feature = "bench-internals"),
-    expect(dead_code, reason = "Candidate::touches_border is never read")
-)]
 pub(crate) mod candidates;
 pub mod crack_search;
 pub use crack_search::{find_cracks, CrackOptions, CrackSearch};
