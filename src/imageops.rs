@@ -40,7 +40,7 @@ impl fmt::Display for Polarity {
     }
 }
 
-#[cfg(feature = "synth")] // only the renderers of frames and slides use it
+#[cfg(any(test, feature = "synth"))] // only the renderers of frames and slides (and tests) use it
 /// Truncation of the kernels that render synthetic frames and slides: at 3.5 σ the dropped tail
 /// weighs 2·10⁻³ of the centre tap, below a grey level of an 8-bit frame, so the rendered blur
 /// has no visible edge. Changing it would change every synthetic frame and the truth tests
@@ -66,10 +66,10 @@ pub trait KernelFloat:
     /// ⌈self⌉ as a tap count.
     fn ceil_int(self) -> i32;
     /// A sample, widened to `Self` (exact).
-    #[cfg(feature = "synth")]
+    #[cfg(any(test, feature = "synth"))]
     fn from_sample(v: f32) -> Self;
     /// Back to a sample (rounded to nearest).
-    #[cfg(feature = "synth")]
+    #[cfg(any(test, feature = "synth"))]
     fn to_sample(self) -> f32;
 }
 
@@ -86,11 +86,11 @@ impl KernelFloat for f32 {
     fn ceil_int(self) -> i32 {
         self.ceil() as i32
     }
-    #[cfg(feature = "synth")]
+    #[cfg(any(test, feature = "synth"))]
     fn from_sample(v: f32) -> Self {
         v
     }
-    #[cfg(feature = "synth")]
+    #[cfg(any(test, feature = "synth"))]
     fn to_sample(self) -> f32 {
         self
     }
@@ -109,11 +109,11 @@ impl KernelFloat for f64 {
     fn ceil_int(self) -> i32 {
         self.ceil() as i32
     }
-    #[cfg(feature = "synth")]
+    #[cfg(any(test, feature = "synth"))]
     fn from_sample(v: f32) -> Self {
         f64::from(v)
     }
-    #[cfg(feature = "synth")]
+    #[cfg(any(test, feature = "synth"))]
     fn to_sample(self) -> f32 {
         self as f32
     }
@@ -145,7 +145,7 @@ pub fn normalised<F: KernelFloat>(mut taps: Vec<F>) -> Vec<F> {
     taps
 }
 
-#[cfg(feature = "synth")] // only the renderers of frames and slides use it
+#[cfg(any(test, feature = "synth"))] // only the renderers of frames and slides (and tests) use it
 /// The normalised 1-D Gaussian of standard deviation `sigma_px` (in taps), truncated at
 /// `radius_sigmas` standard deviations: 2·⌈radius_sigmas·sigma_px⌉ + 1 taps, centred, summing
 /// to 1, computed in `F`.
@@ -156,11 +156,11 @@ pub fn gaussian_kernel<F: KernelFloat + Into<f64>>(sigma_px: F, radius_sigmas: f
     normalised(gaussian_taps(sigma_px, radius_sigmas))
 }
 
-#[cfg(feature = "synth")] // only the renderers of frames and slides use it
+#[cfg(any(test, feature = "synth"))] // only the renderers of frames and slides (and tests) use it
 /// Blurs below this σ (pixels) are returned unchanged: the kernel would be a single tap of 1.
 const MIN_BLUR_SIGMA_PX: f64 = 0.05;
 
-#[cfg(feature = "synth")] // only the renderers of frames and slides use it
+#[cfg(any(test, feature = "synth"))] // only the renderers of frames and slides (and tests) use it
 /// Separable Gaussian blur of a `w`×`h` row-major plane with clamped borders, accumulated in
 /// f64; a σ at or below 0.05 px (or an empty plane) returns a copy.
 ///
@@ -184,7 +184,7 @@ pub fn gaussian_blur(
     out
 }
 
-#[cfg(feature = "synth")] // only the renderers of frames and slides use it
+#[cfg(any(test, feature = "synth"))] // only the renderers of frames and slides (and tests) use it
 /// Blur `plane` (`w`×`h`, row-major) in place with the separable kernel `k` (odd length,
 /// centred), rows first, borders clamped; `tmp` (as large as `plane`) holds the rows' result.
 /// Each output sums its taps in order, in `F`: f64 for measuring, f32 where the renderer's
@@ -231,7 +231,7 @@ pub fn blur_separable<F: KernelFloat + std::ops::AddAssign>(
     }
 }
 
-#[cfg(feature = "synth")]
+#[cfg(any(test, feature = "synth"))]
 /// `acc[x] = Σ_j k[j]·row(j)[x]`, summed in tap order from zero.
 fn accumulate_taps<'a, F: KernelFloat + std::ops::AddAssign>(
     acc: &mut [F],
@@ -317,7 +317,6 @@ mod tests {
         assert!((bilinear(&g, 0.5, 0.0) - 0.5).abs() < 1e-6);
     }
 
-    #[cfg(feature = "synth")]
     #[test]
     fn kernel_radius_and_sum_follow_the_truncation() {
         let k3 = gaussian_kernel(1.0f64, MEASURE_RADIUS_SIGMAS);
@@ -344,7 +343,6 @@ mod tests {
         }
     }
 
-    #[cfg(feature = "synth")]
     #[test]
     fn blur_keeps_a_constant_and_moves_no_edge() {
         let flat = vec![0.3f32; 6 * 5];
@@ -388,7 +386,6 @@ mod tests {
         }
 
         /// A blur keeps the plane's mean inside its range and never overshoots it.
-        #[cfg(feature = "synth")]
         #[test]
         fn blur_stays_within_the_input_range(
             vals in proptest::collection::vec(0.0f32..1.0, 12), sigma in 0.1f64..3.0
@@ -402,7 +399,6 @@ mod tests {
 
         /// The row-at-a-time blur gives, bit for bit, each output's clamped taps summed in
         /// order, rows first: the sums the renderer (f32) and the measuring (f64) always made.
-        #[cfg(feature = "synth")]
         #[test]
         fn separable_blur_is_the_ordered_clamped_sum(
             vals in proptest::collection::vec(0.0f32..1.0, 35), sigma in 0.3f32..2.5

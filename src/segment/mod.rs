@@ -520,6 +520,7 @@ pub fn searched_area(roi: Option<Rect>, fw: u32, fh: u32) -> Result<Rect, Search
 ///
 /// # Examples
 /// ```
+/// # #[cfg(feature = "synth")] { // the frame comes from `synth`
 /// use orifice::image_io::{decode_grey, MAX_PIXELS};
 /// use orifice::segment::{find_hole_in, Detection, SegmentOptions};
 /// use orifice::synth::{render_jpeg, SynthOptions};
@@ -533,6 +534,7 @@ pub fn searched_area(roi: Option<Rect>, fw: u32, fh: u32) -> Result<Rect, Search
 ///     }
 ///     Detection::NoHole(reason) => panic!("{reason}"),
 /// }
+/// # }
 /// # Ok::<(), orifice::segment::SearchAreaError>(())
 /// ```
 pub fn find_hole_in(grey: &Grey, opts: &SegmentOptions) -> Result<Detection, SearchAreaError> {
