@@ -823,6 +823,31 @@ fn manual_row(
 }
 
 /// Measure one decoded frame into its row; the fit comes back too, for overlays.
+///
+/// Never fails: a frame without a hole, or one the backend cannot search, is a row with that
+/// [`Status`] and its reason in `message`, so a batch keeps every frame's row.
+///
+/// # Examples
+/// ```
+/// use orifice::batch::{measure_image, MeasureConfig};
+/// use orifice::calibrate::Scale;
+/// use orifice::image_io::Grey;
+/// use orifice::{Ellipse, Status};
+///
+/// // A dark elliptical hole in bright tissue, its edge blurred over a few pixels.
+/// let truth = Ellipse::new(320.0, 240.0, 120.0, 80.0, 0.4);
+/// let frame = image::GrayImage::from_fn(640, 480, |x, y| {
+///     let d = truth.signed_distance(f64::from(x), f64::from(y)); // < 0 inside
+///     let t = 1.0 / (1.0 + (-d / 1.2).exp());
+///     image::Luma([(40.0 + 160.0 * t) as u8])
+/// });
+/// let scale = Scale::exact(100.0); // px/mm
+/// let (row, _fit) = measure_image(&Grey::U8(frame), "hole.png", Some(40.0), Some(scale),
+///     &MeasureConfig::default());
+/// assert_eq!(row.status, Status::Ok, "{}", row.message);
+/// let true_area_mm2 = truth.area_px2() / (100.0 * 100.0);
+/// assert!((row.area_mm2.unwrap() / true_area_mm2 - 1.0).abs() < 0.01);
+/// ```
 pub fn measure_image(
     grey: &image_io::Grey,
     file: &str,

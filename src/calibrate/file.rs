@@ -23,6 +23,26 @@ pub const DEFAULT_ZOOM: &str = "default";
 /// One calibrated scale. A hand-written entry needs only `px_per_mm` and its standard error
 /// `px_per_mm_se` (which the millimetre standard errors carry, so it is never assumed); the
 /// provenance fields that `orifice calibrate` fills default to `manual` and empty.
+///
+/// # Examples
+/// ```
+/// use orifice::calibrate::file::{load, update};
+///
+/// let path = std::env::temp_dir().join(format!("orifice-doc-{}.toml", std::process::id()));
+/// std::fs::write(&path, "[zoom.\"2x\"]\npx_per_mm = 773.4\npx_per_mm_se = 0.21\n")?;
+/// let mut entry = load(&path)?.entry("2x")?.clone();
+/// assert_eq!((entry.px_per_mm, entry.method.as_str()), (773.4, "manual"));
+///
+/// // Another zoom setting joins the file; the first entry is kept.
+/// entry.px_per_mm = 1546.8;
+/// update(&path, "4x", entry)?;
+/// let file = load(&path)?;
+/// assert_eq!(file.entry("2x")?.px_per_mm, 773.4);
+/// assert_eq!(file.entry("4x")?.px_per_mm, 1546.8);
+/// assert!(file.entry("1x").is_err(), "an unknown zoom names the labels the file has");
+/// std::fs::remove_file(&path)?;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Calibration {
@@ -192,6 +212,11 @@ fn validate(file: &CalibrationFile) -> Result<(), EntryError> {
 }
 
 /// Read a calibration file.
+///
+/// # Errors
+/// [`CalibrationFileError`]: the file cannot be read, is not UTF-8 text or not TOML of this
+/// layout, or an entry's scale is not positive, out of [`super::PX_PER_MM_RANGE`] or has a
+/// negative or non-finite standard error. Each names the file (and the zoom label).
 pub fn load(path: &Path) -> Result<LoadedCalibration, CalibrationFileError> {
     let bytes = std::fs::read(path).map_err(|source| CalibrationFileError::Io {
         path: path.to_path_buf(),
@@ -216,6 +241,10 @@ pub fn load(path: &Path) -> Result<LoadedCalibration, CalibrationFileError> {
 }
 
 /// Write or update one zoom entry, keeping the others; the file is rewritten atomically.
+///
+/// # Errors
+/// [`CalibrationFileError`]: an existing file that [`load`] refuses (it is left as it was), or
+/// the new file cannot be written.
 pub fn update(path: &Path, zoom: &str, entry: Calibration) -> Result<(), CalibrationFileError> {
     let mut file = if path.exists() {
         load(path)?.file

@@ -40,6 +40,21 @@ use std::f64::consts::PI;
 /// For an exact circle (`r1_px == r2_px`) the angle is meaningless; [`Ellipse::new`] sets it to
 /// 0 so that equal circles compare equal. Near-circles keep whatever (ill-determined) angle they
 /// were given, so compare angles only when the axis ratio is clearly below 1.
+///
+/// # Examples
+/// ```
+/// use orifice::Ellipse;
+/// use std::f64::consts::{FRAC_PI_2, PI};
+///
+/// // Axes given the wrong way round are swapped and the angle turned by a quarter.
+/// let e = Ellipse::new(100.0, 80.0, 20.0, 30.0, 0.0);
+/// assert_eq!((e.r1_px, e.r2_px), (30.0, 20.0));
+/// assert!((e.angle_rad - FRAC_PI_2).abs() < 1e-12);
+/// // t = 0 is the end of the major axis, here straight down the image (+y).
+/// let (x, y) = e.point_at(0.0);
+/// assert!((x - 100.0).abs() < 1e-9 && (y - 110.0).abs() < 1e-9);
+/// assert!((e.area_px2() - PI * 30.0 * 20.0).abs() < 1e-9);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ellipse {
     /// Centre column, px.
