@@ -262,8 +262,29 @@ fn too_few_ticks_is_an_error_listing_candidates() {
     }
 }
 
+/// What a degenerate input may give: an error, or a scale that is at least a number (finite,
+/// positive, with a finite standard error), never NaN or ∞ dressed as a result.
+fn assert_error_or_finite(g: &GreyF32, opts: &MicrometerOptions, what: &str) {
+    if let Ok(m) = measure_micrometer(g, opts) {
+        assert!(
+            m.px_per_mm.is_finite() && m.px_per_mm > 0.0 && m.px_per_mm_se.is_finite(),
+            "{what}: micrometer gave {} ± {} px/mm",
+            m.px_per_mm,
+            m.px_per_mm_se
+        );
+    }
+    if let Ok(b) = measure_scale_bar(g) {
+        assert!(
+            b.bar_length_px.is_finite() && b.bar_length_px > 0.0 && b.bar_length_se_px.is_finite(),
+            "{what}: scale bar gave {} ± {} px",
+            b.bar_length_px,
+            b.bar_length_se_px
+        );
+    }
+}
+
 #[test]
-fn no_panic_on_degenerate_inputs() {
+fn degenerate_inputs_give_errors_or_finite_scales() {
     let opts = MicrometerOptions::default();
     for (w, h) in [
         (1, 1),
@@ -282,8 +303,7 @@ fn no_panic_on_degenerate_inputs() {
         let g = GreyF32::from_fn(w, h, |x, y| {
             image::Luma([((x * 7 + y * 13) % 5) as f32 / 4.0])
         });
-        let _ = measure_micrometer(&g, &opts);
-        let _ = measure_scale_bar(&g);
+        assert_error_or_finite(&g, &opts, &format!("{w}×{h} pattern"));
     }
     let extreme = GreyF32::from_fn(200, 150, |x, y| {
         image::Luma([match (x + y) % 4 {
@@ -293,13 +313,11 @@ fn no_panic_on_degenerate_inputs() {
             _ => f32::NAN,
         }])
     });
-    let _ = measure_micrometer(&extreme, &opts);
-    let _ = measure_scale_bar(&extreme);
+    assert_error_or_finite(&extreme, &opts, "±MAX, ∞ and NaN");
     let stripes = GreyF32::from_fn(300, 200, |x, _| {
         image::Luma([if x % 2 == 0 { 1e9 } else { -1e9 }])
     });
-    let _ = measure_micrometer(&stripes, &opts);
-    let _ = measure_scale_bar(&stripes);
+    assert_error_or_finite(&stripes, &opts, "±1e9 stripes");
     let bad = MicrometerOptions {
         division_um: 0.0,
         ..opts
@@ -464,7 +482,7 @@ fn missing_and_displaced_ticks_are_rejected() {
 }
 
 #[test]
-fn no_panic_on_random_small_images() {
+fn random_small_images_give_errors_or_finite_scales() {
     use rand::{RngExt, SeedableRng};
     let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(11);
     for _ in 0..60 {
@@ -480,7 +498,7 @@ fn no_panic_on_random_small_images() {
             };
             image::Luma([v])
         });
-        let _ = measure_micrometer(&g, &MicrometerOptions::default());
-        let _ = measure_scale_bar(&g);
+        let what = format!("{w}×{h}, mode {mode}, period {period}");
+        assert_error_or_finite(&g, &MicrometerOptions::default(), &what);
     }
 }
