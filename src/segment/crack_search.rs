@@ -17,11 +17,14 @@
 //!    through the falling depth reaches zero, or, for a blunt end that the blur alone rounds
 //!    off, where the depth halves.
 //! 4. **What is not a crack.** A valley that continues inside the hole as a line of either
-//!    sign is a hair lying across the rim; one that runs on for more than a hole's radius is a
-//!    hair or a furrow; one with tissue between it and the rim, or about as long as it is wide,
-//!    is a pore beside the rim; one that runs along the rim is a wrinkle; a shallow one (less
-//!    than [`CrackOptions::min_depth_fraction`] of the hole's contrast) is a skin furrow, which
-//!    the tissue has everywhere. One that the frame's edge cuts is counted apart
+//!    sign is a hair lying across the rim (the line's profile is averaged along each half of a
+//!    15 px stretch inside, and must be deeper in both than that statistic reads on the plain
+//!    hole around the rim); one
+//!    that runs on for more than a hole's radius is a hair or a furrow; one with tissue between
+//!    it and the rim, or about as long as it is wide, is a pore beside the rim; one that runs
+//!    along the rim is a wrinkle; a shallow one (less than
+//!    [`CrackOptions::min_depth_fraction`] of the hole's contrast) is a skin furrow, which the
+//!    tissue has everywhere. One that the frame's edge cuts is counted apart
 //!    ([`CrackSearch::cut_by_frame`]): its length is unknown.
 //!
 //! Every length scales with the edge's optical blur and the hole's size; depths are in units
@@ -127,8 +130,9 @@ struct RingStats {
     contrast: f64,
     /// Robust SD of the ring's samples about the tissue's running level.
     noise: f64,
-    /// Robust SD of the grey levels inside the hole, near the rim, from one sample to the next.
-    hole_noise: f64,
+    /// How deep a valley the hair test's profiles find inside a plain hole: see
+    /// [`hair_null_floor`].
+    hair_null: f64,
     /// The shallowest crack, as a fraction of `contrast`.
     min_depth_fraction: f64,
 }
@@ -311,14 +315,14 @@ fn ring_stats<P: GreyPixel>(
         let hole = view.level(e.center_x_px, e.center_y_px)?;
         crate::stats::median(&tissue) - hole
     };
-    let hole_noise = hole_noise(view, ring);
+    let hair_null = hair_null_floor(view, ring);
     (contrast > 0.0 && noise.is_finite()).then_some(RingStats {
         contrast,
         noise: noise.max(1e-4),
-        hole_noise: if hole_noise.is_finite() {
-            hole_noise.max(1e-4)
+        hair_null: if hair_null.is_finite() {
+            hair_null
         } else {
-            noise
+            0.0
         },
         min_depth_fraction: opts.min_depth_fraction,
     })
@@ -332,29 +336,34 @@ impl RingStats {
     }
 }
 
-/// How far inside the rim the hole's noise is read (px, beyond 3 blur σ).
-const HOLE_NOISE_DEPTH_PX: f64 = 6.0;
+/// Places around the hole where the hair test's null distribution is read.
+const HAIR_NULL_SAMPLES: usize = 64;
+/// A hair inside the hole is deeper than the plain hole's valleys by this many robust SDs of
+/// their spread, above their median.
+const HAIR_NULL_SIGMAS: f64 = 4.0;
 
-/// The noise of the hole's interior near the rim: the robust SD of the differences of
-/// neighbouring samples on a ring inside the rim, over √2 (slow shading cancels), as the
-/// profiles of [`ALONG_PX`] average it.
-fn hole_noise<P: GreyPixel>(view: &View<P>, ring: &[RingSample]) -> f64 {
-    let depth = 3.0 * view.blur_px + HOLE_NOISE_DEPTH_PX;
-    let inner: Vec<Option<f64>> = ring
-        .iter()
-        .map(|s| {
-            let p = (
-                s.rim_xy.0 - depth * s.normal.0,
-                s.rim_xy.1 - depth * s.normal.1,
-            );
-            mean_along(view, p, (-s.normal.0, -s.normal.1), &ALONG_PX)
+/// The depth a hair must exceed inside the hole, from what the hair test's own statistic
+/// ([`line_depth`]) reads where there is no hair. It takes the deepest sample within
+/// [`MAX_LATERAL_PX`] of the line, of either sign, so on a plain hole it finds a valley of a
+/// few noise SDs, and more where the noise is correlated from pixel to pixel (JPEG blocks, the
+/// blur), which a noise read from neighbouring samples does not see. The same statistic read at
+/// [`HAIR_NULL_SAMPLES`] places around the rim, along the inward normal at the hair test's
+/// depth, gives its distribution; a hair crossing the rim is a few of those places, which the
+/// median and the robust SD ignore.
+fn hair_null_floor<P: GreyPixel>(view: &View<P>, ring: &[RingSample]) -> f64 {
+    let mid = 3.0 * view.blur_px + 0.5 * (INSIDE_FROM_PX + INSIDE_TO_PX);
+    let n = ring.len();
+    let depths: Vec<f64> = (0..HAIR_NULL_SAMPLES)
+        .filter_map(|k| {
+            let s = &ring[k * n / HAIR_NULL_SAMPLES];
+            let at = (s.rim_xy.0 - mid * s.normal.0, s.rim_xy.1 - mid * s.normal.1);
+            line_depth(view, at, (-s.normal.0, -s.normal.1))
         })
         .collect();
-    let diffs: Vec<f64> = inner
-        .windows(2)
-        .filter_map(|w| Some(w[1]? - w[0]?))
-        .collect();
-    crate::stats::mad_sigma(&diffs) / std::f64::consts::SQRT_2
+    if depths.len() < HAIR_NULL_SAMPLES / 2 {
+        return f64::NAN;
+    }
+    crate::stats::median(&depths) + HAIR_NULL_SIGMAS * crate::stats::mad_sigma(&depths)
 }
 
 /// The tissue's level along the ring: a running median, blind to a crack's narrow valley.
@@ -718,6 +727,16 @@ struct Valley {
 /// Read a profile across the path at `xy`, find its bottom within [`MAX_LATERAL_PX`], and
 /// measure it against the tissue on both sides. `None` when the profile leaves the frame.
 fn profile_valley<P: GreyPixel>(view: &View<P>, xy: (f64, f64), dir: (f64, f64)) -> Option<Valley> {
+    profile_valley_along(view, xy, dir, &ALONG_PX)
+}
+
+/// [`profile_valley`] with each sample averaged over the offsets `along` the path (px).
+fn profile_valley_along<P: GreyPixel>(
+    view: &View<P>,
+    xy: (f64, f64),
+    dir: (f64, f64),
+    along: &[f64],
+) -> Option<Valley> {
     let across = (-dir.1, dir.0);
     let half = PROFILE_HALF_WIDTH_PX + 2.0 * view.blur_px;
     let k_max = (half / PROFILE_SPACING_PX).round() as isize;
@@ -725,7 +744,7 @@ fn profile_valley<P: GreyPixel>(view: &View<P>, xy: (f64, f64), dir: (f64, f64))
     for k in -k_max..=k_max {
         let o = k as f64 * PROFILE_SPACING_PX;
         let p = (xy.0 + o * across.0, xy.1 + o * across.1);
-        levels.push(mean_along(view, p, dir, &ALONG_PX)?);
+        levels.push(mean_along(view, p, dir, along)?);
     }
     let centre = k_max as usize;
     let reach = (MAX_LATERAL_PX / PROFILE_SPACING_PX).round() as usize;
@@ -734,8 +753,8 @@ fn profile_valley<P: GreyPixel>(view: &View<P>, xy: (f64, f64), dir: (f64, f64))
         .min_by(|a, b| a.1.total_cmp(&b.1))?;
     let offset =
         (best as f64 - centre as f64 + parabola_vertex(&levels, best)) * PROFILE_SPACING_PX;
-    // The tissue: the brighter of the two sides' outer thirds, so that a neighbouring dark
-    // structure on one side does not make the valley look shallow.
+    // The tissue: the mean of the two sides' outer thirds (the median of each), so that
+    // shading across the path cancels.
     let third = levels.len() / 3;
     let left = crate::stats::median(&levels[..third]);
     let right = crate::stats::median(&levels[levels.len() - third..]);
@@ -980,13 +999,48 @@ fn path_length(start: (f64, f64), steps: &[Step], s: f64) -> f64 {
         .sum()
 }
 
-/// How far inside the hole a hair lying across the rim is looked for (px, beyond 3 blur σ).
-const INSIDE_PROBE_PX: [f64; 6] = [4.0, 7.0, 10.0, 13.0, 16.0, 19.0];
-/// A hair is dark against the hole: by this many SDs of the hole's own noise…
-const HAIR_NOISE_SIGMAS: f64 = 4.0;
-/// … and by this fraction of the hole's contrast (a hair over a dark hole is only a little
-/// darker than it).
+/// The stretch inside the hole where a hair lying across the rim is looked for (px, beyond
+/// 3 blur σ): from 4 to 19 px in.
+const INSIDE_FROM_PX: f64 = 4.0;
+const INSIDE_TO_PX: f64 = 19.0;
+/// A hair is dark against the hole by at least this fraction of the hole's contrast (a hair
+/// over a dark hole is only a little darker than it), and beyond the plain hole's own valleys
+/// ([`hair_null_floor`]).
 const HAIR_DEPTH_FRACTION: f64 = 0.02;
+
+/// The offsets along a hair's line that the hair test averages, in its two halves (px from the
+/// stretch's middle): a hair is straight, so a profile averaged along a stretch of it inside
+/// the hole keeps its depth while the noise falls as the root of the samples, and a hair shows
+/// in both halves, where a speck or a highlight fills only one.
+fn inside_halves() -> [Vec<f64>; 2] {
+    let half = 0.5 * (INSIDE_TO_PX - INSIDE_FROM_PX);
+    let all: Vec<f64> = (0..=(2.0 * half) as usize)
+        .map(|k| k as f64 - half)
+        .collect();
+    let (near, far): (Vec<f64>, Vec<f64>) = all.iter().partition(|&&d| d < 0.0);
+    [near, far]
+}
+
+/// The hair test's statistic on the line from `at` along `dir`: for a dark and for a bright
+/// line, the shallower of its valleys across the two halves of [`inside_halves`], averaged
+/// along each; the deeper of the two signs.
+fn line_depth<P: GreyPixel>(view: &View<P>, at: (f64, f64), dir: (f64, f64)) -> Option<f64> {
+    let inverted = View {
+        grey: view.grey,
+        sign: -view.sign,
+        blur_px: view.blur_px,
+    };
+    let halves = inside_halves();
+    let mut best = f64::NEG_INFINITY;
+    for v in [view, &inverted] {
+        let mut shallower = f64::INFINITY;
+        for along in &halves {
+            shallower = shallower.min(profile_valley_along(v, at, dir, along)?.depth);
+        }
+        best = best.max(shallower);
+    }
+    Some(best)
+}
 
 /// Whether the path goes on inside the hole as a line, darker or brighter than the hole around
 /// it: a hair that lies across the rim (lit, it is usually the brighter), not a crack that
@@ -1008,26 +1062,10 @@ fn continues_inside<P: GreyPixel>(
     ));
     let back = (-dir.0, -dir.1);
     let from = seed.sample.rim_xy;
-    let reach = 3.0 * view.blur_px;
-    let floor = (HAIR_NOISE_SIGMAS * stats.hole_noise).max(HAIR_DEPTH_FRACTION * stats.contrast);
-    let inverted = View {
-        grey: view.grey,
-        sign: -view.sign,
-        blur_px: view.blur_px,
-    };
-    let deep = INSIDE_PROBE_PX
-        .iter()
-        .filter(|d| {
-            let p = (
-                from.0 + (reach + *d) * back.0,
-                from.1 + (reach + *d) * back.1,
-            );
-            let line = |v: &View<P>| profile_valley(v, p, back).is_some_and(|v| v.depth >= floor);
-            line(view) || line(&inverted)
-        })
-        .count();
-    // Two thirds of the probes: a highlight or a speck inside the hole is not a hair.
-    3 * deep >= 2 * INSIDE_PROBE_PX.len()
+    let mid = 3.0 * view.blur_px + 0.5 * (INSIDE_FROM_PX + INSIDE_TO_PX);
+    let floor = (HAIR_DEPTH_FRACTION * stats.contrast).max(stats.hair_null);
+    let at = (from.0 + mid * back.0, from.1 + mid * back.1);
+    line_depth(view, at, back).is_some_and(|d| d >= floor)
 }
 
 /// Two traces that found the same crack (seeds on either side of a wide one): keep the longer.
@@ -1070,7 +1108,14 @@ mod tests {
     /// A frame: tissue, a dark elliptic hole, dark lines, 4×4 supersampled, blurred by σ = 1.5 px
     /// and given a fixed pseudo-random noise of SD 0.01.
     fn frame(w: u32, h: u32, hole: &Ellipse, lines: &[Line]) -> Grey {
+        frame_textured(w, h, hole, lines, 0.0)
+    }
+
+    /// [`frame`] with a texture of SD `texture` inside the hole before the blur: noise that the
+    /// blur makes correlated from pixel to pixel, as a dark hole's floor and JPEG blocks are.
+    fn frame_textured(w: u32, h: u32, hole: &Ellipse, lines: &[Line], texture: f32) -> Grey {
         let (wu, hu) = (w as usize, h as usize);
+        let mut texture_state = 0x2545_F491_4F6C_DD1Du64;
         let mut px = vec![0f32; wu * hu];
         let dist = |l: &Line, x: f64, y: f64| -> Option<f64> {
             // Distance to the polyline and the fraction of its length there, when within the
@@ -1118,6 +1163,13 @@ mod tests {
                     }
                 }
                 px[y * wu + x] = acc / 16.0;
+                if texture > 0.0 && hole.signed_distance(x as f64, y as f64) < 0.0 {
+                    texture_state = texture_state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    let u = (texture_state >> 11) as f64 / (1u64 << 53) as f64;
+                    px[y * wu + x] += texture * (3f32.sqrt() * (2.0 * u as f32 - 1.0));
+                }
             }
         }
         let mut out =
@@ -1341,6 +1393,34 @@ mod tests {
         let search = find_cracks(&grey, &fit, &CrackOptions::default());
         assert!(search.cracks.is_empty(), "{search:?}");
         assert_eq!(search.cut_by_frame, 1);
+    }
+
+    #[test]
+    fn a_crack_beside_a_textured_hole_is_kept_and_a_faint_hair_across_it_is_not() {
+        // Inside the hole, a texture of SD 0.08 before the blur: correlated noise of about
+        // 0.015 after it, whose deepest sample across a short profile is several of its own
+        // sample-to-sample SDs. The hair test reads that statistic around the rim first.
+        let e = hole();
+        let crack = Line {
+            pts: radial(&e, 2.6, 45.0),
+            width: |f| 4.0 * (1.0 - f),
+            darkness: 0.8,
+            over_hole: false,
+            inside: HOLE,
+        };
+        let (_, cracks) = cracks_of(&frame_textured(420, 380, &e, &[crack], 0.08));
+        assert_eq!(cracks.len(), 1, "{cracks:?}");
+        // A dark hair across the same textured hole, only 0.05 darker than the hole inside it
+        // (a tenth of the contrast), is still seen inside and is not a crack.
+        let hair = Line {
+            pts: vec![(60.0, 330.0), (380.0, 40.0)],
+            width: |_| 3.0,
+            darkness: 0.8,
+            over_hole: true,
+            inside: HOLE - 0.06,
+        };
+        let (_, cracks) = cracks_of(&frame_textured(420, 380, &e, &[hair], 0.08));
+        assert!(cracks.is_empty(), "{cracks:?}");
     }
 
     #[test]
