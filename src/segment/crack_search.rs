@@ -24,8 +24,11 @@
 //!    it and the rim, or about as long as it is wide, is a pore beside the rim; one that runs
 //!    along the rim is a wrinkle; a shallow one (less than
 //!    [`CrackOptions::min_depth_fraction`] of the hole's contrast) is a skin furrow, which the
-//!    tissue has everywhere. One that the frame's edge cuts is counted apart
-//!    ([`CrackSearch::cut_by_frame`]): its length is unknown.
+//!    tissue has everywhere, and so is a wide, faint one: with the blur taken out of its width,
+//!    a crack is an opening, at least `MIN_GAP_DARKNESS` of the way from the tissue to the
+//!    hole, while a furrow is a lit fold only a little darker than the tissue. One that the
+//!    frame's edge cuts is counted apart ([`CrackSearch::cut_by_frame`]): its length is
+//!    unknown.
 //!
 //! Every length scales with the edge's optical blur and the hole's size; depths are in units
 //! of the hole's contrast and the image's own noise.
@@ -516,7 +519,8 @@ fn trace<P: GreyPixel>(
     match path.end {
         End::RanOn => return Traced::NotACrack,
         End::Frame => {
-            let deep = rim_depth_of(&path.steps) >= stats.min_crack_depth();
+            let deep = rim_depth_of(&path.steps) >= stats.min_crack_depth()
+                && gap_darkness(&path.steps, stats, view.blur_px) >= MIN_GAP_DARKNESS;
             return if deep && !continues_inside(view, stats, seed, &path) {
                 Traced::CutByFrame
             } else {
@@ -538,7 +542,9 @@ fn trace<P: GreyPixel>(
     let cos = (chord.0 * normal.0 + chord.1 * normal.1) / chord.0.hypot(chord.1).max(1e-9);
     let radial = cos >= MAX_OBLIQUITY_DEG.to_radians().cos();
     let elongated = crack.length_px >= MIN_ELONGATION * seed.width_px;
+    let open = gap_darkness(&path.steps, stats, view.blur_px) >= MIN_GAP_DARKNESS;
     if crack.length_px >= min_len
+        && open
         && elongated
         && radial
         && !continues_inside(view, stats, seed, &path)
@@ -547,6 +553,42 @@ fn trace<P: GreyPixel>(
     } else {
         Traced::NotACrack
     }
+}
+
+/// A crack is an opening in the skin: before the blur, its centre is at least this share of
+/// the way from the tissue's level to the hole's. A skin furrow or a wrinkle is a fold of the
+/// surface whose flanks are lit: a broad groove only a little darker than the tissue, however
+/// dark it looks once the blur has spread it. On the design frames (crack_frames.py seeds 1
+/// and 2, synth standard) furrows that met the rim read at most 0.25 and cracks at least 0.38.
+const MIN_GAP_DARKNESS: f64 = 0.3;
+/// Narrower than this many blur σ, a valley's own width cannot be told from the blur: its
+/// darkness is read as if it were this wide (a thin line's darkness and width are not
+/// separable, only their product; such a line is kept).
+const MIN_UNBLURRED_WIDTH_BLURS: f64 = 0.5;
+
+/// The darkness of the path's valley near the rim before the blur, as a share of the hole's
+/// contrast. The blur conserves a valley's dark area A (depth × px across it) but spreads it:
+/// a gap of width w and darkness k (contrast × k below the tissue) has A = k·contrast·w, and
+/// its equivalent width A / depth is about √(w² + 2π·σ²) for a Gaussian blur σ (the widths of
+/// two Gaussians add in quadrature; √(2π)·σ is a thin line's). So w = √(W² − 2π·σ²) from the
+/// equivalent width W, and k = A / (contrast·w) = depth·W / (contrast·w). Read over the first
+/// third of the path, where the crack is open widest, as [`rim_depth_of`] reads its depth.
+fn gap_darkness(steps: &[Step], stats: &RingStats, blur_px: f64) -> f64 {
+    let head = &steps[..(steps.len() / 3).max(1)];
+    let equivalent: Vec<f64> = head
+        .iter()
+        .filter(|s| s.depth > 0.0)
+        .map(|s| s.dark_area / s.depth)
+        .collect();
+    if equivalent.is_empty() {
+        return 0.0;
+    }
+    let w_eq = crate::stats::median(&equivalent);
+    let thin = MIN_UNBLURRED_WIDTH_BLURS * blur_px;
+    let unblurred = (w_eq * w_eq - std::f64::consts::TAU * blur_px * blur_px)
+        .max(thin * thin)
+        .sqrt();
+    rim_depth_of(steps) * w_eq / (stats.contrast * unblurred)
 }
 
 /// Whether the seed's valley reaches the rim: deep at every pixel between the rim's blurred
@@ -1193,6 +1235,29 @@ mod tests {
         (fit, cracks)
     }
 
+    /// Every seed's trace around the hole of `fit`, as [`find`] follows them, and the ring's
+    /// statistics.
+    fn traces_of(grey: &GreyF32, fit: &HoleFit) -> (Vec<(Seed, Trace)>, RingStats) {
+        let view = View {
+            grey,
+            sign: 1.0,
+            blur_px: super::super::refine::blur_px(
+                fit.rim.iter().filter(|p| p.accepted).map(|p| &p.point),
+            )
+            .max(0.7),
+        };
+        let rim = RimOffsets::of(fit);
+        let ring = seed_ring(&view, &fit.ellipse, &rim);
+        let tissue = running_tissue(&ring);
+        let stats = ring_stats(&view, fit, &ring, &tissue, &CrackOptions::default()).unwrap();
+        let max_len = MAX_LENGTH_R1 * fit.ellipse.r1_px;
+        let traces = seeds(&ring, &tissue, &stats, view.blur_px)
+            .into_iter()
+            .filter_map(|s| Some((s, follow(&view, &fit.ellipse, &stats, &s, max_len)?)))
+            .collect();
+        (traces, stats)
+    }
+
     /// The one crack found around `e` in a frame with `line` drawn.
     fn only_crack(e: &Ellipse, line: Line) -> Crack {
         let (_, cracks) = cracks_of(&frame(420, 380, e, &[line]));
@@ -1393,6 +1458,78 @@ mod tests {
         let search = find_cracks(&grey, &fit, &CrackOptions::default());
         assert!(search.cracks.is_empty(), "{search:?}");
         assert_eq!(search.cut_by_frame, 1);
+    }
+
+    #[test]
+    fn a_wide_faint_furrow_from_the_rim_is_not_a_crack_but_a_thin_dark_crack_is() {
+        let e = hole();
+        // A furrow 8 px wide, a fifth of the way from the tissue to the hole: after the blur
+        // it is as deep as a faint crack (above the 12 % depth rule) and far longer than wide,
+        // but before the blur it is only 20 % dark, not an opening.
+        let furrow = Line {
+            pts: radial(&e, 1.2, 70.0),
+            width: |_| 8.0,
+            darkness: 0.2,
+            over_hole: false,
+            inside: HOLE,
+        };
+        let grey = frame(420, 380, &e, &[furrow]);
+        let (fit, cracks) = cracks_of(&grey);
+        assert!(cracks.is_empty(), "{cracks:?}");
+        // Its blurred depth alone would have let it through: it is the darkness that fails.
+        let Grey::F32(g) = &grey else { unreachable!() };
+        let (traces, stats) = traces_of(g, &fit);
+        let (x, y) = e.point_at(1.2);
+        let (seed, path) = traces
+            .iter()
+            .find(|(s, _)| (s.sample.rim_xy.0 - x).hypot(s.sample.rim_xy.1 - y) < 5.0)
+            .expect("the furrow is a seed");
+        assert!(seed.depth >= stats.min_crack_depth());
+        assert!(rim_depth_of(&path.steps) >= stats.min_crack_depth());
+        let k = gap_darkness(&path.steps, &stats, 1.5);
+        assert!(k < MIN_GAP_DARKNESS && k > 0.1, "{k}");
+        // A crack 1.2 px wide, 90 % dark: after the blur it is shallower than the furrow's
+        // width would suggest, yet it is an opening and is kept.
+        let crack = Line {
+            pts: radial(&e, 1.2, 50.0),
+            width: |_| 1.2,
+            darkness: 0.9,
+            over_hole: false,
+            inside: HOLE,
+        };
+        let c = only_crack(&e, crack);
+        assert!((c.length_px - 50.0).abs() < 4.0, "{c:?}");
+    }
+
+    #[test]
+    fn the_gap_darkness_takes_the_blur_out_of_a_valley() {
+        // A gap of width w and darkness k, blurred by σ: a Gaussian of the same area k·w and
+        // equivalent width √(w² + 2πσ²) reads back as k; a line thinner than the blur can
+        // tell apart reads as if it were MIN_UNBLURRED_WIDTH_BLURS σ wide.
+        let stats = RingStats {
+            contrast: 0.5,
+            noise: 0.01,
+            hair_null: 0.0,
+            min_depth_fraction: 0.12,
+        };
+        let steps = |w: f64, k: f64, sigma: f64| -> Vec<Step> {
+            let w_eq = (w * w + std::f64::consts::TAU * sigma * sigma).sqrt();
+            let area = k * stats.contrast * w;
+            (0..30)
+                .map(|i| Step {
+                    s: i as f64,
+                    xy: (i as f64, 0.0),
+                    depth: area / w_eq,
+                    dark_area: area,
+                })
+                .collect()
+        };
+        for (w, k) in [(8.0, 0.2), (3.0, 0.6), (5.0, 0.9)] {
+            let got = gap_darkness(&steps(w, k, 1.5), &stats, 1.5);
+            assert!((got - k).abs() < 1e-9, "{w} {k}: {got}");
+        }
+        let thin = gap_darkness(&steps(0.3, 0.9, 1.5), &stats, 1.5);
+        assert!((thin - 0.9 * 0.3 / 0.75).abs() < 1e-9, "{thin}");
     }
 
     #[test]
