@@ -49,6 +49,7 @@ pub mod export;
 pub mod image_io;
 pub mod imagej_roi;
 pub(crate) mod imageops;
+pub(crate) mod labelling;
 pub mod measurement;
 #[cfg(feature = "opencv")]
 pub mod opencv_backend;

@@ -35,6 +35,7 @@
 
 use super::{norm_angle_180, CalibrationError, GreyF32, Polarity, TickMark};
 use crate::imageops::bilinear;
+use crate::labelling::{label, Connectivity};
 use crate::stats::{median, running_upper_median, select_rank};
 use rustfft::{num_complex::Complex, FftPlanner};
 
@@ -513,7 +514,7 @@ fn set_alt_periods(out: &mut [SpectralPeak], cands: &[SpectralPeak]) {
 fn box_mean(src: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
     let mut tmp = vec![0f32; w * h];
     let mut out = vec![0f32; w * h];
-    let mut acc = vec![0f64; w.max(h) + 1];
+    let mut acc = vec![0f64; w + 1];
     for y in 0..h {
         let row = &src[y * w..(y + 1) * w];
         acc[0] = 0.0;
@@ -526,15 +527,29 @@ fn box_mean(src: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
             tmp[y * w + x] = ((acc[b] - acc[a]) / (b - a) as f64) as f32;
         }
     }
-    for x in 0..w {
-        acc[0] = 0.0;
+    // Down the columns a strip at a time, reading rows: each column gets the same prefix sums
+    // in the same order as one column at a time, without a cache miss per pixel.
+    const STRIP: usize = 64;
+    let mut col_acc = vec![0f64; (h + 1) * STRIP];
+    for x0 in (0..w).step_by(STRIP) {
+        let n = STRIP.min(w - x0);
+        col_acc[..n].fill(0.0);
         for y in 0..h {
-            acc[y + 1] = acc[y] + tmp[y * w + x] as f64;
+            let src_row = &tmp[y * w + x0..y * w + x0 + n];
+            let (done, next) = col_acc.split_at_mut((y + 1) * STRIP);
+            let prev = &done[y * STRIP..y * STRIP + n];
+            for ((s, &p), &v) in next[..n].iter_mut().zip(prev).zip(src_row) {
+                *s = p + v as f64;
+            }
         }
         for y in 0..h {
             let a = y.saturating_sub(r);
             let b = (y + r + 1).min(h);
-            out[y * w + x] = ((acc[b] - acc[a]) / (b - a) as f64) as f32;
+            let count = (b - a) as f64;
+            let out_row = &mut out[y * w + x0..y * w + x0 + n];
+            for (j, o) in out_row.iter_mut().enumerate() {
+                *o = ((col_acc[b * STRIP + j] - col_acc[a * STRIP + j]) / count) as f32;
+            }
         }
     }
     out
@@ -603,45 +618,26 @@ fn demodulate(img: &GreyF32, pk: &SpectralPeak) -> (Vec<f32>, usize) {
     (mag, rb)
 }
 
-/// The 8-connected component of `mag > thr` with the largest summed magnitude: its pixel
-/// indices.
+/// The 8-connected component of `mag > thr` with the largest summed magnitude (the first in
+/// raster order among equals): its pixel indices, in raster order.
 fn heaviest_component(mag: &[f32], w: usize, h: usize, thr: f32) -> Option<Vec<usize>> {
-    let mut label = vec![0u32; w * h];
-    let mut best: Option<(f64, Vec<usize>)> = None;
-    let mut next = 1u32;
-    let mut stack = Vec::new();
-    for start in 0..w * h {
-        if label[start] != 0 || mag[start] <= thr {
-            continue;
-        }
-        let mut members = Vec::new();
-        let mut mass = 0.0f64;
-        label[start] = next;
-        stack.push(start);
-        while let Some(i) = stack.pop() {
-            members.push(i);
-            mass += mag[i] as f64;
-            let (x, y) = ((i % w) as i64, (i / w) as i64);
-            for dy in -1..=1i64 {
-                for dx in -1..=1i64 {
-                    let (nx, ny) = (x + dx, y + dy);
-                    if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
-                        continue;
-                    }
-                    let j = ny as usize * w + nx as usize;
-                    if label[j] == 0 && mag[j] > thr {
-                        label[j] = next;
-                        stack.push(j);
-                    }
-                }
-            }
-        }
-        next += 1;
-        if best.as_ref().is_none_or(|b| mass > b.0) {
-            best = Some((mass, members));
+    let mask: Vec<u8> = mag.iter().map(|&m| if m > thr { 255 } else { 0 }).collect();
+    let lab = label(&mask, w, h, Connectivity::Eight);
+    let mut mass = vec![0.0f64; lab.count as usize + 1];
+    for r in &lab.runs {
+        let row = r.y as usize * w;
+        mass[r.label as usize] += mag[row + r.x0 as usize..row + r.x1 as usize]
+            .iter()
+            .map(|&m| f64::from(m))
+            .sum::<f64>();
+    }
+    let mut best: Option<(f64, u32)> = None;
+    for l in 1..=lab.count {
+        if best.is_none_or(|(m, _)| mass[l as usize] > m) {
+            best = Some((mass[l as usize], l));
         }
     }
-    best.map(|(_, members)| members)
+    best.map(|(_, l)| lab.pixels_of(l).collect())
 }
 
 /// The rows of a histogram over v around its peak that hold at least half the peak's count:
@@ -1717,6 +1713,52 @@ fn to_result(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The box mean by strips gives, bit for bit, the prefix sums taken one column at a time.
+    #[test]
+    fn box_mean_by_strips_is_the_column_prefix_sum() {
+        fn by_columns(src: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
+            let mut tmp = vec![0f32; w * h];
+            for y in 0..h {
+                let mut acc = vec![0f64; w + 1];
+                for x in 0..w {
+                    acc[x + 1] = acc[x] + src[y * w + x] as f64;
+                }
+                for x in 0..w {
+                    let (a, b) = (x.saturating_sub(r), (x + r + 1).min(w));
+                    tmp[y * w + x] = ((acc[b] - acc[a]) / (b - a) as f64) as f32;
+                }
+            }
+            let mut out = vec![0f32; w * h];
+            for x in 0..w {
+                let mut acc = vec![0f64; h + 1];
+                for y in 0..h {
+                    acc[y + 1] = acc[y] + tmp[y * w + x] as f64;
+                }
+                for y in 0..h {
+                    let (a, b) = (y.saturating_sub(r), (y + r + 1).min(h));
+                    out[y * w + x] = ((acc[b] - acc[a]) / (b - a) as f64) as f32;
+                }
+            }
+            out
+        }
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        for (w, h, r) in [(1, 1, 1), (3, 70, 2), (64, 5, 3), (130, 17, 9), (200, 1, 4)] {
+            let src: Vec<f32> = (0..w * h)
+                .map(|_| {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    (state >> 40) as f32 / (1u64 << 24) as f32
+                })
+                .collect();
+            assert_eq!(
+                box_mean(&src, w, h, r),
+                by_columns(&src, w, h, r),
+                "{w}×{h} r {r}"
+            );
+        }
+    }
 
     fn peak(angle_deg: f64, period: f64, power: f64) -> SpectralPeak {
         SpectralPeak {

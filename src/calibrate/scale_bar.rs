@@ -11,6 +11,7 @@
 
 use super::{norm_angle_180, CalibrationError, GreyF32, Polarity};
 use crate::imageops::bilinear;
+use crate::labelling::{label, Connectivity};
 use crate::rect::Rect;
 use crate::stats::median;
 
@@ -140,42 +141,16 @@ fn find_candidates(img: &GreyF32) -> Vec<Candidate> {
                 (v as f64) < thr
             }
         };
-        let mut label = vec![0u32; w * h];
-        let mut next = 1u32;
-        let mut stack = Vec::new();
-        for start in 0..w * h {
-            if label[start] != 0 || !inside(data[start]) {
-                continue;
-            }
-            let mut members = Vec::new();
-            label[start] = next;
-            stack.push(start);
-            while let Some(i) = stack.pop() {
-                members.push(i);
-                let (x, y) = (i % w, i / w);
-                let mut push = |j: usize| {
-                    if label[j] == 0 && inside(data[j]) {
-                        label[j] = next;
-                        stack.push(j);
-                    }
-                };
-                if x > 0 {
-                    push(i - 1);
-                }
-                if x + 1 < w {
-                    push(i + 1);
-                }
-                if y > 0 {
-                    push(i - w);
-                }
-                if y + 1 < h {
-                    push(i + w);
-                }
-            }
-            if let Some(c) = describe_component(img, &members, &label, next, pol, med) {
+        let mask: Vec<u8> = data
+            .iter()
+            .map(|&v| if inside(v) { 255 } else { 0 })
+            .collect();
+        let lab = label(&mask, w, h, Connectivity::Four);
+        for id in 1..=lab.count {
+            let members: Vec<usize> = lab.pixels_of(id).collect();
+            if let Some(c) = describe_component(img, &members, lab.labels.as_raw(), id, pol, med) {
                 out.push(c);
             }
-            next += 1;
         }
     }
     out

@@ -88,7 +88,7 @@ pub fn find(flat: &Reduced, polarity: Polarity, opts: &CandidateOptions) -> Vec<
             .map(|&c| if c > level { 255 } else { 0 })
             .collect();
         super::morphology::open_square(&mut mask, flat.width, flat.height, opening as usize);
-        let labelled = super::labelling::fill_holes_and_label(&mut mask, flat.width, flat.height);
+        let labelled = crate::labelling::fill_holes_and_label(&mut mask, flat.width, flat.height);
         let stats = region_stats(&labelled, &contrast);
         let labels = labelled.labels;
         let mut ranked: Vec<&Region> = stats
@@ -173,7 +173,7 @@ impl Region {
     }
 }
 
-fn region_stats(labelled: &super::labelling::Labelling, contrast: &[f32]) -> Vec<Region> {
+fn region_stats(labelled: &crate::labelling::Labelling, contrast: &[f32]) -> Vec<Region> {
     let (w, h) = labelled.labels.dimensions();
     let mut regions = vec![Region::default(); labelled.count as usize];
     for run in &labelled.runs {
@@ -435,7 +435,7 @@ mod tests {
             })
             .collect();
         let contrast: Vec<f32> = (0..w * h).map(|i| (i % 7) as f32 * 0.1).collect();
-        let lab = crate::segment::labelling::fill_holes_and_label(&mut mask, w, h);
+        let lab = crate::labelling::fill_holes_and_label(&mut mask, w, h);
         let regions = region_stats(&lab, &contrast);
         assert_eq!(regions.len(), 2);
         for r in &regions {

@@ -121,8 +121,9 @@ impl<P: GreyPixel> View<'_, P> {
     /// The grey level at (x, y), signed so that the tissue is high; `None` outside the frame.
     fn level(&self, x: f64, y: f64) -> Option<f64> {
         let (w, h) = self.grey.dimensions();
-        let inside = x >= 0.0 && y >= 0.0 && x <= f64::from(w) - 1.0 && y <= f64::from(h) - 1.0;
-        inside.then(|| f64::from(self.sign * crate::imageops::bilinear(self.grey, x, y)))
+        crate::rect::Rect::frame(w, h)
+            .contains_point(x, y)
+            .then(|| f64::from(self.sign * crate::imageops::bilinear(self.grey, x, y)))
     }
 }
 

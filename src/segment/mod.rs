@@ -15,7 +15,6 @@ pub(crate) mod candidates;
 pub mod crack_search;
 pub use crack_search::{find_cracks, CrackOptions, CrackSearch};
 pub mod cracks;
-pub(crate) mod labelling;
 pub(crate) mod morphology;
 mod refine;
 pub use refine::RIM_SPACING_PX;

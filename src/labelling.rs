@@ -31,6 +31,29 @@ pub struct Labelling {
     pub count: u32,
 }
 
+/// Which neighbours join two set pixels into one region.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Connectivity {
+    /// Left, right, up and down.
+    Four,
+    /// Also the four diagonals.
+    Eight,
+}
+
+impl Labelling {
+    /// The pixel indices (y·width + x) of region `label`, in raster order.
+    pub fn pixels_of(&self, label: u32) -> impl Iterator<Item = usize> + '_ {
+        let w = self.labels.width() as usize;
+        self.runs
+            .iter()
+            .filter(move |r| r.label == label)
+            .flat_map(move |r| {
+                let row = r.y as usize * w;
+                row + r.x0 as usize..row + r.x1 as usize
+            })
+    }
+}
+
 /// Fill the background pockets the foreground encloses (specular highlights inside a hole) in
 /// a 0/255 mask, then label its 8-connected regions. Background pockets are 4-connected, the
 /// dual of 8-connected foreground, so a pocket is exactly what a flood of the background from
@@ -38,9 +61,20 @@ pub struct Labelling {
 pub fn fill_holes_and_label(mask: &mut [u8], width: usize, height: usize) -> Labelling {
     assert_eq!(mask.len(), width * height, "mask size");
     fill_pockets(mask, width, height);
+    label(mask, width, height, Connectivity::Eight)
+}
+
+/// Label the connected regions of the set pixels of a 0/255 mask, from 1 in raster order of
+/// their first pixels (the order a raster-scan flood fill gives them).
+pub fn label(mask: &[u8], width: usize, height: usize, connectivity: Connectivity) -> Labelling {
+    assert_eq!(mask.len(), width * height, "mask size");
     let mut runs = runs_of(mask, width, height, true);
     let mut sets = DisjointSets::new(runs.len());
-    link_rows(&runs, &mut sets, 1);
+    let diagonal = match connectivity {
+        Connectivity::Four => 0,
+        Connectivity::Eight => 1,
+    };
+    link_rows(&runs, &mut sets, diagonal);
     let mut next = 0u32;
     let mut label_of_root = vec![0u32; runs.len()];
     for (i, run) in runs.iter_mut().enumerate() {
@@ -195,7 +229,7 @@ impl DisjointSets {
 mod tests {
     use super::*;
     use image::GrayImage;
-    use imageproc::region_labelling::{connected_components, Connectivity};
+    use imageproc::region_labelling::{connected_components, Connectivity as Ip};
     use proptest::prelude::*;
 
     /// The reference: flood the background from the border (4-connected), fill the rest.
@@ -256,12 +290,34 @@ mod tests {
             // that case is checked on its own below.
             if w * h > 1 {
                 let img = GrayImage::from_raw(w as u32, h as u32, expected).unwrap();
-                let reference = connected_components(&img, Connectivity::Eight, Luma([0u8]));
+                let reference = connected_components(&img, Ip::Eight, Luma([0u8]));
                 prop_assert_eq!(lab.labels.as_raw(), reference.as_raw());
                 prop_assert_eq!(lab.count, reference.as_raw().iter().copied().max().unwrap_or(0));
             }
             let in_runs: u32 = lab.runs.iter().map(|r| r.x1 - r.x0).sum();
             prop_assert_eq!(in_runs as usize, lab.labels.as_raw().iter().filter(|&&l| l != 0).count());
+        }
+
+        /// Plain labelling, either connectivity, gives imageproc's labels, and every region's
+        /// pixels in raster order.
+        #[test]
+        fn labels_like_imageproc(w in 2usize..40, h in 1usize..40, density in 0.0f64..1.0, seed in any::<u64>()) {
+            let mut state = seed | 1;
+            let data: Vec<u8> = (0..w * h).map(|_| {
+                state ^= state << 13; state ^= state >> 7; state ^= state << 17;
+                if ((state % 1000) as f64) < density * 1000.0 { 255 } else { 0 }
+            }).collect();
+            let img = GrayImage::from_raw(w as u32, h as u32, data.clone()).unwrap();
+            for (ours, theirs) in [(Connectivity::Four, Ip::Four), (Connectivity::Eight, Ip::Eight)] {
+                let lab = label(&data, w, h, ours);
+                let reference = connected_components(&img, theirs, Luma([0u8]));
+                prop_assert_eq!(lab.labels.as_raw(), reference.as_raw());
+                for l in 1..=lab.count {
+                    let px: Vec<usize> = lab.pixels_of(l).collect();
+                    let expected: Vec<usize> = (0..w * h).filter(|&i| reference.as_raw()[i] == l).collect();
+                    prop_assert_eq!(px, expected);
+                }
+            }
         }
     }
 
