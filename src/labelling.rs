@@ -43,14 +43,25 @@ pub enum Connectivity {
 impl Labelling {
     /// The pixel indices (y·width + x) of region `label`, in raster order.
     pub fn pixels_of(&self, label: u32) -> impl Iterator<Item = usize> + '_ {
-        let w = self.labels.width() as usize;
         self.runs
             .iter()
             .filter(move |r| r.label == label)
-            .flat_map(move |r| {
-                let row = r.y as usize * w;
-                row + r.x0 as usize..row + r.x1 as usize
-            })
+            .flat_map(|r| self.run_pixels(r))
+    }
+
+    /// Every region's pixel indices, in raster order, `[label − 1]`: one pass over the runs,
+    /// where [`Labelling::pixels_of`] for each label in turn would pass over them all each time.
+    pub fn pixels_by_region(&self) -> Vec<Vec<usize>> {
+        let mut out = vec![Vec::new(); self.count as usize];
+        for r in &self.runs {
+            out[r.label as usize - 1].extend(self.run_pixels(r));
+        }
+        out
+    }
+
+    fn run_pixels(&self, r: &Run) -> std::ops::Range<usize> {
+        let row = r.y as usize * self.labels.width() as usize;
+        row + r.x0 as usize..row + r.x1 as usize
     }
 }
 
@@ -271,16 +282,29 @@ mod tests {
         }
     }
 
+    /// A 0/255 mask with about `density` of its pixels set (xorshift from `seed`).
+    fn random_mask(w: usize, h: usize, density: f64, seed: u64) -> Vec<u8> {
+        let mut state = seed | 1;
+        (0..w * h)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                if ((state % 1000) as f64) < density * 1000.0 {
+                    255
+                } else {
+                    0
+                }
+            })
+            .collect()
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(300))]
         /// The same filled mask as a flood fill and the same labels as imageproc, on any mask.
         #[test]
         fn matches_flood_fill_and_imageproc(w in 1usize..40, h in 1usize..40, density in 0.0f64..1.0, seed in any::<u64>()) {
-            let mut state = seed | 1;
-            let data: Vec<u8> = (0..w * h).map(|_| {
-                state ^= state << 13; state ^= state >> 7; state ^= state << 17;
-                if ((state % 1000) as f64) < density * 1000.0 { 255 } else { 0 }
-            }).collect();
+            let data = random_mask(w, h, density, seed);
             let mut expected = data.clone();
             flood_fill_holes(&mut expected, w, h);
             let mut ours = data;
@@ -302,20 +326,18 @@ mod tests {
         /// pixels in raster order.
         #[test]
         fn labels_like_imageproc(w in 2usize..40, h in 1usize..40, density in 0.0f64..1.0, seed in any::<u64>()) {
-            let mut state = seed | 1;
-            let data: Vec<u8> = (0..w * h).map(|_| {
-                state ^= state << 13; state ^= state >> 7; state ^= state << 17;
-                if ((state % 1000) as f64) < density * 1000.0 { 255 } else { 0 }
-            }).collect();
+            let data = random_mask(w, h, density, seed);
             let img = GrayImage::from_raw(w as u32, h as u32, data.clone()).unwrap();
             for (ours, theirs) in [(Connectivity::Four, Ip::Four), (Connectivity::Eight, Ip::Eight)] {
                 let lab = label(&data, w, h, ours);
                 let reference = connected_components(&img, theirs, Luma([0u8]));
                 prop_assert_eq!(lab.labels.as_raw(), reference.as_raw());
+                let by_region = lab.pixels_by_region();
                 for l in 1..=lab.count {
                     let px: Vec<usize> = lab.pixels_of(l).collect();
                     let expected: Vec<usize> = (0..w * h).filter(|&i| reference.as_raw()[i] == l).collect();
-                    prop_assert_eq!(px, expected);
+                    prop_assert_eq!(&px, &expected);
+                    prop_assert_eq!(&by_region[l as usize - 1], &expected);
                 }
             }
         }

@@ -146,8 +146,7 @@ fn find_candidates(img: &GreyF32) -> Vec<Candidate> {
             .map(|&v| if inside(v) { 255 } else { 0 })
             .collect();
         let lab = label(&mask, w, h, Connectivity::Four);
-        for id in 1..=lab.count {
-            let members: Vec<usize> = lab.pixels_of(id).collect();
+        for (id, members) in (1..).zip(lab.pixels_by_region()) {
             if let Some(c) = describe_component(img, &members, lab.labels.as_raw(), id, pol, med) {
                 out.push(c);
             }

@@ -9,7 +9,6 @@
 use super::background::Reduced;
 use super::Polarity;
 use crate::ellipse::{fit_robust, Ellipse, RobustOptions};
-use crate::rect::Rect;
 use image::Luma;
 
 /// A hole candidate, in reduced-image coordinates.
@@ -146,11 +145,6 @@ struct Region {
 }
 
 impl Region {
-    /// The region's bounding box (the running bounds `x0`…`y1` are its first and last pixels).
-    fn bounds(&self) -> Rect {
-        Rect::from_inclusive(self.x0, self.y0, self.x1, self.y1)
-    }
-
     fn equivalent_radius(&self) -> f64 {
         (self.n as f64 / std::f64::consts::PI).sqrt()
     }
@@ -270,9 +264,8 @@ const SIZE_PRIOR_LN_SD: f64 = 0.45;
 fn outline(region: &Region, labels: &image::ImageBuffer<Luma<u32>, Vec<u32>>) -> Vec<(f64, f64)> {
     let (w, h) = labels.dimensions();
     let mut outline = Vec::new();
-    let b = region.bounds();
-    for y in b.y..b.bottom() {
-        for x in b.x..b.right() {
+    for y in region.y0..=region.y1 {
+        for x in region.x0..=region.x1 {
             if labels.get_pixel(x, y)[0] != region.label {
                 continue;
             }
@@ -347,16 +340,13 @@ fn size_score(radius: f64, opts: &CandidateOptions, min_side: f64) -> f64 {
 /// Intersection over union of a region and an ellipse.
 fn iou(region: &Region, labels: &image::ImageBuffer<Luma<u32>, Vec<u32>>, e: &Ellipse) -> f64 {
     let (w, h) = labels.dimensions();
-    let b = region.bounds();
-    // The region's box joined with the square of side 2·(⌈r1⌉ + 1) around the ellipse, in
-    // the frame: every pixel either of them covers.
     let ext = e.r1_px.ceil() as i64 + 1;
-    let x0 = i64::from(b.x).min(e.center_x_px as i64 - ext).max(0) as u32;
-    let y0 = i64::from(b.y).min(e.center_y_px as i64 - ext).max(0) as u32;
-    let x1 = (i64::from(b.right()) - 1)
+    let x0 = (region.x0 as i64).min(e.center_x_px as i64 - ext).max(0) as u32;
+    let y0 = (region.y0 as i64).min(e.center_y_px as i64 - ext).max(0) as u32;
+    let x1 = (region.x1 as i64)
         .max(e.center_x_px as i64 + ext)
         .min(w as i64 - 1) as u32;
-    let y1 = (i64::from(b.bottom()) - 1)
+    let y1 = (region.y1 as i64)
         .max(e.center_y_px as i64 + ext)
         .min(h as i64 - 1) as u32;
     let (s, c) = e.angle_rad.sin_cos();
@@ -467,7 +457,7 @@ mod tests {
             ] {
                 assert!((a - b).abs() <= 1e-9 * b.abs().max(1.0), "{a} vs {b}");
             }
-            assert_eq!(r.bounds(), Rect::from_inclusive(x0, y0, x1, y1));
+            assert_eq!((r.x0, r.y0, r.x1, r.y1), (x0, y0, x1, y1));
             assert_eq!(
                 r.touches_border,
                 x1 + 1 == w as u32 || y1 + 1 == h as u32 || x0 == 0 || y0 == 0
