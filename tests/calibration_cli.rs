@@ -1,6 +1,6 @@
 //! CLI tests of calibration files in `orifice measure` (and of `orifice calibrate`).
 
-mod common;
+use crate::common;
 
 use common::{orifice, repo, run, Out};
 use std::path::{Path, PathBuf};

@@ -4,7 +4,7 @@
 //! folders (with `orifice synth --size 640x480` and the `image` crate), so the whole file takes a
 //! few seconds in the (optimised) test profile.
 
-mod common;
+use crate::common;
 
 use common::{orifice, repo, run, s, synth_set, Out};
 use predicates::prelude::*;

@@ -2,7 +2,7 @@
 //! (issue 12): one exit-status policy, `--jobs` capped, `calibrate --max-pixels`, model
 //! sampling bounded, non-UTF-8 file names kept apart.
 
-mod common;
+use crate::common;
 
 use common::{model, orifice, repo, run, s, Out};
 use std::path::{Path, PathBuf};

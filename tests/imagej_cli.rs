@@ -6,7 +6,7 @@
 //! per test in a temporary folder. The ROIs are read back with the library's decoder, whose
 //! byte layout the unit tests check against ImageJ's RoiDecoder/RoiEncoder.
 
-mod common;
+use crate::common;
 
 use common::{measurements, orifice, run, s, synth_set, Out};
 use orifice::imagej_roi::{

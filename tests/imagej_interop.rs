@@ -8,7 +8,7 @@
 //! without it that test says so and passes, unless `ORIFICE_REQUIRE_IMAGEJ` is set, as `.ci/run`
 //! does after installing it.
 
-mod common;
+use crate::common;
 
 use common::{orifice, synth_set};
 use std::path::{Path, PathBuf};

@@ -7,7 +7,7 @@
 //! machine as on a fast one.
 #![cfg(unix)]
 
-mod common;
+use crate::common;
 
 use common::{orifice_process, s, synth_set};
 use std::collections::BTreeMap;

@@ -18,7 +18,7 @@ mod bidi;
 #[path = "common/cdp.rs"]
 mod cdp;
 
-mod common;
+use crate::common;
 
 use common::{measurements, orifice, s, synth_set};
 use orifice::{Measurement, Status};
@@ -367,7 +367,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// synthetic 640×480 frames: a benchmark, run only when asked for, e.g.
 ///
 /// ```text
-/// ORIFICE_REPORT_BENCH=40,2000 cargo test --test report_browser -- --nocapture report_size
+/// ORIFICE_REPORT_BENCH=40,2000 cargo test --test integration -- --nocapture report_size
 /// ```
 ///
 /// For each size it prints the page size, `measure` with and without the report (best of two),

@@ -2,7 +2,7 @@
 //! `--no-report` skips it, `orifice report DIR` rebuilds the same bytes, and `--overwrite`
 //! removes it with the rest of the run.
 
-mod common;
+use crate::common;
 
 use common::{measurements as rows, orifice, s, synth_set};
 use std::path::{Path, PathBuf};

@@ -1,6 +1,6 @@
 //! CLI tests of `orifice simulate` with the bundled model.
 
-mod common;
+use crate::common;
 
 use common::{model, orifice, run_args, Out};
 

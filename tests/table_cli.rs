@@ -1,7 +1,7 @@
 //! CLI tests of `orifice table`: the paper's Table 3 reproduced, every format, the plot, and
 //! bad input.
 
-mod common;
+use crate::common;
 
 use common::{orifice, run, s, Out};
 use std::path::Path;

@@ -1,7 +1,7 @@
 //! CLI tests of `orifice toughness`: J_ic against a hand-computed case in every format, the
 //! atomic `--out`, and each error and note naming its file.
 
-mod common;
+use crate::common;
 
 use common::{assert_fails, orifice, run, s, write, Out};
 use orifice::ellipse::Ellipse;

@@ -1,11 +1,12 @@
 //! What the CLI tests share: the binary, the repository's files, a finished run's exit code and
 //! output, and small synthetic frame sets made with `orifice synth`.
 //!
-//! Each test file is its own crate and compiles this module with `mod common;`; the browser
-//! clients beside it (`cdp.rs`, `bidi.rs`) are included only by the test that drives a browser.
+//! `tests/main.rs` declares it once for every test module (`use crate::common;`); the browser
+//! clients beside it (`cdp.rs`, `bidi.rs`) are included only by the module that drives a
+//! browser.
 
-// Every test crate uses only some of these helpers; the rest would warn as dead in that crate.
-#![allow(dead_code)]
+// The signal and browser modules, which use some of these, are Unix-only.
+#![cfg_attr(not(unix), allow(dead_code))]
 
 use assert_cmd::Command;
 use orifice::Measurement;
