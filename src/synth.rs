@@ -510,6 +510,19 @@ struct Grid {
     oy: f32,
     col_i: Vec<u32>,
     col_f: Vec<f32>,
+    rows: RowCache,
+}
+
+/// The two grid rows around the last frame row asked for, already interpolated along x over
+/// the columns asked for. Frames are rendered row by row and a grid row serves `cell` frame
+/// rows, so each is interpolated along x once instead of once per frame row; the values are
+/// those of the same expressions, so the frames stay the same to the last bit.
+#[derive(Default)]
+struct RowCache {
+    /// The upper grid row `j` and the columns `x0..x0 + top.len()` the rows hold, if any.
+    key: Option<(usize, usize)>,
+    top: Vec<f32>,
+    bottom: Vec<f32>,
 }
 
 impl Grid {
@@ -538,24 +551,47 @@ impl Grid {
             oy,
             col_i,
             col_f,
+            rows: RowCache::default(),
+        }
+    }
+
+    /// Grid row `j` interpolated along x at columns `x0..x0 + into.len()`.
+    fn interpolate_row(&self, j: usize, x0: usize, into: &mut [f32]) {
+        let r = &self.vals[j * self.gw..(j + 1) * self.gw];
+        let ci = &self.col_i[x0..x0 + into.len()];
+        let cf = &self.col_f[x0..x0 + into.len()];
+        for ((v, &i), &fx) in into.iter_mut().zip(ci).zip(cf) {
+            let i = i as usize;
+            *v = r[i] + (r[i + 1] - r[i]) * fx;
         }
     }
 
     /// out[k] += amp * noise(x0 + k, y).
-    fn add_row(&self, y: usize, x0: usize, out: &mut [f32], amp: f32) {
+    fn add_row(&mut self, y: usize, x0: usize, out: &mut [f32], amp: f32) {
         let g = (y as f32 + self.oy) * self.inv_cell;
         let j = g.floor() as usize;
         let fy = smooth(g - j as f32);
-        let r0 = &self.vals[j * self.gw..(j + 1) * self.gw];
-        let r1 = &self.vals[(j + 1) * self.gw..(j + 2) * self.gw];
-        let ci = &self.col_i[x0..x0 + out.len()];
-        let cf = &self.col_f[x0..x0 + out.len()];
-        for ((o, &i), &fx) in out.iter_mut().zip(ci).zip(cf) {
-            let i = i as usize;
-            let t = r0[i] + (r0[i + 1] - r0[i]) * fx;
-            let b = r1[i] + (r1[i + 1] - r1[i]) * fx;
+        let n = out.len();
+        let mut rows = std::mem::take(&mut self.rows);
+        let same_columns = rows.top.len() == n && rows.key.is_some_and(|(_, c)| c == x0);
+        match rows.key {
+            Some((cj, _)) if same_columns && cj == j => {}
+            Some((cj, _)) if same_columns && cj + 1 == j => {
+                std::mem::swap(&mut rows.top, &mut rows.bottom);
+                self.interpolate_row(j + 1, x0, &mut rows.bottom);
+            }
+            _ => {
+                rows.top.resize(n, 0.0);
+                rows.bottom.resize(n, 0.0);
+                self.interpolate_row(j, x0, &mut rows.top);
+                self.interpolate_row(j + 1, x0, &mut rows.bottom);
+            }
+        }
+        rows.key = Some((j, x0));
+        for ((o, &t), &b) in out.iter_mut().zip(&rows.top).zip(&rows.bottom) {
             *o += amp * (t + (b - t) * fy);
         }
+        self.rows = rows;
     }
 }
 
@@ -1527,11 +1563,11 @@ fn colour_tissue(
 ) -> [Vec<f32>; 3] {
     let hf = h as f32;
     let mut ch = [vec![0f32; w * h], vec![0f32; w * h], vec![0f32; w * h]];
-    let red = {
+    let mut red = {
         let c = hf / uf32(cr, 3.0, 6.0);
         Grid::new(cr, w, h, c)
     };
-    let red2 = {
+    let mut red2 = {
         let c = uf32(cr, 30.0, 60.0);
         Grid::new(cr, w, h, c)
     };
@@ -1592,11 +1628,11 @@ fn composite_hole(
     } else {
         k_shade
     };
-    let var_big = {
+    let mut var_big = {
         let c = (geo.b as f32 * uf32(hr, 0.4, 0.9)).max(4.0);
         Grid::new(hr, w, h, c)
     };
-    let var_fine = {
+    let mut var_fine = {
         let c = uf32(hr, 5.0, 12.0);
         Grid::new(hr, w, h, c)
     };
@@ -1827,7 +1863,7 @@ fn texture_base(alb: &mut [f32], w: usize, h: usize, rng: &mut Pcg64Mcg) {
     let hf = h as f32;
     let cells = [hf / 3.5, hf / 9.0, 42.0, 17.0, 7.0, 3.2];
     let amps = [0.05, 0.05, 0.045, 0.04, 0.035, 0.03];
-    let grids: Vec<(Grid, f32)> = cells
+    let mut grids: Vec<(Grid, f32)> = cells
         .iter()
         .zip(amps)
         .map(|(&c, a)| {
@@ -1839,7 +1875,7 @@ fn texture_base(alb: &mut [f32], w: usize, h: usize, rng: &mut Pcg64Mcg) {
     let mut fast = Fast(rng.random());
     for y in 0..h {
         let row = &mut alb[y * w..(y + 1) * w];
-        for (g, a) in &grids {
+        for (g, a) in &mut grids {
             g.add_row(y, 0, row, *a);
         }
         for v in row.iter_mut() {
@@ -1874,9 +1910,9 @@ fn wrinkles(alb: &mut [f32], w: usize, h: usize, rng: &mut Pcg64Mcg, geo: &Geo) 
     // smooth domain warp makes the furrows gently curved
     let warp_cell = hf * uf32(rng, 0.06, 0.1);
     let warp_amp = warp_cell * uf32(rng, 0.3, 0.5);
-    let wx = Grid::new(rng, w, h, warp_cell);
-    let wy = Grid::new(rng, w, h, warp_cell);
-    let modg = {
+    let mut wx = Grid::new(rng, w, h, warp_cell);
+    let mut wy = Grid::new(rng, w, h, warp_cell);
+    let mut modg = {
         let c = hf * uf32(rng, 0.15, 0.3);
         Grid::new(rng, w, h, c)
     };

@@ -512,24 +512,21 @@ fn set_alt_periods(out: &mut [SpectralPeak], cands: &[SpectralPeak]) {
 
 /// Separable box mean with radius `r` (window 2r+1), edges renormalised.
 fn box_mean(src: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
-    let mut tmp = vec![0f32; w * h];
-    let mut out = vec![0f32; w * h];
+    if w == 0 || h == 0 {
+        return Vec::new();
+    }
+    let mut tmp = Vec::with_capacity(w * h);
     let mut acc = vec![0f64; w + 1];
-    for y in 0..h {
-        let row = &src[y * w..(y + 1) * w];
-        acc[0] = 0.0;
+    for row in src.chunks_exact(w).take(h) {
         for x in 0..w {
             acc[x + 1] = acc[x] + row[x] as f64;
         }
-        for x in 0..w {
-            let a = x.saturating_sub(r);
-            let b = (x + r + 1).min(w);
-            tmp[y * w + x] = ((acc[b] - acc[a]) / (b - a) as f64) as f32;
-        }
+        box_mean_row(&acc, r, &mut tmp);
     }
     // Down the columns a strip at a time, reading rows: each column gets the same prefix sums
     // in the same order as one column at a time, without a cache miss per pixel.
     const STRIP: usize = 64;
+    let mut out = vec![0f32; w * h];
     let mut col_acc = vec![0f64; (h + 1) * STRIP];
     for x0 in (0..w).step_by(STRIP) {
         let n = STRIP.min(w - x0);
@@ -547,12 +544,39 @@ fn box_mean(src: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
             let b = (y + r + 1).min(h);
             let count = (b - a) as f64;
             let out_row = &mut out[y * w + x0..y * w + x0 + n];
-            for (j, o) in out_row.iter_mut().enumerate() {
-                *o = ((col_acc[b * STRIP + j] - col_acc[a * STRIP + j]) / count) as f32;
+            let above = &col_acc[a * STRIP..a * STRIP + n];
+            let below = &col_acc[b * STRIP..b * STRIP + n];
+            for ((o, &hi), &lo) in out_row.iter_mut().zip(below).zip(above) {
+                *o = ((hi - lo) / count) as f32;
             }
         }
     }
     out
+}
+
+/// One row of the box mean from the row's prefix sums `acc` (`acc[x]` the sum of its first `x`
+/// pixels), appended to `out`. Away from the ends every window holds 2r + 1 pixels, so only
+/// the ends need their windows clipped; the quotients are the same either way.
+fn box_mean_row(acc: &[f64], r: usize, out: &mut Vec<f32>) {
+    let w = acc.len() - 1;
+    let clipped = |x: usize| {
+        let a = x.saturating_sub(r);
+        let b = (x + r + 1).min(w);
+        ((acc[b] - acc[a]) / (b - a) as f64) as f32
+    };
+    let full = 2 * r + 1;
+    let interior = if w >= full { r..w - r } else { w..w };
+    out.extend((0..interior.start).map(clipped));
+    if w >= full {
+        let n = full as f64;
+        out.extend(
+            acc[full..]
+                .iter()
+                .zip(&acc[..=w - full])
+                .map(|(&hi, &lo)| ((hi - lo) / n) as f32),
+        );
+    }
+    out.extend((interior.end..w).map(clipped));
 }
 
 /// Geometry of the tick band in the rotated frame.
@@ -595,15 +619,19 @@ fn demodulate(img: &GreyF32, pk: &SpectralPeak) -> (Vec<f32>, usize) {
     let local = box_mean(data, w, h, r_hp);
     let t = pk.angle_deg.to_radians();
     let (fx, fy) = (t.cos() / p, t.sin() / p);
-    let mut c = vec![0f32; w * h];
-    let mut s = vec![0f32; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let i = y * w + x;
-            let ph = 2.0 * std::f64::consts::PI * (fx * x as f64 + fy * y as f64);
-            let v = data[i] - local[i];
-            c[i] = v * ph.cos() as f32;
-            s[i] = v * ph.sin() as f32;
+    // The phase 2π(fx·x + fy·y) is a sum of a column's and a row's, so its sine and cosine come
+    // from w + h of them by the angle-sum formulas instead of one sincos per pixel (a third of
+    // the calibration's time); in f64, the products round to the same f32 but for a last bit.
+    let tau = 2.0 * std::f64::consts::PI;
+    let columns: Vec<(f64, f64)> = (0..w).map(|x| (tau * fx * x as f64).sin_cos()).collect();
+    let mut c = Vec::with_capacity(w * h);
+    let mut s = Vec::with_capacity(w * h);
+    for (y, (row, local_row)) in data.chunks_exact(w).zip(local.chunks_exact(w)).enumerate() {
+        let (sin_y, cos_y) = (tau * fy * y as f64).sin_cos();
+        for ((&v, &m), &(sin_x, cos_x)) in row.iter().zip(local_row).zip(&columns) {
+            let v = v - m;
+            c.push(v * (cos_x * cos_y - sin_x * sin_y) as f32);
+            s.push(v * (sin_x * cos_y + cos_x * sin_y) as f32);
         }
     }
     drop(local);
@@ -1714,7 +1742,8 @@ fn to_result(
 mod tests {
     use super::*;
 
-    /// The box mean by strips gives, bit for bit, the prefix sums taken one column at a time.
+    /// The box mean by strips, with the rows' full windows apart from their clipped ends, gives
+    /// bit for bit the prefix sums taken one column at a time with every window clipped.
     #[test]
     fn box_mean_by_strips_is_the_column_prefix_sum() {
         fn by_columns(src: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
@@ -1743,7 +1772,17 @@ mod tests {
             out
         }
         let mut state = 0x2545_f491_4f6c_dd1du64;
-        for (w, h, r) in [(1, 1, 1), (3, 70, 2), (64, 5, 3), (130, 17, 9), (200, 1, 4)] {
+        let sizes = [
+            (1, 1, 1),
+            (3, 70, 2),
+            (4, 3, 2),
+            (5, 3, 2),
+            (6, 6, 0),
+            (64, 5, 3),
+            (130, 17, 9),
+            (200, 1, 4),
+        ];
+        for (w, h, r) in sizes {
             let src: Vec<f32> = (0..w * h)
                 .map(|_| {
                     state ^= state << 13;
