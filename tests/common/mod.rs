@@ -10,7 +10,9 @@
 
 use assert_cmd::Command;
 use orifice::Measurement;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// The `orifice` binary that cargo built for the tests.
 pub fn orifice() -> Command {
@@ -73,17 +75,57 @@ pub fn assert_fails(o: &Out, code: i32, needles: &[&str]) {
 
 /// `count` synthetic frames of `size` (`640x480`) from `seed`, written by `orifice synth` into
 /// the folder `set` in velocity subfolders, with their manifest and truth.csv.
+///
+/// `synth` runs once per set of arguments in a test run: its files are kept in memory and
+/// written again for every later test that asks for the same set, which gets its own copy to
+/// change (synth gives the same bytes for the same arguments, which `tests/cli.rs` checks).
 pub fn synth_set(set: &Path, count: usize, seed: u64, size: &str) -> PathBuf {
-    let o = run(orifice().arg("synth").arg(set).args([
-        "--count",
-        &count.to_string(),
-        "--seed",
-        &seed.to_string(),
-        "--size",
-        size,
-    ]));
-    assert_eq!(o.code, 0, "{}", o.stderr);
+    type Files = Vec<(PathBuf, Vec<u8>)>;
+    type Made = BTreeMap<(usize, u64, String), Arc<OnceLock<Files>>>;
+    static MADE: Mutex<Made> = Mutex::new(BTreeMap::new());
+    let slot = MADE
+        .lock()
+        .unwrap()
+        .entry((count, seed, size.to_string()))
+        .or_default()
+        .clone();
+    let files = slot.get_or_init(|| {
+        let scratch = tempfile::tempdir().unwrap();
+        let o = run(orifice().arg("synth").arg(scratch.path()).args([
+            "--count",
+            &count.to_string(),
+            "--seed",
+            &seed.to_string(),
+            "--size",
+            size,
+        ]));
+        assert_eq!(o.code, 0, "{}", o.stderr);
+        files_under(scratch.path())
+    });
+    for (name, bytes) in files {
+        let p = set.join(name);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(p, bytes).unwrap();
+    }
     set.to_path_buf()
+}
+
+/// Every file under `dir`: its path relative to `dir` and its bytes.
+fn files_under(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut found = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                todo.push(p);
+            } else {
+                let bytes = std::fs::read(&p).unwrap();
+                found.push((p.strip_prefix(dir).unwrap().to_path_buf(), bytes));
+            }
+        }
+    }
+    found
 }
 
 /// The rows of an output folder's measurements.csv, read with the crate's own reader.
