@@ -11,7 +11,9 @@
 //! 2. **Tracing.** From each seed the valley is followed outwards one pixel at a time: a
 //!    profile across the path finds the valley's bottom to sub-pixel precision, and its depth is
 //!    measured against the tissue on both sides of it at that point, so shading does not matter.
-//!    The path may curve, but not turn back or run along the rim.
+//!    The path may curve, but not turn back or run along the rim. A trace that runs on after
+//!    its valley deepened sharply has left the crack for a darker line crossing it (a hair):
+//!    it is cut there and resumed along the crack past the line (`past_a_crossing`).
 //! 3. **The tip.** Cracks taper: their blurred depth falls towards the tip, and a fixed depth
 //!    threshold would end each one early by a share of its length. The tip is where a line
 //!    through the falling depth reaches zero, or, for a blunt end that the blur alone rounds
@@ -517,6 +519,7 @@ fn trace<P: GreyPixel>(
     let Some(path) = follow(view, &fit.ellipse, stats, seed, max_len) else {
         return Traced::NotACrack;
     };
+    let path = past_a_crossing(view, &fit.ellipse, path, max_len);
     match path.end {
         End::RanOn => return Traced::NotACrack,
         End::Frame => {
@@ -554,6 +557,102 @@ fn trace<P: GreyPixel>(
     } else {
         Traced::NotACrack
     }
+}
+
+/// A valley this many times as deep as the trace's median depth so far has met a darker line
+/// crossing it (a hair): a crack tapers, so it never deepens that much along its own length.
+const CROSSING_DEPTH_RATIO: f64 = 1.5;
+/// A crossing is looked for only after this many steps, once the trace's depth is known.
+const CROSSING_MIN_STEPS: usize = 5;
+/// The rise to a crossing starts where the depth first exceeds this multiple of the median.
+const CROSSING_RISE_RATIO: f64 = 1.1;
+/// The smallest angle between a crack and a line crossing it that the trace is carried across
+/// (°): at smaller angles the two stay within the valley search's reach for too long.
+const MIN_CROSSING_DEG: f64 = 10.0;
+
+/// A trace that ran on (or out of the frame) after its valley deepened sharply has left the
+/// crack for a darker line that crosses it, usually a hair, and followed that line instead (a
+/// crack that ran on by itself would be rejected as one). The trace is cut where the valley
+/// began to deepen and resumed along the crack's own direction just beyond the line's reach,
+/// where the crack, if it goes on, lies. When it does not go on, or the resumed trace runs on
+/// too, the crack ends at the crossing. Any other trace is returned unchanged.
+///
+/// A hair no darker than the crack gives no such sign, and the crack is still lost to it: a
+/// bend of the trace onto a line that continues back past the bend was tried as a second sign
+/// and added more false cracks (furrows) than cracks found on crack_frames.py's frames.
+fn past_a_crossing<P: GreyPixel>(
+    view: &View<P>,
+    hole: &Ellipse,
+    path: Trace,
+    max_len: f64,
+) -> Trace {
+    if path.end == End::Faded {
+        return path;
+    }
+    let Some((cut, on_line, line)) = deepening(&path.steps) else {
+        return path;
+    };
+    let steps = &path.steps;
+    // The crack's direction from its first two thirds before the cut: nearer the crossing the
+    // valley's bottom is already drawn towards the darker line.
+    let head = steps[(2 * cut) / 3].xy;
+    let before = unit((head.0 - steps[0].xy.0, head.1 - steps[0].xy.1));
+    let mut truncated = Trace {
+        steps: steps[..=cut].to_vec(),
+        end: End::Faded,
+        floor: path.floor,
+    };
+    let sin = (before.0 * line.1 - before.1 * line.0).abs();
+    if !before.0.is_finite() || !line.0.is_finite() || sin < MIN_CROSSING_DEG.to_radians().sin() {
+        return truncated;
+    }
+    // This far past the crossing (where the crack's line meets the other's) the other line,
+    // blurred, lies beyond the whole profile read across the crack, whose sides give the
+    // tissue's level, and beyond the valley search's reach.
+    let clear_px = PROFILE_HALF_WIDTH_PX + MAX_LATERAL_PX + 4.0 * view.blur_px;
+    let from = steps[cut];
+    let q = steps[on_line].xy;
+    let cross = |u: (f64, f64), v: (f64, f64)| u.0 * v.1 - u.1 * v.0;
+    let to_crossing = cross((q.0 - from.xy.0, q.1 - from.xy.1), line) / cross(before, line);
+    let jump = to_crossing.max(0.0) + clear_px / sin;
+    if from.s + jump >= max_len {
+        return truncated;
+    }
+    let at = (from.xy.0 + jump * before.0, from.xy.1 + jump * before.1);
+    let Some(mut tracer) = Tracer::resume(view, at, before, from.s + jump, path.floor) else {
+        return truncated;
+    };
+    let end = loop {
+        if let Some(end) = tracer.step(view, hole, max_len) {
+            break end;
+        }
+    };
+    if end == End::Faded {
+        truncated.steps.extend(tracer.steps);
+    }
+    truncated
+}
+
+/// Where a trace's valley deepened past [`CROSSING_DEPTH_RATIO`] times its median so far: the
+/// last step before it began to deepen, the step where it had, and the direction the trace
+/// took from there (along the other line).
+fn deepening(steps: &[Step]) -> Option<(usize, usize, (f64, f64))> {
+    let mut depths: Vec<f64> = Vec::with_capacity(steps.len());
+    for (i, st) in steps.iter().enumerate() {
+        if i >= CROSSING_MIN_STEPS {
+            let m = crate::stats::median(&depths);
+            if m > 0.0 && st.depth > CROSSING_DEPTH_RATIO * m {
+                let rise = (0..i)
+                    .rev()
+                    .find(|&k| steps[k].depth <= CROSSING_RISE_RATIO * m)?;
+                let last = steps[steps.len() - 1].xy;
+                let line = unit((last.0 - st.xy.0, last.1 - st.xy.1));
+                return Some((rise, i, line));
+            }
+        }
+        depths.push(st.depth);
+    }
+    None
 }
 
 /// A crack is an opening in the skin: before the blur, its centre is at least this share of
@@ -672,6 +771,34 @@ impl Tracer {
         Some(Tracer {
             normal: seed.sample.normal,
             dir: seed.sample.normal,
+            at: first.xy,
+            s,
+            farthest: f64::NEG_INFINITY,
+            floor,
+            gap: 0,
+            pending: Vec::new(),
+            steps: vec![Step {
+                s,
+                xy: first.xy,
+                depth: first.depth,
+                dark_area: first.dark_area,
+            }],
+        })
+    }
+
+    /// A trace carried on from `at` along `dir`, at arc length `s`, with the crack's depth
+    /// floor; `None` when no valley that deep lies there.
+    fn resume<P: GreyPixel>(
+        view: &View<P>,
+        at: (f64, f64),
+        dir: (f64, f64),
+        s: f64,
+        floor: f64,
+    ) -> Option<Tracer> {
+        let first = profile_valley(view, at, dir).filter(|v| v.depth >= floor)?;
+        Some(Tracer {
+            normal: dir,
+            dir,
             at: first.xy,
             s,
             farthest: f64::NEG_INFINITY,
@@ -1500,6 +1627,53 @@ mod tests {
         };
         let c = only_crack(&e, crack);
         assert!((c.length_px - 50.0).abs() < 4.0, "{c:?}");
+    }
+
+    #[test]
+    fn a_crack_crossed_by_a_darker_hair_is_followed_past_it() {
+        let e = hole();
+        let t = 0.0;
+        let crack = Line {
+            pts: radial(&e, t, 100.0),
+            width: |f| 5.0 * (1.0 - f),
+            darkness: 0.6,
+            over_hole: false,
+            inside: HOLE,
+        };
+        // A hair as dark as the hole, crossing the crack 30 px from the rim at 35° and running
+        // out of the frame; it starts in the tissue beyond the rim.
+        let (x, y) = e.point_at(t);
+        let (nx, ny) = e.outward_normal_at(t);
+        let cross = (x + 30.0 * nx, y + 30.0 * ny);
+        let a = ny.atan2(nx) + 35f64.to_radians();
+        let dir = (a.cos(), a.sin());
+        let hair = Line {
+            pts: vec![
+                (cross.0 - 20.0 * dir.0, cross.1 - 20.0 * dir.1),
+                (cross.0 + 250.0 * dir.0, cross.1 + 250.0 * dir.1),
+            ],
+            width: |_| 3.0,
+            darkness: 1.0,
+            over_hole: false,
+            inside: HOLE,
+        };
+        let grey = frame(420, 380, &e, &[crack, hair]);
+        // Followed as it is, the crack's valley goes on along the hair out of the frame.
+        let Grey::F32(g) = &grey else { unreachable!() };
+        let (fit, cracks) = cracks_of(&grey);
+        let (traces, _) = traces_of(g, &fit);
+        let (_, path) = traces
+            .iter()
+            .find(|(s, _)| (s.sample.rim_xy.0 - x).hypot(s.sample.rim_xy.1 - y) < 5.0)
+            .expect("the crack is a seed");
+        assert_ne!(path.end, End::Faded);
+        // Cut where it deepens and resumed past the hair, it is the crack, to about its tip:
+        // without the hair its length reads 105 px, and across the gap the trace leaves at the
+        // hair, 111 px (not the 20 px before the hair, nor nothing).
+        assert_eq!(cracks.len(), 1, "{cracks:?}");
+        let c = cracks[0];
+        assert!((c.start_px.0 - x).hypot(c.start_px.1 - y) < 4.0, "{c:?}");
+        assert!(c.length_px > 90.0 && c.length_px < 115.0, "{c:?}");
     }
 
     #[test]
