@@ -261,9 +261,11 @@ pub fn bilinear<P: GreyPixel>(grey: &GreyImage<P>, x: f64, y: f64) -> f32 {
     let y = y.clamp(0.0, (h - 1) as f64);
     // The left/top pixel of the pair stops one short of the edge, so a point on the last
     // column interpolates with weight 1 on it rather than reading past it. The cast is the
-    // floor: x and y are non-negative after the clamp.
-    let x0 = (x as usize).min(w.saturating_sub(2));
-    let y0 = (y as usize).min(h.saturating_sub(2));
+    // floor: x and y are non-negative after the clamp. It goes through u32, which holds every
+    // width and height, because a saturating cast to u32 takes half the instructions of one
+    // to usize, and this runs for every sample of every rim and crack profile.
+    let x0 = (x as u32 as usize).min(w.saturating_sub(2));
+    let y0 = (y as u32 as usize).min(h.saturating_sub(2));
     let x1 = (x0 + 1).min(w - 1);
     let y1 = (y0 + 1).min(h - 1);
     let fx = (x - x0 as f64) as f32;

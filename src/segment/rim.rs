@@ -255,11 +255,21 @@ impl Stencil {
     /// positive, only where the search needs it (inside the padding).
     fn differentiate(&self, profile: &[f32], outward_sign: f32, deriv: &mut [f32]) {
         let (lo, hi) = (self.pad, self.len - 1 - self.pad);
-        let dpad = self.dpad;
-        for (k, out) in deriv[lo..=hi].iter_mut().enumerate() {
-            let window = &profile[lo + k - dpad..=lo + k + dpad];
-            let v: f32 = window.iter().zip(&self.dkernel).map(|(p, w)| p * w).sum();
-            *out = outward_sign * v;
+        let n = hi + 1 - lo;
+        let shifted = |m: usize| &profile[lo - self.dpad + m..][..n];
+        let out = &mut deriv[lo..=hi];
+        // Tap by tap over the whole window rather than window by window: every output still
+        // sums its products in tap order from `Sum`'s own starting value, so each is bit for
+        // bit the `.sum()` of its window's products, and the loop over outputs vectorises.
+        let start: f32 = std::iter::empty::<f32>().sum();
+        out.fill(start);
+        for (m, &w) in self.dkernel.iter().enumerate() {
+            for (o, &p) in out.iter_mut().zip(shifted(m)) {
+                *o += p * w;
+            }
+        }
+        for o in out.iter_mut() {
+            *o *= outward_sign;
         }
     }
 
@@ -328,6 +338,55 @@ mod tests {
             let c = cover as f32 / 256.0;
             image::Luma([inside * c + outside * (1.0 - c)])
         })
+    }
+
+    #[test]
+    fn the_derivative_by_taps_is_bit_for_bit_the_sum_over_each_window() {
+        // The formulation rim positions were measured with before: one dot product per output.
+        fn by_windows(st: &Stencil, profile: &[f32], outward_sign: f32) -> Vec<f32> {
+            let (lo, hi) = (st.pad, st.len - 1 - st.pad);
+            (lo..=hi)
+                .map(|j| {
+                    let window = &profile[j - st.dpad..=j + st.dpad];
+                    let v: f32 = window.iter().zip(&st.dkernel).map(|(p, w)| p * w).sum();
+                    outward_sign * v
+                })
+                .collect()
+        }
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        for (coarse, half_width_px, sign) in
+            [(true, 9.0, 1.0), (false, 21.5, -1.0), (false, 3.0, 1.0)]
+        {
+            let st = Stencil::new(&RimSearch {
+                half_width_px,
+                outward_sign: sign,
+                bounds: Rect::new(0, 0, 10, 10),
+                coarse,
+            });
+            for flat in [false, true] {
+                let profile: Vec<f32> = (0..st.len)
+                    .map(|_| {
+                        state ^= state << 13;
+                        state ^= state >> 7;
+                        state ^= state << 17;
+                        if flat {
+                            0.0
+                        } else {
+                            (state % 100_000) as f32 / 7919.0
+                        }
+                    })
+                    .collect();
+                let mut deriv = vec![0f32; st.len];
+                st.differentiate(&profile, sign, &mut deriv);
+                let (lo, hi) = (st.pad, st.len - 1 - st.pad);
+                let new: Vec<u32> = deriv[lo..=hi].iter().map(|v| v.to_bits()).collect();
+                let old: Vec<u32> = by_windows(&st, &profile, sign)
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect();
+                assert_eq!(new, old, "coarse {coarse}, half width {half_width_px}");
+            }
+        }
     }
 
     #[test]
