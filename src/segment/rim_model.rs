@@ -352,9 +352,11 @@ fn fit_lobes(
     }
     let m = 2 * harmonics;
     let mut system = None;
+    let mut terms: Vec<Term> = Vec::with_capacity(idx.len());
     for _ in 0..LOBE_ROUNDS {
         let mut ata = vec![0.0; m * m];
         let mut atb = vec![0.0; m];
+        terms.clear();
         for &i in &idx {
             let r = g.residual(i, &lobes);
             let u = r / (TUKEY_C * sigma);
@@ -362,17 +364,9 @@ fn fit_lobes(
                 continue;
             }
             let w = (1.0 - u * u).powi(2);
-            let basis = &g.basis[i][..m];
-            // Row a of the lower triangle gains (w·basis[a])·basis[..=a]: the same products
-            // in the same order as entry by entry, in slices the compiler can vectorise.
-            for (a, (row, &ba)) in ata.chunks_exact_mut(m).zip(basis).enumerate() {
-                let wa = w * ba;
-                atb[a] += wa * g.distance[i];
-                for (cell, &bb) in row[..=a].iter_mut().zip(&basis[..=a]) {
-                    *cell += wa * bb;
-                }
-            }
+            terms.push((w, &g.basis[i][..m], g.distance[i]));
         }
+        accumulate(&mut ata, &mut atb, &terms);
         let per_coefficient = idx.len() as f64 / m as f64;
         for k in 0..harmonics {
             let rel = k as f64 / harmonics.max(2) as f64;
@@ -399,6 +393,46 @@ fn fit_lobes(
         sigma = robust_sigma(idx.iter().map(|&i| g.residual(i, &lobes)), floor);
     }
     (lobes, sigma, system)
+}
+
+/// One point of a lobe fit's normal equations: its weight, its harmonics and its distance.
+type Term<'a> = (f64, &'a [f64], f64);
+
+/// Adds the points to the normal equations in their order: row a of the lower triangle of
+/// `ata` (m × m, row-major, m = `atb.len()`) gains (w·basis[a])·basis[..=a] for each point, and
+/// `atb[a]` gains (w·basis[a])·d. Four points at a time, each entry summed left to right, so
+/// every entry is the same sum in the same order as point by point, bit for bit, with a
+/// quarter of the loads and stores of the matrix (this runs for every point of every
+/// reweighting round of every lobe fit).
+fn accumulate(ata: &mut [f64], atb: &mut [f64], terms: &[Term]) {
+    let m = atb.len();
+    let mut quads = terms.chunks_exact(4);
+    for quad in &mut quads {
+        let [(w0, b0, d0), (w1, b1, d1), (w2, b2, d2), (w3, b3, d3)] =
+            [quad[0], quad[1], quad[2], quad[3]];
+        for (a, row) in ata.chunks_exact_mut(m).enumerate() {
+            let (wa0, wa1, wa2, wa3) = (w0 * b0[a], w1 * b1[a], w2 * b2[a], w3 * b3[a]);
+            atb[a] = atb[a] + wa0 * d0 + wa1 * d1 + wa2 * d2 + wa3 * d3;
+            let cols = row[..=a]
+                .iter_mut()
+                .zip(&b0[..=a])
+                .zip(&b1[..=a])
+                .zip(&b2[..=a])
+                .zip(&b3[..=a]);
+            for ((((cell, &x0), &x1), &x2), &x3) in cols {
+                *cell = *cell + wa0 * x0 + wa1 * x1 + wa2 * x2 + wa3 * x3;
+            }
+        }
+    }
+    for &(w, basis, d) in quads.remainder() {
+        for (a, row) in ata.chunks_exact_mut(m).enumerate() {
+            let wa = w * basis[a];
+            atb[a] += wa * d;
+            for (cell, &bb) in row[..=a].iter_mut().zip(&basis[..=a]) {
+                *cell += wa * bb;
+            }
+        }
+    }
 }
 
 /// 1.4826 × the median absolute value: a standard deviation for Gaussian scatter that a
@@ -461,6 +495,36 @@ mod tests {
                 (px + h * nx, py + h * ny)
             })
             .collect()
+    }
+
+    #[test]
+    fn accumulated_normal_equations_are_bit_for_bit_the_entry_by_entry_sums() {
+        let mut rng = Noise(11);
+        for (count_k, count) in [(1, 9), (3, 57), (5, 4), (7, 58), (9, 3), (13, 61)] {
+            let m = 2 * count_k;
+            let points: Vec<(f64, [f64; 2 * MAX_HARMONICS], f64)> = (0..count)
+                .map(|_| {
+                    let mut b = [0.0; 2 * MAX_HARMONICS];
+                    harmonics(rng.gauss(), &mut b);
+                    (rng.gauss().abs(), b, rng.gauss())
+                })
+                .collect();
+            let terms: Vec<Term> = points.iter().map(|(w, b, d)| (*w, &b[..m], *d)).collect();
+            let (mut ata, mut atb) = (vec![0.0; m * m], vec![0.0; m]);
+            accumulate(&mut ata, &mut atb, &terms);
+            for a in 0..m {
+                let rhs = points.iter().fold(0.0, |s, (w, b, d)| s + w * b[a] * d);
+                assert_eq!(atb[a].to_bits(), rhs.to_bits(), "m {m}, row {a}");
+                for c in 0..=a {
+                    let cell = points.iter().fold(0.0, |s, (w, b, _)| s + w * b[a] * b[c]);
+                    assert_eq!(
+                        ata[a * m + c].to_bits(),
+                        cell.to_bits(),
+                        "m {m}, ({a}, {c})"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
