@@ -376,7 +376,9 @@ pub(super) fn otsu(values: &[f32]) -> Option<f32> {
     const TOP: f32 = 1.5;
     let mut hist = [0u64; BINS];
     for &v in values {
-        let b = ((v.clamp(0.0, TOP) / TOP) * (BINS - 1) as f32) as usize;
+        // Through u32, which holds every bin, because a saturating cast to u32 takes half the
+        // instructions of one to usize; this runs for every pixel of every search.
+        let b = ((v.clamp(0.0, TOP) / TOP) * (BINS - 1) as f32) as u32 as usize;
         hist[b] += 1;
     }
     let total: u64 = hist.iter().sum();
