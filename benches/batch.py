@@ -29,6 +29,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+# Where cargo builds: CARGO_TARGET_DIR when set (relative to the repository, where cargo runs),
+# so that a worktree with its own target directory times its own binary.
+TARGET = ROOT / os.environ.get("CARGO_TARGET_DIR", "target")
 SIZES = ["1600x1200", "1792x1344", "2048x1536"]
 
 RECIPE = r"""
@@ -88,7 +91,7 @@ def recipe_python(work):
         return sys.executable, None
     except subprocess.CalledProcessError:
         pass
-    venv = ROOT / "target" / "bench-venv"
+    venv = TARGET / "bench-venv"
     py = venv / "bin" / "python"
     if py.exists():
         try:
@@ -118,7 +121,7 @@ def main():
 
     print("building orifice (release) ...", flush=True)
     run(["cargo", "build", "--release", "--quiet"], cwd=ROOT)
-    orifice = ROOT / "target" / "release" / "orifice"
+    orifice = TARGET / "release" / "orifice"
     run(["cargo", "bench", "--quiet", "--bench", "decode", "--no-run"], cwd=ROOT)
 
     work = args.keep or Path(tempfile.mkdtemp(prefix="orifice-bench-"))
