@@ -51,37 +51,96 @@ pub fn reduce<P: GreyPixel>(grey: &GreyImage<P>, area: Rect, factor: usize) -> R
     let Rect { x: x0, y: y0, w, h } = area;
     let rw = (w as usize / factor).max(1);
     let rh = (h as usize / factor).max(1);
-    let stride = grey.width() as usize;
-    let raw = grey.as_raw();
+    let fw = grey.width() as usize;
+    let x_start = (x0 as usize).min(fw - 1);
+    let bands = Bands {
+        x_start,
+        x_end: (x_start + rw * factor).min(fw),
+        y0: y0 as usize,
+        rw,
+        rh,
+        factor,
+        stride: fw,
+        fh: grey.height() as usize,
+    };
     let mut data = vec![0f32; rw * rh];
     let norm = P::UNIT / (factor * factor) as f32;
-    let fw = grey.width() as usize;
-    let fh = grey.height() as usize;
-    // Sum each band of `factor` rows column by column (a loop the compiler vectorises), then
-    // the columns block by block. Sums stay exact in f32: at most 65535 × factor² < 2²⁴ for
-    // the factors used.
-    let x_start = (x0 as usize).min(fw - 1);
-    let x_end = (x_start + rw * factor).min(fw);
-    let mut columns = vec![0f32; x_end - x_start];
-    for ry in 0..rh {
-        columns.fill(0.0);
-        for dy in 0..factor {
-            let y = (y0 as usize + ry * factor + dy).min(fh - 1);
-            let line = &raw[y * stride + x_start..y * stride + x_end];
-            for (c, v) in columns.iter_mut().zip(line) {
-                *c += v.raw_f32();
-            }
-        }
-        let row = &mut data[ry * rw..(ry + 1) * rw];
-        for (acc, block) in row.iter_mut().zip(columns.chunks(factor)) {
-            *acc = block.iter().sum::<f32>() * norm;
-        }
+    let raw = grey.as_raw();
+    match (raw as &dyn std::any::Any).downcast_ref::<Vec<u8>>() {
+        Some(bytes) if factor <= MAX_INTEGER_FACTOR => bands.sum_u8(bytes, norm, &mut data),
+        _ => bands.sum_f32(raw, norm, &mut data),
     }
     Reduced {
         width: rw,
         height: rh,
         factor,
         data,
+    }
+}
+
+/// The largest block factor whose 8-bit sums [`Bands::sum_u8`] makes: a column of a band holds
+/// at most 255 × factor ≤ 65535 (u16), a block at most 255 × factor² < 2²⁴, where the f32 sums
+/// of [`Bands::sum_f32`] are exact too.
+const MAX_INTEGER_FACTOR: usize = 256;
+
+/// The bands of `factor` rows a reduction sums: columns `x_start..x_end` of the frame, from row
+/// `y0`, into `rh` rows of `rw` blocks (rows past the frame repeat its last).
+struct Bands {
+    x_start: usize,
+    x_end: usize,
+    y0: usize,
+    rw: usize,
+    rh: usize,
+    factor: usize,
+    stride: usize,
+    fh: usize,
+}
+
+impl Bands {
+    /// The frame's pixels in row `dy` of band `ry`.
+    fn line(&self, ry: usize, dy: usize) -> std::ops::Range<usize> {
+        let y = (self.y0 + ry * self.factor + dy).min(self.fh - 1);
+        y * self.stride + self.x_start..y * self.stride + self.x_end
+    }
+
+    /// Sum each band column by column (a loop the compiler vectorises), then the columns block
+    /// by block, and scale by `norm`. Sums stay exact in f32: at most 65535 × factor² < 2²⁴
+    /// for the factors used.
+    fn sum_f32<P: GreyPixel>(&self, raw: &[P], norm: f32, data: &mut [f32]) {
+        let mut columns = vec![0f32; self.x_end - self.x_start];
+        for ry in 0..self.rh {
+            columns.fill(0.0);
+            for dy in 0..self.factor {
+                for (c, v) in columns.iter_mut().zip(&raw[self.line(ry, dy)]) {
+                    *c += v.raw_f32();
+                }
+            }
+            let row = &mut data[ry * self.rw..(ry + 1) * self.rw];
+            for (acc, block) in row.iter_mut().zip(columns.chunks(self.factor)) {
+                *acc = block.iter().sum::<f32>() * norm;
+            }
+        }
+    }
+
+    /// [`Bands::sum_f32`] for 8-bit frames, in integers: the column sums in u16, eight to a
+    /// vector where f32 fits four. Every sum is an integer the f32 sums hold exactly (up to
+    /// [`MAX_INTEGER_FACTOR`]), so the blocks are bit for bit the same.
+    fn sum_u8(&self, raw: &[u8], norm: f32, data: &mut [f32]) {
+        debug_assert!(self.factor <= MAX_INTEGER_FACTOR);
+        let mut columns = vec![0u16; self.x_end - self.x_start];
+        for ry in 0..self.rh {
+            columns.fill(0);
+            for dy in 0..self.factor {
+                for (c, &v) in columns.iter_mut().zip(&raw[self.line(ry, dy)]) {
+                    *c += u16::from(v);
+                }
+            }
+            let row = &mut data[ry * self.rw..(ry + 1) * self.rw];
+            for (acc, block) in row.iter_mut().zip(columns.chunks(self.factor)) {
+                let sum: u32 = block.iter().map(|&c| u32::from(c)).sum();
+                *acc = sum as f32 * norm;
+            }
+        }
     }
 }
 
@@ -391,6 +450,60 @@ mod tests {
         // Block 1 covers x = 3, 4, 5: mean 4, which is where to_full puts its centre.
         assert!((r.at(1, 0) - 4.0).abs() < 1e-6);
         assert!((r.to_full(1.0) - 4.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn integer_sums_of_8_bit_frames_are_bit_for_bit_the_f32_sums() {
+        let (fw, fh) = (97usize, 61usize);
+        let raw: Vec<u8> = (0..fw * fh)
+            .map(|i| {
+                if i % 13 == 0 {
+                    255
+                } else {
+                    ((i * 37 + i / 7) % 256) as u8
+                }
+            })
+            .collect();
+        for (x_start, y0, rw, rh, factor) in [
+            (0, 0, 97, 61, 1),
+            (3, 5, 9, 6, 9),
+            (90, 0, 1, 2, 7),
+            (0, 58, 48, 1, 2),
+        ] {
+            let bands = Bands {
+                x_start,
+                x_end: (x_start + rw * factor).min(fw),
+                y0,
+                rw,
+                rh,
+                factor,
+                stride: fw,
+                fh,
+            };
+            let norm = u8::UNIT / (factor * factor) as f32;
+            let (mut ints, mut floats) = (vec![0f32; rw * rh], vec![0f32; rw * rh]);
+            bands.sum_u8(&raw, norm, &mut ints);
+            bands.sum_f32(&raw, norm, &mut floats);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&ints), bits(&floats), "factor {factor}");
+        }
+        // The largest factor, all white: the sums at their largest.
+        let white = vec![255u8; 256 * 256];
+        let bands = Bands {
+            x_start: 0,
+            x_end: 256,
+            y0: 0,
+            rw: 1,
+            rh: 1,
+            factor: MAX_INTEGER_FACTOR,
+            stride: 256,
+            fh: 256,
+        };
+        let norm = u8::UNIT / (256.0 * 256.0);
+        let (mut ints, mut floats) = ([0f32], [0f32]);
+        bands.sum_u8(&white, norm, &mut ints);
+        bands.sum_f32(&white, norm, &mut floats);
+        assert_eq!(ints[0].to_bits(), floats[0].to_bits());
     }
 
     #[test]
