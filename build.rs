@@ -1,10 +1,33 @@
 //! Records the git commit the binary is built from, for `run.json` and `--version`.
+use std::path::PathBuf;
 use std::process::Command;
 
+/// A path git reports (`git rev-parse ARG`), relative to the package root where the build
+/// script runs; `None` outside a git checkout.
+fn git_path(arg: &str) -> Option<PathBuf> {
+    let o = Command::new("git").args(["rev-parse", arg]).output().ok()?;
+    let text = String::from_utf8(o.stdout).ok()?;
+    (o.status.success() && !text.trim().is_empty()).then(|| PathBuf::from(text.trim()))
+}
+
 fn main() {
-    println!("cargo:rerun-if-changed=.git/HEAD");
-    println!("cargo:rerun-if-changed=.git/refs");
-    println!("cargo:rerun-if-changed=.git/index");
+    // Watch only files that exist: cargo takes a missing one as changed and would run this
+    // script, and rebuild the crate, on every build (a worktree's `.git` is a file, and a
+    // source tarball has none). A worktree keeps HEAD and its index in its own git folder and
+    // the branches in the common one.
+    println!("cargo:rerun-if-changed=build.rs");
+    if let Some(git_dir) = git_path("--git-dir") {
+        let common = git_path("--git-common-dir").unwrap_or_else(|| git_dir.clone());
+        let watched = [
+            git_dir.join("HEAD"),
+            git_dir.join("index"),
+            common.join("refs"),
+            common.join("packed-refs"),
+        ];
+        for p in watched.iter().filter(|p| p.exists()) {
+            println!("cargo:rerun-if-changed={}", p.display());
+        }
+    }
     let out = Command::new("git")
         .args(["rev-parse", "--short=12", "HEAD"])
         .output();
