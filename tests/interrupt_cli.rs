@@ -9,7 +9,7 @@
 
 use crate::common;
 
-use common::{orifice_process, s, synth_set};
+use common::{files_under, orifice_process, s, synth_set};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -54,20 +54,12 @@ fn finish(child: Child) -> Finished {
 /// (which records times) and the lock; report.html without the run block that shows them.
 fn outputs(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     let mut found = BTreeMap::new();
-    let mut todo = vec![dir.to_path_buf()];
-    while let Some(d) = todo.pop() {
-        for e in std::fs::read_dir(d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                todo.push(p);
-                continue;
-            }
-            let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
-            if rel == "report.html" {
-                found.insert(rel, without_run_block(std::fs::read(&p).unwrap()));
-            } else if rel != "run.json" {
-                found.insert(rel, std::fs::read(&p).unwrap());
-            }
+    for (path, bytes) in files_under(dir) {
+        let rel = path.to_string_lossy().into_owned();
+        if rel == "report.html" {
+            found.insert(rel, without_run_block(bytes));
+        } else if rel != "run.json" {
+            found.insert(rel, bytes);
         }
     }
     found

@@ -768,22 +768,7 @@ impl Tracer {
         let s = (at.0 - seed.sample.rim_xy.0).hypot(at.1 - seed.sample.rim_xy.1);
         let first = profile_valley(view, at, seed.sample.normal)?;
         let floor = (TRACK_FRACTION * first.depth).max(NOISE_SIGMAS * stats.noise / 3f64.sqrt());
-        Some(Tracer {
-            normal: seed.sample.normal,
-            dir: seed.sample.normal,
-            at: first.xy,
-            s,
-            farthest: f64::NEG_INFINITY,
-            floor,
-            gap: 0,
-            pending: Vec::new(),
-            steps: vec![Step {
-                s,
-                xy: first.xy,
-                depth: first.depth,
-                dark_area: first.dark_area,
-            }],
-        })
+        Some(Tracer::from_valley(first, seed.sample.normal, s, floor))
     }
 
     /// A trace carried on from `at` along `dir`, at arc length `s`, with the crack's depth
@@ -796,9 +781,14 @@ impl Tracer {
         floor: f64,
     ) -> Option<Tracer> {
         let first = profile_valley(view, at, dir).filter(|v| v.depth >= floor)?;
-        Some(Tracer {
-            normal: dir,
-            dir,
+        Some(Tracer::from_valley(first, dir, s, floor))
+    }
+
+    /// A trace whose first step is `first`, heading along `normal`, at arc length `s`.
+    fn from_valley(first: Valley, normal: (f64, f64), s: f64, floor: f64) -> Tracer {
+        Tracer {
+            normal,
+            dir: normal,
             at: first.xy,
             s,
             farthest: f64::NEG_INFINITY,
@@ -811,7 +801,7 @@ impl Tracer {
                 depth: first.depth,
                 dark_area: first.dark_area,
             }],
-        })
+        }
     }
 
     /// One step outwards; `Some` with how the trace ends when it ends here.

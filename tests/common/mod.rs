@@ -111,7 +111,7 @@ pub fn synth_set(set: &Path, count: usize, seed: u64, size: &str) -> PathBuf {
 }
 
 /// Every file under `dir`: its path relative to `dir` and its bytes.
-fn files_under(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+pub fn files_under(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     let mut found = Vec::new();
     let mut todo = vec![dir.to_path_buf()];
     while let Some(d) = todo.pop() {
