@@ -638,8 +638,11 @@ fn past_a_crossing<P: GreyPixel>(
 /// took from there (along the other line).
 fn deepening(steps: &[Step]) -> Option<(usize, usize, (f64, f64))> {
     let mut depths: Vec<f64> = Vec::with_capacity(steps.len());
+    let mut shallowest = f64::INFINITY;
     for (i, st) in steps.iter().enumerate() {
-        if i >= CROSSING_MIN_STEPS {
+        // The median is at least the shallowest depth so far, so a step within the ratio of
+        // that is no crossing, and the median (a selection over every step so far) is skipped.
+        if i >= CROSSING_MIN_STEPS && st.depth > CROSSING_DEPTH_RATIO * shallowest {
             let m = crate::stats::median(&depths);
             if m > 0.0 && st.depth > CROSSING_DEPTH_RATIO * m {
                 let rise = (0..i)
@@ -651,6 +654,7 @@ fn deepening(steps: &[Step]) -> Option<(usize, usize, (f64, f64))> {
             }
         }
         depths.push(st.depth);
+        shallowest = shallowest.min(st.depth);
     }
     None
 }
