@@ -34,8 +34,15 @@ fn main() {
     if let Ok(o) = out {
         if o.status.success() {
             let commit = String::from_utf8_lossy(&o.stdout).trim().to_string();
+            // Without optional locks, `git status` does not refresh the index it is watched
+            // by (which would make the next build run this script again).
             let dirty = Command::new("git")
-                .args(["status", "--porcelain", "--untracked-files=no"])
+                .args([
+                    "--no-optional-locks",
+                    "status",
+                    "--porcelain",
+                    "--untracked-files=no",
+                ])
                 .output()
                 .map(|d| !d.stdout.is_empty())
                 .unwrap_or(false);

@@ -282,15 +282,12 @@ mod tests {
         }
     }
 
-    /// A 0/255 mask with about `density` of its pixels set (xorshift from `seed`).
+    /// A 0/255 mask with about `density` of its pixels set (the crate's generator from `seed`).
     fn random_mask(w: usize, h: usize, density: f64, seed: u64) -> Vec<u8> {
-        let mut state = seed | 1;
+        let mut rng = crate::rng::SplitMix64(seed);
         (0..w * h)
             .map(|_| {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                if ((state % 1000) as f64) < density * 1000.0 {
+                if (rng.below(1000) as f64) < density * 1000.0 {
                     255
                 } else {
                     0

@@ -1,7 +1,8 @@
 //! orifice's integration tests, one crate with a module per file: one binary to link instead of
-//! one per file, and one pool of test threads for all of them (`cargo test --test integration
-//! cli::` runs one file's tests). `tests/fuzz.rs` stays a crate of its own, since it replaces
-//! the global allocator.
+//! one per file, and one pool of test threads for all of them. `cargo test --test integration
+//! accuracy::` runs one file's tests (the filter matches any test path containing it, so
+//! `cli::` would also run `table_cli::` and the other `*_cli` files). `tests/fuzz.rs` stays a
+//! crate of its own, since it replaces the global allocator.
 //!
 //! The modules that run the `orifice` binary need the `cli` feature (the binary is not built
 //! without it), and those that make frames or slides need `synth`, so that

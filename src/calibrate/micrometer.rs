@@ -1771,7 +1771,7 @@ mod tests {
             }
             out
         }
-        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut rng = crate::rng::SplitMix64(0x2545_f491_4f6c_dd1d);
         let sizes = [
             (1, 1, 1),
             (3, 70, 2),
@@ -1784,12 +1784,7 @@ mod tests {
         ];
         for (w, h, r) in sizes {
             let src: Vec<f32> = (0..w * h)
-                .map(|_| {
-                    state ^= state << 13;
-                    state ^= state >> 7;
-                    state ^= state << 17;
-                    (state >> 40) as f32 / (1u64 << 24) as f32
-                })
+                .map(|_| (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32)
                 .collect();
             assert_eq!(
                 box_mean(&src, w, h, r),

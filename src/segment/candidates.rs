@@ -340,6 +340,8 @@ fn size_score(radius: f64, opts: &CandidateOptions, min_side: f64) -> f64 {
 /// Intersection over union of a region and an ellipse.
 fn iou(region: &Region, labels: &image::ImageBuffer<Luma<u32>, Vec<u32>>, e: &Ellipse) -> f64 {
     let (w, h) = labels.dimensions();
+    // The region's box joined with the square of side 2·(⌈r1⌉ + 1) around the ellipse, in
+    // the frame: every pixel either of them covers.
     let ext = e.r1_px.ceil() as i64 + 1;
     let x0 = (region.x0 as i64).min(e.center_x_px as i64 - ext).max(0) as u32;
     let y0 = (region.y0 as i64).min(e.center_y_px as i64 - ext).max(0) as u32;

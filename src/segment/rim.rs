@@ -353,7 +353,7 @@ mod tests {
                 })
                 .collect()
         }
-        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut rng = crate::rng::SplitMix64(0x2545_f491_4f6c_dd1d);
         for (coarse, half_width_px, sign) in
             [(true, 9.0, 1.0), (false, 21.5, -1.0), (false, 3.0, 1.0)]
         {
@@ -366,13 +366,10 @@ mod tests {
             for flat in [false, true] {
                 let profile: Vec<f32> = (0..st.len)
                     .map(|_| {
-                        state ^= state << 13;
-                        state ^= state >> 7;
-                        state ^= state << 17;
                         if flat {
                             0.0
                         } else {
-                            (state % 100_000) as f32 / 7919.0
+                            rng.below(100_000) as f32 / 7919.0
                         }
                     })
                     .collect();
