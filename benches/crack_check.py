@@ -9,9 +9,10 @@ A found crack matches a true one when its start lies within max(4 px, 3 % of r1)
 start, measured along the rim (both projected on the true base ellipse), and its direction
 (start to tip) is within 25° of the true one; pairs are matched greedily, best first, one to
 one. Prints the share of true cracks found, false cracks per 10 frames, the median |length
-error| (% and px), the crack span error, the hole's area error (the rim's own area vs
-`area_px2`, and the ellipse's π·r1·r2 vs the truth's) for frames with and without cracks, and
-the frames that fail most, with the distractor nearest to each false crack.
+error| (% and px) and the share within 5 % or 2 px, the crack span error, the hole's area
+error (the rim's own area vs `area_px2`, and the ellipse's π·r1·r2 vs the truth's) for frames
+with and without cracks, and the frames that fail most, with the distractor nearest to each
+false crack.
 Standard library only; reads nothing of orifice's code.
 """
 
@@ -118,6 +119,7 @@ def main():
 
     n_true = n_found_ok = n_false = 0
     len_err_pct, len_err_px, len_err_signed = [], [], []
+    within_target = 0
     short_err_px = []
     tip_err, start_err, width_err = [], [], []
     span_err = {"cracks": [], "no_cracks": []}
@@ -162,6 +164,7 @@ def main():
             len_err_px.append(abs(e))
             len_err_signed.append(e)
             len_err_pct.append(100 * abs(e) / tc[i]["length"])
+            within_target += abs(e) <= 2.0 or 100 * abs(e) / tc[i]["length"] <= 5.0
             tip_err.append(math.hypot(fc[j]["x1"] - tc[i]["x1"], fc[j]["y1"] - tc[i]["y1"]))
             start_err.append(math.hypot(fc[j]["x0"] - tc[i]["x0"], fc[j]["y0"] - tc[i]["y0"]))
             if tc[i]["width"] > 0:
@@ -216,6 +219,8 @@ def main():
           "median signed %+.1f px; short cracks (<= 30 px): median |err| %.1f px (n=%d)"
           % (med(len_err_pct), med(len_err_px), pct(len_err_pct, 0.9), pct(len_err_px, 0.9),
              med(len_err_signed), med(short_err_px), len(short_err_px)))
+    print("length within 5 %% or 2 px: %.0f %% of %d matched cracks"
+          % (100.0 * within_target / max(len(len_err_pct), 1), len(len_err_pct)))
     print("matched cracks: median start error %.1f px, median tip error %.1f px (p90 %.1f), "
           "median width error %+.2f px"
           % (med(start_err), med(tip_err), pct(tip_err, 0.9), med(width_err)))
