@@ -22,7 +22,8 @@
 //!    through the falling depth reaches zero, or, for a blunt end that the blur alone rounds
 //!    off, where the depth halves.
 //! 4. **What is not a crack.** A valley that continues inside the hole as a line of either
-//!    sign is a hair lying across the rim (the line's profile is averaged along each half of a
+//!    sign is a hair lying across the rim (the valley's line over its first 19 px is followed
+//!    back from the valley into the hole; the line's profile is averaged along each half of a
 //!    15 px stretch inside, and must be deeper in both than that statistic reads on the plain
 //!    hole around the rim); one
 //!    that runs on for more than a hole's radius is a hair or a furrow; one with tissue between
@@ -1254,20 +1255,28 @@ fn continues_inside<P: GreyPixel>(
     seed: &Seed,
     path: &Trace,
 ) -> bool {
-    let first = path.steps[0].xy;
-    let dir = unit((
-        path.steps
-            .get(3)
-            .map_or(seed.sample.normal.0, |s| s.xy.0 - first.0),
-        path.steps
-            .get(3)
-            .map_or(seed.sample.normal.1, |s| s.xy.1 - first.1),
-    ));
+    let first = path.steps[0];
+    // The valley's own line: from its first step to the one as far on as the stretch read
+    // inside is long. A hair is straight, but its first few steps from the ring are still
+    // turning from the rim's normal towards it, or are drawn aside by a crack or a pore at
+    // its mouth.
+    let ahead = path
+        .steps
+        .iter()
+        .find(|s| s.s >= first.s + INSIDE_TO_PX)
+        .or(path.steps.last().filter(|s| s.s > first.s));
+    let dir = unit(ahead.map_or(seed.sample.normal, |s| {
+        (s.xy.0 - first.xy.0, s.xy.1 - first.xy.1)
+    }));
     let back = (-dir.0, -dir.1);
-    let from = seed.sample.rim_xy;
-    let mid = 3.0 * view.blur_px + 0.5 * (INSIDE_FROM_PX + INSIDE_TO_PX);
+    // Back along that line from the valley itself: an oblique hair crosses the rim beside the
+    // rim point on the seed's normal, by the ring's distance from the rim times the tangent of
+    // its angle to the normal (5 px at 40° under a 1.5 px blur).
+    let normal = seed.sample.normal;
+    let cos = (dir.0 * normal.0 + dir.1 * normal.1).max(MAX_OBLIQUITY_DEG.to_radians().cos());
+    let to_mid = first.s / cos + 3.0 * view.blur_px + 0.5 * (INSIDE_FROM_PX + INSIDE_TO_PX);
     let floor = (HAIR_DEPTH_FRACTION * stats.contrast).max(stats.hair_null);
-    let at = (from.0 + mid * back.0, from.1 + mid * back.1);
+    let at = (first.xy.0 + to_mid * back.0, first.xy.1 + to_mid * back.1);
     line_depth(view, at, back).is_some_and(|d| d >= floor)
 }
 
@@ -1644,6 +1653,34 @@ mod tests {
         };
         let (_, cracks) = cracks_of(&frame(420, 380, &e, &[furrow, hair, lit_hair, wrinkle]));
         assert!(cracks.is_empty(), "{cracks:?}");
+    }
+
+    #[test]
+    fn a_hair_crossing_the_rim_obliquely_is_not_a_crack() {
+        // Straight across the rim at 28° and at 45° from its normal. The hair test once read
+        // the line inside along the trace's first 3 steps, which still turn from the normal
+        // towards the hair, and from the rim point on the seed's normal, which lies beside
+        // the hair: both angles came out as cracks.
+        let e = hole();
+        let t = 0.4;
+        let (x, y) = e.point_at(t);
+        let (nx, ny) = e.outward_normal_at(t);
+        for deg in [28.0f64, 45.0] {
+            let (s, c) = deg.to_radians().sin_cos();
+            let d = (c * nx - s * ny, s * nx + c * ny);
+            let hair = Line {
+                pts: vec![
+                    (x - 60.0 * d.0, y - 60.0 * d.1),
+                    (x + 90.0 * d.0, y + 90.0 * d.1),
+                ],
+                width: |_| 3.0,
+                darkness: 0.8,
+                over_hole: true,
+                inside: 0.6 * HOLE,
+            };
+            let (_, cracks) = cracks_of(&frame(420, 380, &e, &[hair]));
+            assert!(cracks.is_empty(), "{deg}°: {cracks:?}");
+        }
     }
 
     #[test]
