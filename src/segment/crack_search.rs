@@ -69,11 +69,11 @@ impl Default for CrackOptions {
 /// A traced step still belongs to the crack while it is at least this fraction of the crack's
 /// depth at the rim deep, or [`NOISE_SIGMAS`] of the noise if that is more (it nearly always
 /// is). The thin tail of a wedge and the narrow stretches of a ragged tear fall to a tenth of
-/// the depth at the rim while still plain above the noise: a fifth here ended traces there
-/// (on benches/crack_frames.py's frames, seeds 1–9, the median length error was 4.5–8.4 % with
-/// a fifth and is 2.4–5.7 % with this). A trace that goes
-/// on into the tissue's shallow valleys past the tip is cut where it faded
-/// ([`ended_where_it_faded`]), and the tip is read from its fall as before.
+/// the depth at the rim while still plain above the noise: a fifth here ended traces there (on
+/// benches/crack_frames.py's seeds 1–9, the median length error went from 4.5–8.4 % with a
+/// fifth to 2.4–5.7 % with this). A trace that goes on into the tissue's shallow valleys past
+/// the tip is cut where it faded ([`ended_where_it_faded`]), and the tip is read from its fall
+/// as before.
 const TRACK_FRACTION: f64 = 0.05;
 /// Consecutive failed steps that end a trace (px).
 const MAX_GAP_STEPS: usize = 3;
