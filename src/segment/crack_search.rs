@@ -1481,8 +1481,8 @@ mod tests {
     #[test]
     fn a_crack_is_followed_through_a_narrow_stretch_to_its_tip() {
         // A torn edge is ragged: halfway out, this wedge narrows to a quarter of its width for
-        // 6 px, where its depth falls to about a seventh of its depth at the rim. That is far
-        // above the noise (SD 0.01 against a depth of about 0.4), and the crack goes on beyond.
+        // 6 px, where its depth falls to under a fifth of its depth where the trace starts (0.078
+        // against 0.40). That is far above the noise (SD 0.01), and the crack goes on beyond.
         let e = hole();
         let line = Line {
             pts: radial(&e, 0.7, 80.0),
@@ -1783,8 +1783,8 @@ mod tests {
             .expect("the crack is a seed");
         assert_ne!(path.end, End::Faded);
         // Cut where it deepens and resumed past the hair, it is the crack, to about its tip:
-        // without the hair its length reads 105 px, and across the gap the trace leaves at the
-        // hair, 111 px (not the 20 px before the hair, nor nothing).
+        // its length reads 99 px with the hair as without it (not the 20 px before the hair,
+        // nor nothing).
         assert_eq!(cracks.len(), 1, "{cracks:?}");
         let c = cracks[0];
         assert!((c.start_px.0 - x).hypot(c.start_px.1 - y) < 4.0, "{c:?}");
