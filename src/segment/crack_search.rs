@@ -99,6 +99,16 @@ const MIN_JOIN_FRACTION: f64 = 0.3;
 /// A crack is longer than this multiple of its width where it crosses the seed ring: a pore or
 /// a speck beside the rim is about as long as it is wide.
 const MIN_ELONGATION: f64 = 2.0;
+/// A short crack under a wide blur is less elongated than [`MIN_ELONGATION`]: an 11–15 px
+/// wedge under a 2 px blur crosses the ring about 5–7 px wide. Down to this multiple it is
+/// still a crack when it is plainly an opening ([`OPEN_GAP_DARKNESS`]); a faint speck or pore
+/// just outside the rim, which the blur joins to it, is not.
+const MIN_ELONGATION_OPEN: f64 = 1.5;
+/// How dark, before the blur, a valley less elongated than [`MIN_ELONGATION`] must be
+/// ([`gap_darkness`]): twice [`MIN_GAP_DARKNESS`], more than halfway from the tissue to the
+/// hole. On benches/crack_frames.py seeds 1–9, the short cracks that this admits read 0.61–1.4
+/// and the specks beside the rim 0.32–0.69 (12 of 15 below 0.6).
+const OPEN_GAP_DARKNESS: f64 = 0.6;
 /// The shortest crack reported, in units of the edge blur σ (and never under 5 px): shorter
 /// valleys are notches of the rim.
 const MIN_LENGTH_BLURS: f64 = 3.0;
@@ -555,8 +565,11 @@ fn trace<P: GreyPixel>(
     );
     let cos = (chord.0 * normal.0 + chord.1 * normal.1) / chord.0.hypot(chord.1).max(1e-9);
     let radial = cos >= MAX_OBLIQUITY_DEG.to_radians().cos();
-    let elongated = crack.length_px >= MIN_ELONGATION * seed.width_px;
-    let open = gap_darkness(&path.steps, stats, view.blur_px) >= MIN_GAP_DARKNESS;
+    let gap = gap_darkness(&path.steps, stats, view.blur_px);
+    let elongation = crack.length_px / seed.width_px.max(1e-9);
+    let elongated = elongation >= MIN_ELONGATION
+        || (elongation >= MIN_ELONGATION_OPEN && gap >= OPEN_GAP_DARKNESS);
+    let open = gap >= MIN_GAP_DARKNESS;
     if crack.length_px >= min_len
         && open
         && elongated
@@ -1326,6 +1339,11 @@ mod tests {
     /// [`frame`] with a texture of SD `texture` inside the hole before the blur: noise that the
     /// blur makes correlated from pixel to pixel, as a dark hole's floor and JPEG blocks are.
     fn frame_textured(w: u32, h: u32, hole: &Ellipse, lines: &[Line], texture: f32) -> Grey {
+        render(w, h, hole, lines, texture, 1.5)
+    }
+
+    /// [`frame_textured`] blurred by `blur_px` instead of 1.5 px.
+    fn render(w: u32, h: u32, hole: &Ellipse, lines: &[Line], texture: f32, blur_px: f64) -> Grey {
         let (wu, hu) = (w as usize, h as usize);
         let mut texture_state = 0x2545_F491_4F6C_DD1Du64;
         let mut px = vec![0f32; wu * hu];
@@ -1384,8 +1402,13 @@ mod tests {
                 }
             }
         }
-        let mut out =
-            crate::imageops::gaussian_blur(&px, wu, hu, 1.5, crate::imageops::RENDER_RADIUS_SIGMAS);
+        let mut out = crate::imageops::gaussian_blur(
+            &px,
+            wu,
+            hu,
+            blur_px,
+            crate::imageops::RENDER_RADIUS_SIGMAS,
+        );
         let mut state = 0x9E37_79B9_7F4A_7C15u64;
         for v in &mut out {
             state = state
@@ -1584,6 +1607,36 @@ mod tests {
         let (x, y) = e.point_at(5.0);
         assert!((c.start_px.0 - x).hypot(c.start_px.1 - y) < 2.0, "{c:?}");
         assert!((c.length_px - 50.0).abs() < 3.0, "{c:?}");
+    }
+
+    #[test]
+    fn a_short_dark_wedge_is_a_crack_and_a_faint_speck_beside_the_rim_is_not() {
+        // A wedge 11 px long and 7 px wide at the rim, under a 2 px blur, crosses the seed ring
+        // (7 px out) wider than half its length; it is an opening, at its widest nearly as dark
+        // as the hole.
+        let e = hole();
+        let wedge = Line {
+            pts: radial(&e, 2.0, 11.0),
+            width: |f| 7.0 * (1.0 - f),
+            darkness: 0.9,
+            over_hole: false,
+            inside: HOLE,
+        };
+        let (_, cracks) = cracks_of(&render(420, 380, &e, &[wedge], 0.0, 2.0));
+        assert_eq!(cracks.len(), 1, "{cracks:?}");
+        assert!((cracks[0].length_px - 11.0).abs() < 3.0, "{cracks:?}");
+        // A pale pit just outside the rim, as long as it is wide, that the blur joins to it.
+        let (x, y) = e.point_at(4.0);
+        let (nx, ny) = e.outward_normal_at(4.0);
+        let speck = Line {
+            pts: vec![(x + 1.0 * nx, y + 1.0 * ny), (x + 7.0 * nx, y + 7.0 * ny)],
+            width: |_| 5.0,
+            darkness: 0.35,
+            over_hole: false,
+            inside: HOLE,
+        };
+        let (_, cracks) = cracks_of(&frame(420, 380, &e, &[speck]));
+        assert!(cracks.is_empty(), "{cracks:?}");
     }
 
     #[test]
