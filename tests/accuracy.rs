@@ -3,6 +3,7 @@
 //! per kind, 1280×960 to 2048×1536) is `cargo bench --bench accuracy`; these sets are small
 //! enough for CI and hold the targets with the same thresholds.
 
+use orifice::accuracy::cracks::evaluate_cracks;
 use orifice::accuracy::{evaluate, measure_synthetic_frame, AccuracyReport};
 use orifice::batch::MeasureConfig;
 use orifice::synth::SynthOptions;
@@ -36,6 +37,39 @@ fn standard_frames_meet_the_accuracy_targets() {
     assert!(s.p90_abs_area_error_pct <= 0.25, "{s:?}");
     assert!(s.max_abs_area_error_pct <= 1.0, "{s:?}");
     assert!(s.max_center_error_px <= 0.5, "{s:?}");
+}
+
+#[test]
+fn cracks_are_found_with_their_lengths_and_leave_the_hole_alone() {
+    // The crack search against synth's drawn cracks and their truth (start, tip, length), on
+    // frames that also carry furrows, hairs and wrinkles that are not cracks.
+    let synth = small(false, false);
+    let (truth, measured): (Vec<_>, Vec<_>) = (0..8)
+        .map(|i| measure_synthetic_frame(2026, i, &synth, &MeasureConfig::default()))
+        .unzip();
+    let report = evaluate(&truth, &measured);
+    let c = evaluate_cracks(&truth, &measured, &report.frames);
+    eprintln!("{}", c.to_text("seed 2026"));
+    assert_eq!(c.searched, 8, "{c:?}");
+    assert!(c.true_cracks >= 10, "the frames hold cracks to find: {c:?}");
+    assert!(c.found as f64 >= 0.9 * c.true_cracks as f64, "{c:?}");
+    assert!(c.false_cracks <= 1, "{c:?}");
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    // synth's wedges fade into the noise before their drawn tip (the benchmark's 40 standard
+    // frames: a median of 4.7 %; these 8: 5.4 %).
+    assert!(median(&c.length_error_pct) <= 8.0, "{c:?}");
+    let spans: Vec<f64> = c.span_error_pct.iter().map(|e| e.abs()).collect();
+    assert!(median(&spans) <= 2.0, "{c:?}");
+    // Cracks do not pull the ellipse outwards (these 8: a median of 0.064 %).
+    assert!(
+        report.summary.median_abs_area_error_pct <= 0.1,
+        "{:?}",
+        report.summary
+    );
 }
 
 #[test]
