@@ -27,8 +27,9 @@
 //!    15 px stretch inside, and must be deeper in both than that statistic reads on the plain
 //!    hole around the rim); one
 //!    that runs on for more than a hole's radius is a hair or a furrow; one with tissue between
-//!    it and the rim, or about as long as it is wide, is a pore beside the rim; one that runs
-//!    along the rim is a wrinkle; a shallow one (less than
+//!    it and the rim, or about as long as it is wide, is a pore beside the rim (one under twice
+//!    as long as wide is kept only when it is plainly an opening: a short crack under a wide
+//!    blur); one that runs along the rim is a wrinkle; a shallow one (less than
 //!    [`CrackOptions::min_depth_fraction`] of the hole's contrast) is a skin furrow, which the
 //!    tissue has everywhere, and so is a wide, faint one: with the blur taken out of its width,
 //!    a crack is an opening, at least `MIN_GAP_DARKNESS` of the way from the tissue to the
