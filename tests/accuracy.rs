@@ -6,6 +6,7 @@
 use orifice::accuracy::cracks::evaluate_cracks;
 use orifice::accuracy::{evaluate, measure_synthetic_frame, AccuracyReport};
 use orifice::batch::MeasureConfig;
+use orifice::stats::median;
 use orifice::synth::SynthOptions;
 use orifice::Status;
 
@@ -54,11 +55,6 @@ fn cracks_are_found_with_their_lengths_and_leave_the_hole_alone() {
     assert!(c.true_cracks >= 10, "the frames hold cracks to find: {c:?}");
     assert!(c.found as f64 >= 0.9 * c.true_cracks as f64, "{c:?}");
     assert!(c.false_cracks <= 1, "{c:?}");
-    let median = |v: &[f64]| {
-        let mut v = v.to_vec();
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
     // synth's wedges fade into the noise before their drawn tip (the benchmark's 40 standard
     // frames: a median of 4.7 %; these 8: 5.4 %).
     assert!(median(&c.length_error_pct) <= 8.0, "{c:?}");
