@@ -20,52 +20,13 @@ Angles are measured from +x towards +y.
 """
 
 import argparse
-import os
-import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-VENV = ROOT / "target" / "bench-venv"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import benchdeps  # noqa: E402
 
-
-def ensure_deps():
-    """Import numpy and pillow, or re-run this script under target/bench-venv's Python."""
-    try:
-        import numpy  # noqa: F401
-        import PIL  # noqa: F401
-        return
-    except ImportError:
-        pass
-    py = VENV / "bin" / "python"
-    if os.environ.get("CRACK_FRAMES_REEXEC") == "1":
-        sys.exit("crack_frames.py: numpy/pillow still missing under %s; install them with "
-                 "'%s -m pip install numpy pillow'" % (sys.executable, sys.executable))
-
-    def has_deps():
-        return py.exists() and subprocess.run(
-            [str(py), "-c", "import numpy, PIL"], capture_output=True).returncode == 0
-
-    if not has_deps():
-        print("numpy/pillow are not installed: using a virtual environment in %s" % VENV,
-              file=sys.stderr)
-        try:
-            if not py.exists():
-                subprocess.run([sys.executable, "-m", "venv", str(VENV)], check=True,
-                               capture_output=True, text=True)
-            subprocess.run([str(py), "-m", "pip", "install", "--quiet", "numpy", "pillow"],
-                           check=True, capture_output=True, text=True)
-        except (subprocess.CalledProcessError, OSError) as e:
-            detail = (getattr(e, "stderr", "") or str(e)).strip()[-400:]
-            sys.exit("crack_frames.py needs numpy and pillow, and could not install them into "
-                     "%s: %s" % (VENV, detail))
-        if not has_deps():
-            sys.exit("crack_frames.py: installed numpy/pillow into %s but cannot import them" % VENV)
-    env = dict(os.environ, CRACK_FRAMES_REEXEC="1")
-    os.execve(str(py), [str(py), str(Path(__file__).resolve())] + sys.argv[1:], env)
-
-
-ensure_deps()
+benchdeps.ensure(__file__, ["numpy", "PIL"], ["numpy", "pillow"])
 
 import csv  # noqa: E402
 import io  # noqa: E402
