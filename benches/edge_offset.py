@@ -10,9 +10,10 @@ benches/crack_frames.py's output. For every frame the grey levels are read along
 truth ellipse, evenly in its parameter. Each normal's gradient maximum (after a 1 px Gaussian)
 gives a rough rim offset; harmonics 1-12 of those offsets are the centre's shift and the rim's
 lobes. The profiles are aligned on that smooth rim, but not on its mean offset, and averaged,
-which leaves a profile whose blur is the frame's own. An error function fitted to it gives the
-edge's mean offset from the truth ellipse (x0, px, outwards positive), its blur (sigma) and how
-well a symmetric blurred step describes it (rms, share of the contrast). For a colour frame the
+which leaves a profile whose blur is the frame's own. A blurred step (an error function with
+free levels) fitted to it within 6 px of the rim gives the edge's mean offset from the truth
+ellipse (x0, px, outwards positive), its blur (sigma) and how well a symmetric blurred step
+describes it (rms, share of the contrast). For a colour frame the
 same is done on each channel as well.
 
 A blurred step's centre is its boundary whichever sub-pixel method reads it, so x0 is where the
@@ -44,10 +45,10 @@ STEP_PX = 0.1
 REACH_PX = 16.0
 SMOOTH_PX = 1.0
 HARMONICS = 12
-# The mean profile's levels are read beyond LEVEL_PX of the edge; the step is fitted within
-# FIT_PX, which holds a blur of up to 2.5 px at three sigmas.
-LEVEL_PX = 9.0
-FIT_PX = 8.0
+# The step, its two levels free, is fitted within FIT_PX of the rim: that holds a blur of
+# 2.5 px to 2.4 sigmas and stays on the near side of a bright ring of compressed tissue, whose
+# own fall further out is not part of the step.
+FIT_PX = 6.0
 
 erf = np.vectorize(math.erf)
 
@@ -85,24 +86,23 @@ def gradient_max(p):
 
 
 def fit_step(x, y, sigma0):
-    """Least squares of y = (1 + erf((x - x0) / (sqrt2 sigma))) / 2 by Gauss-Newton."""
+    """Least squares of y = lo + (hi - lo) (1 + erf((x - x0) / (sqrt2 sigma))) / 2 by
+    Gauss-Newton; returns x0, sigma and the rms residual as a share of hi - lo."""
     x0, s = 0.0, max(sigma0, 0.5)
-    for _ in range(50):
+    lo, hi = float(y[0]), float(y[-1])
+    for _ in range(100):
         u = (x - x0) / (math.sqrt(2) * s)
-        model = 0.5 * (1 + erf(u))
-        g = np.exp(-u * u) / math.sqrt(math.pi)
-        jx = -g / (math.sqrt(2) * s)
-        js = -g * u / s
-        r = y - model
-        J = np.vstack([jx, js]).T
-        step = np.linalg.lstsq(J, r, rcond=None)[0]
-        x0 += step[0]
-        s = max(s + step[1], 0.2)
-        if abs(step[0]) < 1e-6 and abs(step[1]) < 1e-6:
+        step = 0.5 * (1 + erf(u))
+        g = np.exp(-u * u) / math.sqrt(math.pi) * (hi - lo)
+        J = np.vstack([-g / (math.sqrt(2) * s), -g * u / s, 1 - step, step]).T
+        r = y - (lo + (hi - lo) * step)
+        d = np.linalg.lstsq(J, r, rcond=None)[0]
+        x0, s, lo, hi = x0 + d[0], max(s + d[1], 0.2), lo + d[2], hi + d[3]
+        if abs(d[0]) < 1e-7 and abs(d[1]) < 1e-7:
             break
     u = (x - x0) / (math.sqrt(2) * s)
-    rms = float(np.sqrt(np.mean((y - 0.5 * (1 + erf(u))) ** 2)))
-    return x0, s, rms
+    r = y - (lo + (hi - lo) * 0.5 * (1 + erf(u)))
+    return x0, s, float(np.sqrt(np.mean(r * r)) / abs(hi - lo))
 
 
 def edge_of(img, t, normals, sigma0):
@@ -131,10 +131,8 @@ def edge_of(img, t, normals, sigma0):
     grid = np.arange(-REACH_PX + 3, REACH_PX - 3 + 1e-9, STEP_PX)
     aligned = np.array([np.interp(grid + smooth[i], ds, profiles[i]) for i in range(len(ts))])
     mean = aligned[keep].mean(axis=0)
-    lo, hi = mean[grid < -LEVEL_PX].mean(), mean[grid > LEVEL_PX].mean()
-    y = (mean - lo) / (hi - lo)
     sel = np.abs(grid) < FIT_PX
-    x0, sigma, rms = fit_step(grid[sel], y[sel], sigma0)
+    x0, sigma, rms = fit_step(grid[sel], mean[sel], sigma0)
     return x0, sigma, rms, math.sqrt(a * b)
 
 
