@@ -292,3 +292,30 @@ fn a_hidden_rim_is_less_certain_and_goes_to_review() {
         "error {err_mm2} mm², SE {se_hidden} mm²"
     );
 }
+
+#[test]
+fn a_flaps_outline_taken_for_rim_widens_the_uncertainty_to_review() {
+    // Two frames of the benchmark's irregular hard set (seed 2026) whose flap, lying over the
+    // rim, meets the tissue 10–17 px outside the true rim in a step about half as deep as the
+    // hole's. Taken for rim, it pulled the ellipse 3.5 % and 2.1 % too large with an area SE of
+    // 0.3 % and 0.7 %: `ok`, and wrong. Read again without that arc, the rim differs or is less
+    // certain through the gap, and the SE says so.
+    let synth = SynthOptions {
+        hard: true,
+        irregular: true,
+        ..Default::default()
+    };
+    for i in [13, 21] {
+        let (truth, m) = measure_synthetic_frame(2026, i, &synth, &MeasureConfig::default());
+        let (area, true_area) = (m.area_mm2.unwrap(), truth.area_mm2.unwrap());
+        let se = m.area_se_mm2.unwrap();
+        eprintln!(
+            "frame {i}: {:?}, area error {:+.2} %, SE {:.2} %",
+            m.status,
+            100.0 * (area / true_area - 1.0),
+            100.0 * se / area
+        );
+        assert_eq!(m.status, Status::Review, "frame {i}: {m:?}");
+        assert!((area - true_area).abs() < 3.0 * se, "frame {i}: {m:?}");
+    }
+}

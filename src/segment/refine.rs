@@ -75,15 +75,10 @@ fn consistent_steps(
     points: Vec<(usize, rim::RimPoint)>,
     outward_sign: f32,
 ) -> Vec<(usize, rim::RimPoint)> {
-    let ratio = |p: &rim::RimPoint| {
-        let (dark, bright) = if outward_sign > 0.0 {
-            (p.inner, p.outer)
-        } else {
-            (p.outer, p.inner)
-        };
-        f64::from(dark) / f64::from(bright).max(1e-9)
-    };
-    let ratios: Vec<f64> = points.iter().map(|(_, p)| ratio(p)).collect();
+    let ratios: Vec<f64> = points
+        .iter()
+        .map(|(_, p)| step_ratio(p, outward_sign))
+        .collect();
     if ratios.len() < 12 {
         return points;
     }
@@ -97,6 +92,17 @@ fn consistent_steps(
         .filter(|(_, q)| (q - median).abs() <= tolerance)
         .map(|(p, _)| p)
         .collect()
+}
+
+/// The grey level on a rim point's dark side over its bright side's: 1 − the ratio is the
+/// step's depth, which the illumination, common to both sides, leaves alone.
+fn step_ratio(p: &rim::RimPoint, outward_sign: f32) -> f64 {
+    let (dark, bright) = if outward_sign > 0.0 {
+        (p.inner, p.outer)
+    } else {
+        (p.outer, p.inner)
+    };
+    f64::from(dark) / f64::from(bright).max(1e-9)
 }
 
 /// Rim points whose side-to-side grey ratio is within this many robust standard deviations of
@@ -172,6 +178,14 @@ struct NarrowPass {
     centres: Vec<f64>,
     points: Vec<(usize, rim::RimPoint)>,
     model: rim_model::RimModel,
+    /// The rim read without its shallow-step arc, when it has one ([`without_shallow_arc`]).
+    without_shallow: Option<ShallowReading>,
+}
+
+/// The rim's other reading: its points and model with the shallow-step arc left out.
+struct ShallowReading {
+    points: Vec<(usize, rim::RimPoint)>,
+    model: rim_model::RimModel,
 }
 
 impl<P: GreyPixel> Pass<'_, P> {
@@ -243,6 +257,7 @@ impl<P: GreyPixel> Pass<'_, P> {
         let xy: Vec<(f64, f64)> = points.iter().map(|(_, p)| (p.x, p.y)).collect();
         let model = rim_model::fit_rim(&xy, &guide, &rim_model::RimModelOptions::default())
             .map_err(NoHoleReason::RimNotElliptical)?;
+        let without_shallow = without_shallow_arc(&points, &model, &guide, n, self.outward_sign);
         Ok(NarrowPass {
             guide,
             n,
@@ -250,8 +265,60 @@ impl<P: GreyPixel> Pass<'_, P> {
             centres,
             points,
             model,
+            without_shallow,
         })
     }
+}
+
+/// A step less than this share as deep as the rim's median one (depth 1 − [`step_ratio`]) may
+/// be another edge: where a tissue flap lies over the rim, its outline against the tissue is a
+/// step from flap to tissue, about half as deep as the hole's. It may as well be the rim itself
+/// seen through a thin flap, or under a shadow, so it is not dropped: the rim is read again
+/// without it, and the two readings' difference is part of the standard error.
+const SHALLOW_STEP_SHARE: f64 = 0.67;
+/// Below this share of the normals, shallow steps are scattered noise of the level estimates,
+/// not an arc of another edge, and are not read again.
+const MIN_SHALLOW_SHARE: f64 = 0.01;
+
+/// The rim read again without the accepted points whose step is shallow, when they are more than
+/// a few; `None` when they are not or the rest cannot be fitted.
+fn without_shallow_arc(
+    points: &[(usize, rim::RimPoint)],
+    model: &rim_model::RimModel,
+    guide: &Ellipse,
+    n: usize,
+    outward_sign: f32,
+) -> Option<ShallowReading> {
+    let accepted_ratios: Vec<f64> = points
+        .iter()
+        .zip(&model.accepted)
+        .filter(|(_, &ok)| ok)
+        .map(|((_, p), _)| step_ratio(p, outward_sign))
+        .collect();
+    if accepted_ratios.is_empty() {
+        return None;
+    }
+    let min_depth = SHALLOW_STEP_SHARE * (1.0 - crate::stats::median(&accepted_ratios));
+    let shallow = |p: &rim::RimPoint| 1.0 - step_ratio(p, outward_sign) < min_depth;
+    let count = points
+        .iter()
+        .zip(&model.accepted)
+        .filter(|((_, p), &ok)| ok && shallow(p))
+        .count();
+    if (count as f64) < MIN_SHALLOW_SHARE * n as f64 {
+        return None;
+    }
+    let rest: Vec<(usize, rim::RimPoint)> = points
+        .iter()
+        .filter(|(_, p)| !shallow(p))
+        .copied()
+        .collect();
+    let xy: Vec<(f64, f64)> = rest.iter().map(|(_, p)| (p.x, p.y)).collect();
+    let model = rim_model::fit_rim(&xy, guide, &rim_model::RimModelOptions::default()).ok()?;
+    Some(ShallowReading {
+        points: rest,
+        model,
+    })
 }
 
 /// The rim of a hole confirms its blob; a rim that wandered far from it belongs to something
@@ -296,7 +363,7 @@ impl NarrowPass {
     }
 
     /// The points the model kept as rim, with their normal's index.
-    fn kept(&self) -> impl Iterator<Item = &(usize, rim::RimPoint)> {
+    fn kept(&self) -> impl Iterator<Item = &(usize, rim::RimPoint)> + Clone {
         self.points
             .iter()
             .zip(&self.model.accepted)
@@ -320,18 +387,20 @@ impl NarrowPass {
         rim_model::enclosed_area_px2(model, &rim_params, offsets)
     }
 
+    /// The standard errors of the reading, and where the rim has a shallow-step arc, of either
+    /// reading ([`uncertainty::either_reading`]).
     fn uncertainty(&self) -> Uncertainty {
-        let ellipse = &self.model.ellipse;
-        let rim_points: Vec<(usize, f64, f64)> = self.kept().map(|(i, p)| (*i, p.x, p.y)).collect();
-        uncertainty::uncertainty(&uncertainty::RimEvidence {
-            ellipse,
-            lobes: &self.model.lobes,
-            points: &rim_points,
-            normal_params: &rim::arc_length_parameters(ellipse, self.n),
-            edge_position_se_px: uncertainty::edge_position_se_px(blur_px(
-                self.kept().map(|(_, p)| p),
-            )),
-        })
+        let own = reading_uncertainty(&self.model, self.kept(), self.n);
+        let Some(other) = &self.without_shallow else {
+            return own;
+        };
+        let kept = other
+            .points
+            .iter()
+            .zip(&other.model.accepted)
+            .filter_map(|(p, &ok)| ok.then_some(p));
+        let theirs = reading_uncertainty(&other.model, kept, self.n);
+        uncertainty::either_reading((&self.model.ellipse, &own), (&other.model.ellipse, &theirs))
     }
 
     fn into_hole_fit(self, flags: Vec<Flag>, rim_coverage: f64, polarity: Polarity) -> HoleFit {
@@ -360,6 +429,24 @@ impl NarrowPass {
             cracks: Vec::new(),
         }
     }
+}
+
+/// The standard errors of one reading of the rim: its model and the points it kept, on `n`
+/// normals.
+fn reading_uncertainty<'a>(
+    model: &rim_model::RimModel,
+    kept: impl Iterator<Item = &'a (usize, rim::RimPoint)> + Clone,
+    n: usize,
+) -> Uncertainty {
+    let ellipse = &model.ellipse;
+    let rim_points: Vec<(usize, f64, f64)> = kept.clone().map(|(i, p)| (*i, p.x, p.y)).collect();
+    uncertainty::uncertainty(&uncertainty::RimEvidence {
+        ellipse,
+        lobes: &model.lobes,
+        points: &rim_points,
+        normal_params: &rim::arc_length_parameters(ellipse, n),
+        edge_position_se_px: uncertainty::edge_position_se_px(blur_px(kept.map(|(_, p)| p))),
+    })
 }
 
 /// Fewer rim points than this on a pass leave no rim to fit.

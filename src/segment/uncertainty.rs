@@ -31,6 +31,10 @@
 //!    generator's frames: there the edge sits up to 0.3 px from the true boundary, either way,
 //!    at σ_b = 0.9–2.4 px (see the README's accuracy section).
 //!
+//! Where part of the rim may be another edge (a step much shallower than the rest, as a flap's
+//! outline against the tissue is), the rim stage reads it both ways and [`either_reading`]
+//! widens these errors by the two readings' difference.
+//!
 //! Not covered: a hidden arc whose rim departs from the visible lobes (a flap pressed into
 //! the hole along the whole gap), a rim taken from the wrong object (that is what `review`
 //! and the candidate checks are for), and the scale's error, which is added where the
@@ -74,6 +78,26 @@ pub struct RimEvidence<'a> {
 /// of optical blur `blur_px` (Gaussian σ, px).
 pub fn edge_position_se_px(blur_px: f64) -> f64 {
     (EDGE_POSITION_FRACTION * blur_px).max(MIN_EDGE_POSITION_PX)
+}
+
+/// The standard errors of a reading `a` when the image allows another, `b`, as well: part of
+/// the rim may be another edge (a shallow step; see `refine`), and which reading is right the
+/// image does not say. Reporting `a`, its error is `a`'s own when `a` is right and `b − a` plus
+/// `b`'s own when `b` is, so with even odds its variance is at most the larger own variance plus
+/// half the difference squared; for each of r1, r2 and the area.
+pub fn either_reading(a: (&Ellipse, &Uncertainty), b: (&Ellipse, &Uncertainty)) -> Uncertainty {
+    let (ea, ua) = a;
+    let (eb, ub) = b;
+    let combine = |sa: f64, sb: f64, d: f64| (sa.max(sb).powi(2) + 0.5 * d * d).sqrt();
+    Uncertainty {
+        r1_se_px: combine(ua.r1_se_px, ub.r1_se_px, ea.r1_px - eb.r1_px),
+        r2_se_px: combine(ua.r2_se_px, ub.r2_se_px, ea.r2_px - eb.r2_px),
+        area_se_px2: combine(
+            ua.area_se_px2,
+            ub.area_se_px2,
+            ea.area_px2() - eb.area_px2(),
+        ),
+    }
 }
 
 /// Standard errors of the ellipse's semi-axes and area from the rim evidence.
@@ -259,6 +283,24 @@ mod tests {
 
     fn rim(e: &Ellipse, params: &[f64], keep: impl Fn(f64) -> bool) -> Vec<(usize, f64, f64)> {
         moved(e, params, keep, |_| 0.0)
+    }
+
+    #[test]
+    fn two_readings_add_half_their_difference_squared_to_the_larger_variance() {
+        let se = |s: f64| Uncertainty {
+            r1_se_px: s,
+            r2_se_px: s,
+            area_se_px2: 100.0 * s,
+        };
+        let a = Ellipse::new(0.0, 0.0, 100.0, 80.0, 0.0);
+        let b = Ellipse::new(0.0, 0.0, 96.0, 80.0, 0.0);
+        let both = either_reading((&a, &se(0.3)), (&b, &se(0.5)));
+        assert!((both.r1_se_px - (0.25f64 + 8.0).sqrt()).abs() < 1e-12);
+        assert!((both.r2_se_px - 0.5).abs() < 1e-12);
+        let d = a.area_px2() - b.area_px2();
+        assert!((both.area_se_px2 - (2500.0 + 0.5 * d * d).sqrt()).abs() < 1e-9);
+        // The same reading twice is as certain as either.
+        assert_eq!(either_reading((&a, &se(0.3)), (&a, &se(0.3))), se(0.3));
     }
 
     #[test]
