@@ -803,6 +803,7 @@ impl ManualEllipse {
             uncertainty: Default::default(),
             rival: None,
             cracks: Vec::new(),
+            second_reading: None,
         }
     }
 }

@@ -472,6 +472,7 @@ fn measure(best: &Candidate, cands: &[Candidate], roi: Rect, opts: &SegmentOptio
         uncertainty: contour_uncertainty(&e, &best.points),
         rival: None,
         cracks: Vec::new(),
+        second_reading: None,
     })
 }
 

@@ -316,6 +316,7 @@ fn a_flaps_outline_taken_for_rim_widens_the_uncertainty_to_review() {
             100.0 * se / area
         );
         assert_eq!(m.status, Status::Review, "frame {i}: {m:?}");
+        assert!(m.message.contains("shallower step"), "frame {i}: {m:?}");
         assert!((area - true_area).abs() < 3.0 * se, "frame {i}: {m:?}");
     }
 }

@@ -309,6 +309,7 @@ mod tests {
             uncertainty: Default::default(),
             rival: None,
             cracks: Vec::new(),
+            second_reading: None,
             flags: vec![],
             polarity: Polarity::Dark,
             rim: vec![

@@ -219,6 +219,20 @@ pub struct HoleFit {
     /// The radial cracks leaving the rim: filled by `measure`'s crack search
     /// ([`find_cracks`]) after the hole is measured, empty until then or when it is off.
     pub cracks: Vec<cracks::Crack>,
+    /// Where part of the rim is a much shallower step than the rest, the rim read without it;
+    /// its difference is in `uncertainty`.
+    pub second_reading: Option<SecondReading>,
+}
+
+/// The rim read a second time without an arc whose step is much shallower than the rest's (a
+/// flap's outline against the tissue, or the rim seen through a thin flap): the image does not
+/// say which reading is right, so the standard errors hold for either.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SecondReading {
+    /// The share of the rim's normals whose accepted point is such a step, in [0, 1].
+    pub shallow_share: f64,
+    /// The second reading's area against the reported one's, % (negative when smaller).
+    pub area_difference_pct: f64,
 }
 
 /// A second hole whose rim was confirmed as well: which of the two is the insertion is for a
@@ -254,6 +268,8 @@ pub enum ReviewReason {
         area_se_pct: f64,
         /// The largest trusted (`--max-area-se-pct`), %.
         max_area_se_pct: f64,
+        /// The second reading that widened the SE, if any.
+        second_reading: Option<SecondReading>,
     },
     /// A distinct hole's rim is confirmed with nearly as much evidence.
     Rival(Rival),
@@ -272,10 +288,24 @@ impl fmt::Display for ReviewReason {
             ReviewReason::UncertainArea {
                 area_se_pct,
                 max_area_se_pct,
-            } => write!(
-                f,
-                "area standard error {area_se_pct:.2} % is above {max_area_se_pct} %"
-            ),
+                second_reading,
+            } => {
+                write!(
+                    f,
+                    "area standard error {area_se_pct:.2} % is above {max_area_se_pct} %"
+                )?;
+                match second_reading {
+                    Some(s) => write!(
+                        f,
+                        " (a shallower step on {:.0} % of the rim, a flap's outline or the rim \
+                         through a flap; the SE holds for the rim read with and without it, \
+                         and without it the area is {:+.2} %)",
+                        100.0 * s.shallow_share,
+                        s.area_difference_pct
+                    ),
+                    None => Ok(()),
+                }
+            }
             ReviewReason::Rival(r) => write!(
                 f,
                 "another hole at ({:.0}, {:.0}) has {:.0} % of this rim's evidence",
@@ -306,6 +336,7 @@ pub fn review_reasons(fit: &HoleFit, max_area_se_pct: f64) -> Vec<ReviewReason> 
         reasons.push(ReviewReason::UncertainArea {
             area_se_pct,
             max_area_se_pct,
+            second_reading: fit.second_reading,
         });
     }
     if let Some(r) = fit.rival {
@@ -850,6 +881,7 @@ mod tests {
             },
             rival: None,
             cracks: Vec::new(),
+            second_reading: None,
         };
         assert!(review_reasons(&clean, 1.0).is_empty());
         let doubtful = HoleFit {
@@ -883,6 +915,22 @@ mod tests {
         assert!(text[3].contains("implausible"), "{text:?}");
         // The threshold is the user's: a 0.1 % SE is too much at 0.05 %.
         assert_eq!(review_reasons(&clean, 0.05).len(), 1);
+        // A second reading of a shallow-step arc is named where it made the SE too large.
+        let two_readings = HoleFit {
+            second_reading: Some(SecondReading {
+                shallow_share: 0.05,
+                area_difference_pct: -1.234,
+            }),
+            ..clean.clone()
+        };
+        let text = review_reasons(&two_readings, 0.05)[0].to_string();
+        assert!(
+            text.contains("shallower step on 5 % of the rim") && text.contains("-1.23 %"),
+            "{text}"
+        );
+        assert!(!review_reasons(&clean, 0.05)[0]
+            .to_string()
+            .contains("shallower"));
     }
 
     #[test]

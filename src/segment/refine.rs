@@ -7,8 +7,8 @@
 
 use super::{
     background, candidates, flags_of, rim, rim_model, uncertainty, ClassifiedRimPoint, Flag,
-    FlagEvidence, HoleFit, NoHoleReason, Polarity, Rect, SegmentOptions, Uncertainty,
-    MIN_RIM_COVERAGE, RIVAL_SCORE_RATIO,
+    FlagEvidence, HoleFit, NoHoleReason, Polarity, Rect, SecondReading, SegmentOptions,
+    Uncertainty, MIN_RIM_COVERAGE, RIVAL_SCORE_RATIO,
 };
 use crate::ellipse::{fit_robust, Ellipse, RobustOptions};
 use crate::image_io::{GreyImage, GreyPixel};
@@ -186,6 +186,8 @@ struct NarrowPass {
 struct ShallowReading {
     points: Vec<(usize, rim::RimPoint)>,
     model: rim_model::RimModel,
+    /// The share of the normals whose accepted point was a shallow step.
+    shallow_share: f64,
 }
 
 impl<P: GreyPixel> Pass<'_, P> {
@@ -318,6 +320,7 @@ fn without_shallow_arc(
     Some(ShallowReading {
         points: rest,
         model,
+        shallow_share: count as f64 / n as f64,
     })
 }
 
@@ -408,6 +411,10 @@ impl NarrowPass {
         let area_rim_px2 = self.enclosed_area_px2(&offsets);
         let uncertainty = self.uncertainty();
         let ellipse = self.model.ellipse;
+        let second_reading = self.without_shallow.as_ref().map(|o| SecondReading {
+            shallow_share: o.shallow_share,
+            area_difference_pct: 100.0 * (o.model.ellipse.area_px2() / ellipse.area_px2() - 1.0),
+        });
         let rim = self
             .points
             .into_iter()
@@ -427,6 +434,7 @@ impl NarrowPass {
             uncertainty,
             rival: None,
             cracks: Vec::new(),
+            second_reading,
         }
     }
 }
