@@ -158,13 +158,17 @@ def self_check():
 
 
 def main():
-    if "--self-check" in sys.argv[1:]:
-        return self_check()
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("set", type=Path)
+    ap.add_argument("set", type=Path, nargs="?", help="folder with truth.csv")
     ap.add_argument("--measured", type=Path, help="orifice's measurements.csv of the same frames")
     ap.add_argument("--normals", type=int, default=1440)
+    ap.add_argument("--self-check", action="store_true",
+                    help="check the method on rendered lobed discs and exit")
     args = ap.parse_args()
+    if args.self_check:
+        return self_check()
+    if args.set is None:
+        ap.error("a SET folder is needed (or --self-check)")
     truth = list(csv.DictReader(open(args.set / "truth.csv", newline="")))
     measured = {}
     if args.measured:

@@ -282,8 +282,9 @@ const SHALLOW_STEP_SHARE: f64 = 0.67;
 /// not an arc of another edge, and are not read again.
 const MIN_SHALLOW_SHARE: f64 = 0.01;
 
-/// The rim read again without the accepted points whose step is shallow, when they are more than
-/// a few; `None` when they are not or the rest cannot be fitted.
+/// The rim read again without its shallow-step points (the median depth is the accepted
+/// points'), when more than a few accepted points are shallow; `None` when they are not or the
+/// rest cannot be fitted.
 fn without_shallow_arc(
     points: &[(usize, rim::RimPoint)],
     model: &rim_model::RimModel,
@@ -291,29 +292,32 @@ fn without_shallow_arc(
     n: usize,
     outward_sign: f32,
 ) -> Option<ShallowReading> {
-    let accepted_ratios: Vec<f64> = points
+    let ratios: Vec<f64> = points
+        .iter()
+        .map(|(_, p)| step_ratio(p, outward_sign))
+        .collect();
+    let accepted: Vec<f64> = ratios
         .iter()
         .zip(&model.accepted)
-        .filter(|(_, &ok)| ok)
-        .map(|((_, p), _)| step_ratio(p, outward_sign))
+        .filter_map(|(&q, &ok)| ok.then_some(q))
         .collect();
-    if accepted_ratios.is_empty() {
+    if accepted.is_empty() {
         return None;
     }
-    let min_depth = SHALLOW_STEP_SHARE * (1.0 - crate::stats::median(&accepted_ratios));
-    let shallow = |p: &rim::RimPoint| 1.0 - step_ratio(p, outward_sign) < min_depth;
-    let count = points
+    let min_depth = SHALLOW_STEP_SHARE * (1.0 - crate::stats::median(&accepted));
+    let shallow: Vec<bool> = ratios.iter().map(|q| 1.0 - q < min_depth).collect();
+    let count = shallow
         .iter()
         .zip(&model.accepted)
-        .filter(|((_, p), &ok)| ok && shallow(p))
+        .filter(|(&s, &ok)| s && ok)
         .count();
     if (count as f64) < MIN_SHALLOW_SHARE * n as f64 {
         return None;
     }
     let rest: Vec<(usize, rim::RimPoint)> = points
         .iter()
-        .filter(|(_, p)| !shallow(p))
-        .copied()
+        .zip(&shallow)
+        .filter_map(|(p, &s)| (!s).then_some(*p))
         .collect();
     let xy: Vec<(f64, f64)> = rest.iter().map(|(_, p)| (p.x, p.y)).collect();
     let model = rim_model::fit_rim(&xy, guide, &rim_model::RimModelOptions::default()).ok()?;
